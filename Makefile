@@ -1,0 +1,33 @@
+# Set-up-and-go targets. Each installs into .venv first when needed (a fresh machine has nothing).
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+export OMP_NUM_THREADS ?= 1
+export MPLBACKEND ?= Agg
+
+.PHONY: install demo test bench lint clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+	$(BIN)/python -m pip install -e ".[rl,dev]"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/impact-gym demo --out results/demo
+
+test: $(STAMP)
+	$(BIN)/ruff check impact_gym baselines agents tests benchmarks
+	$(BIN)/python -m pytest -n 2 tests
+
+bench: $(STAMP)
+	$(BIN)/python benchmarks/bench_env.py
+
+lint: $(STAMP)
+	$(BIN)/ruff check impact_gym baselines agents tests benchmarks
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

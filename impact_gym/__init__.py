@@ -1,0 +1,36 @@
+"""impact-gym: adaptive impact absorption with a double-chamber pneumatic shock absorber.
+
+``import impact_gym`` registers ``ImpactGym/PneumaticAbsorber-v0`` (single env and native vector env).
+"""
+
+from __future__ import annotations
+
+from gymnasium.envs.registration import register, registry
+
+from .observation import OBS_FIELDS, decode_observation, encode_observation
+from .physics.params import AbsorberParams
+from .reward import RewardParams
+from .scenario import PRESETS, SCENARIO_KEYS, RandomizationSpec, Scenario, resolve_scenario
+
+ENV_ID = "ImpactGym/PneumaticAbsorber-v0"
+
+if ENV_ID not in registry:
+    register(
+        id=ENV_ID,
+        entry_point="impact_gym.env:PneumaticAbsorberEnv",
+        vector_entry_point="impact_gym.vector_env:PneumaticAbsorberVectorEnv",
+    )
+
+__all__ = [
+    "ENV_ID",
+    "OBS_FIELDS",
+    "PRESETS",
+    "SCENARIO_KEYS",
+    "AbsorberParams",
+    "RandomizationSpec",
+    "RewardParams",
+    "Scenario",
+    "decode_observation",
+    "encode_observation",
+    "resolve_scenario",
+]

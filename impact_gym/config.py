@@ -1,0 +1,75 @@
+"""Env configuration: the defaults, and their validation shared by the single and the vector env."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+from .physics.params import AbsorberParams
+from .reward import RewardParams
+from .scenario import RandomizationSpec, Scenario, resolve_scenario
+
+#: Control period [s]. The paper gives none; its outlook names fast piezoelectric valves and FPGA control, and
+#: at 0.1 ms (10 kHz) a 20-40 ms impact spans 200-400 decisions, fine enough for EPPC's one-step prediction
+#: (paper Eqs. 31-37 assume the force changes little within a step: its "static conditions of equivalence").
+DEFAULT_CONTROL_PERIOD_S = 1e-4
+CONTROL_PERIOD_RANGE_S = (1e-6, 1e-2)
+#: Time limit [s]: the slowest default impact (3 m/s) needs about 2 d / v = 63 ms on the optimal path.
+DEFAULT_MAX_EPISODE_TIME_S = 0.15
+
+
+def _as(cls: type, value: Any, name: str) -> Any:
+    if value is None:
+        return cls()
+    if isinstance(value, cls):
+        return value
+    if isinstance(value, Mapping):
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(value) - names)
+        if unknown:
+            raise ValueError(f"{name}: unknown key(s) {unknown}; accepted keys are {sorted(names)}")
+        return cls(**value)
+    raise ValueError(f"{name} must be a {cls.__name__} or a dict, got {type(value).__name__}")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines an env instance (validated). ``scenario`` fixes the scenario of every reset."""
+
+    absorber: AbsorberParams
+    control_period_s: float
+    max_episode_time_s: float
+    randomization: RandomizationSpec
+    reward: RewardParams
+    scenario: Scenario | None
+
+    @classmethod
+    def build(
+        cls,
+        absorber: AbsorberParams | Mapping[str, Any] | None = None,
+        control_period_s: float = DEFAULT_CONTROL_PERIOD_S,
+        max_episode_time_s: float = DEFAULT_MAX_EPISODE_TIME_S,
+        randomization: RandomizationSpec | Mapping[str, Any] | None = None,
+        reward: RewardParams | Mapping[str, Any] | None = None,
+        scenario: str | Mapping[str, Any] | Scenario | None = None,
+    ) -> EnvConfig:
+        lo, hi = CONTROL_PERIOD_RANGE_S
+        if not isinstance(control_period_s, (int, float)) or not (lo <= control_period_s <= hi):
+            raise ValueError(f"control_period_s must be a number in [{lo:g}, {hi:g}] s, got {control_period_s!r}")
+        if not isinstance(max_episode_time_s, (int, float)) or not math.isfinite(max_episode_time_s) or not (
+            control_period_s <= max_episode_time_s <= 10.0
+        ):
+            raise ValueError(
+                f"max_episode_time_s must be in [control_period_s, 10] s = [{control_period_s:g}, 10], "
+                f"got {max_episode_time_s!r}"
+            )
+        return cls(
+            absorber=_as(AbsorberParams, absorber, "absorber"),
+            control_period_s=float(control_period_s),
+            max_episode_time_s=float(max_episode_time_s),
+            randomization=RandomizationSpec.from_any(randomization),
+            reward=_as(RewardParams, reward, "reward"),
+            scenario=None if scenario is None else resolve_scenario(scenario),
+        )

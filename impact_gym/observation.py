@@ -1,0 +1,67 @@
+"""The sensor model: what a real absorber measures, on fixed scales, and its inverse.
+
+| index | field                | SI unit | scale      | space bounds (scaled) |
+|-------|----------------------|---------|------------|-----------------------|
+| 0     | displacement_m       | m       | 0.1 m      | [-10, 10]             |
+| 1     | velocity_m_s         | m/s     | 10 m/s     | [-10, 10]             |
+| 2     | acceleration_m_s2    | m/s^2   | 1000 m/s^2 | [-1000, 1000]         |
+| 3     | pressure_top_pa      | Pa      | 1 MPa      | [0, 1000]             |
+| 4     | pressure_bottom_pa   | Pa      | 1 MPa      | [0, 1000]             |
+| 5     | temperature_top_k    | K       | 300 K      | [0, 100]              |
+| 6     | temperature_bottom_k | K       | 300 K      | [0, 100]              |
+| 7     | valve_area_m2        | m^2     | 1e-5 m^2   | [0, 100]              |
+| 8     | time_s               | s       | 0.1 s      | [0, 1000]             |
+
+Displacement, velocity and acceleration are those of object I (the piston), positive into the absorber;
+pressures and temperatures are the top (expanding) and bottom (compressed) chambers'; the valve area is
+the opening applied during the last control step; time runs from the first contact. The scales are fixed
+(not tied to one absorber) so ``decode_observation`` needs nothing but the observation. Values beyond the
+space bounds (far outside any physical state of the absorber) saturate at them. The impacting masses and
+the disturbance forces are never observed: controllers must infer them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+OBS_FIELDS: tuple[str, ...] = (
+    "displacement_m",
+    "velocity_m_s",
+    "acceleration_m_s2",
+    "pressure_top_pa",
+    "pressure_bottom_pa",
+    "temperature_top_k",
+    "temperature_bottom_k",
+    "valve_area_m2",
+    "time_s",
+)
+OBS_SCALES = np.array([0.1, 10.0, 1000.0, 1e6, 1e6, 300.0, 300.0, 1e-5, 0.1])
+OBS_LOW = np.array([-10.0, -10.0, -1000.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)
+OBS_HIGH = np.array([10.0, 10.0, 1000.0, 1000.0, 1000.0, 100.0, 100.0, 100.0, 1000.0], dtype=np.float32)
+N_OBS = len(OBS_FIELDS)
+
+
+def observation_space() -> spaces.Box:
+    """The single-env observation space: float32, bounds of the module table."""
+    return spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
+
+
+def encode_observation(values_si: np.ndarray) -> np.ndarray:
+    """SI values (``(..., 9)`` in ``OBS_FIELDS`` order, float64) to float32 observations on the fixed scales."""
+    scaled = np.asarray(values_si, dtype=np.float64) / OBS_SCALES
+    return np.clip(scaled, OBS_LOW, OBS_HIGH).astype(np.float32)
+
+
+def decode_observation(obs: np.ndarray) -> dict[str, np.ndarray | float]:
+    """The observation back in SI units, keyed by ``OBS_FIELDS`` (floats for one observation, arrays for a batch).
+
+    Works on a single observation of shape ``(9,)`` or a batch ``(n, 9)``.
+    """
+    arr = np.asarray(obs, dtype=np.float64)
+    if arr.shape[-1] != N_OBS:
+        raise ValueError(f"observation must have {N_OBS} entries in its last axis, got shape {arr.shape}")
+    si = arr * OBS_SCALES
+    if si.ndim == 1:
+        return {name: float(si[i]) for i, name in enumerate(OBS_FIELDS)}
+    return {name: si[..., i] for i, name in enumerate(OBS_FIELDS)}

@@ -1,0 +1,339 @@
+"""The compiled physics kernel: right-hand side of the full model and the control-step integrator.
+
+State (one float64 row per environment, layout in ``params.py``): displacement and velocity of object I
+(``u1`` [m], ``v1`` [m/s], positive into the absorber), of object II (``u2``, ``v2``), gas masses ``m1``, ``m2``
+[kg] and temperatures ``T1``, ``T2`` [K] of the top (1, expanding) and bottom (2, compressed) chambers, two
+energy accumulators (work of the disturbance and external forces, work absorbed by the contact) [J], time
+[s] and whether object II has arrived.
+
+Equations: motion of both objects, Eqs. (4)-(7); mass balance, Eqs. (13)-(14); temperatures, Eqs. (17)-(18)
+generalised to flow in both directions: the chamber that receives gas gets the upstream stagnation
+enthalpy ``c_p T_up``, so for net inflow ``q_j`` into chamber ``j``
+
+    m_j c_v dT_j/dt = q_j (c_p T_in - c_v T_j) - p_j dV_j/dt,   T_in = T_up (inflow) or T_j (outflow),
+
+which is Eq. (17) for the top chamber and Eq. (18) for the bottom one when the bottom chamber is upstream.
+Pressures follow from the equation of state ``p = m R T / V`` (Eq. 1) with ``V1 = V1_0 + A u1``,
+``V2 = V2_0 - A u1`` (Eq. 52).
+
+Forces on object I: pneumatic ``F_p = A (p2 - p1)``; disturbance ``F_dist = k u1 + c v1 + F_fric tanh(v1 / v_eps)``
+(Coulomb friction smoothed over ``v_eps`` = 1 mm/s so the right-hand side stays Lipschitz); the external force
+``F_ext`` pushing the object into the absorber; and the contact force of object II, a unilateral
+spring-damper ``F_c = max(0, k_c delta + c_c d(delta)/dt)`` for overlap ``delta = u2 - u1 > 0`` (it never pulls).
+
+Integration: classic RK4 with sub-steps inside each control step. The sub-step count comes from the
+stiffness, not from trial: the fastest mode is pressure equalisation through the valve, rate
+``kappa R T_up G (1/V1 + 1/V2)`` with ``G`` the laminar conductance (``flow.laminar_conductance``), largest for a
+wide valve and a small chamber; the gas spring ``sqrt(kappa A^2 (p1/V1 + p2/V2) / M1)`` and the contact
+``sqrt(k_c / mu)``, ``c_c / mu`` are the others. RK4 is stable for rate times step below about 2.8; we keep it
+below ``STABILITY_NUMBER`` = 1 for accuracy and never exceed ``MAX_SUBSTEP_S``. The rates are evaluated at the
+start of the step with the bottom volume the piston will leave at its end, so the bound also holds as the
+bottom chamber vanishes at the stroke end. The arrival of object II is an event: the step is split there.
+
+Nothing here produces NaN or inf for any valve signal: volumes, masses and temperatures are floored before
+they divide, pressure ratios are clipped to [0, 1], and the integration stops at the stroke end.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .flow import laminar_conductance, mass_flow
+from .params import (
+    N_ODE,
+    P_AREA,
+    P_C_CONTACT,
+    P_CD,
+    P_DAMP,
+    P_END,
+    P_ERR_CAP,
+    P_F_EXT,
+    P_FREF,
+    P_FRICTION,
+    P_K_CONTACT,
+    P_KAPPA,
+    P_MASS1,
+    P_MASS2,
+    P_R,
+    P_RLAM,
+    P_STIFF,
+    P_STROKE,
+    P_T_CONTACT,
+    P_V1_0,
+    P_V2V_0,
+    S_M1,
+    S_M2,
+    S_SECOND_ACTIVE,
+    S_T1,
+    S_T2,
+    S_TIME,
+    S_U1,
+    S_U2,
+    S_V1,
+    S_V2,
+    S_W_CONTACT,
+    S_W_DIST,
+)
+
+STABILITY_NUMBER = 1.0  # largest rate * sub-step kept (RK4 is stable below ~2.8)
+MAX_SUBSTEP_S = 2.5e-5  # accuracy bound on the sub-step [s]
+MAX_SUBSTEPS = 2000  # per control step; the rate bound needs far fewer in any state the env can reach
+FRICTION_VELOCITY_M_S = 1e-3  # Coulomb friction smoothing velocity [m/s]
+VOLUME_FLOOR_M3 = 1e-12  # floors keep every division finite
+MASS_FLOOR_KG = 1e-15
+TEMPERATURE_FLOOR_K = 1.0
+
+# Output row of ``step_batch`` (one float64 row per environment), read by the env and the harness.
+O_FORCE_ABS, O_FORCE_PNEU, O_FORCE_OPT, O_FORCE_CONTACT = 0, 1, 2, 3
+O_ACCEL1, O_ERR2_MEAN, O_PEAK_FORCE, O_KINETIC = 4, 5, 6, 7
+O_REACHED_END, O_N_SUBSTEPS, O_P1, O_P2 = 8, 9, 10, 11
+O_GAS_ENERGY, O_MASS_FLOW = 12, 13
+N_OUT = 14
+
+
+@njit(cache=True, inline="always")
+def _volumes(u1: float, prm: np.ndarray) -> tuple[float, float]:
+    a = prm[P_AREA]
+    return max(prm[P_V1_0] + a * u1, VOLUME_FLOOR_M3), max(prm[P_V2V_0] - a * u1, VOLUME_FLOOR_M3)
+
+
+@njit(cache=True, inline="always")
+def gas_state(y: np.ndarray, prm: np.ndarray) -> tuple[float, float, float, float, float, float]:
+    """Pressures [Pa], temperatures [K] and volumes [m^3] of both chambers: (p1, p2, T1, T2, V1, V2)."""
+    v1_m3, v2_m3 = _volumes(y[S_U1], prm)
+    t1 = max(y[S_T1], TEMPERATURE_FLOOR_K)
+    t2 = max(y[S_T2], TEMPERATURE_FLOOR_K)
+    gas_r = prm[P_R]
+    p1 = max(y[S_M1], MASS_FLOOR_KG) * gas_r * t1 / v1_m3
+    p2 = max(y[S_M2], MASS_FLOOR_KG) * gas_r * t2 / v2_m3
+    return p1, p2, t1, t2, v1_m3, v2_m3
+
+
+@njit(cache=True, inline="always")
+def disturbance_force(u1: float, v1: float, prm: np.ndarray) -> float:
+    """F_dist = k u + c v + F_fric tanh(v / v_eps) [N], opposing the motion of object I."""
+    return prm[P_STIFF] * u1 + prm[P_DAMP] * v1 + prm[P_FRICTION] * math.tanh(v1 / FRICTION_VELOCITY_M_S)
+
+
+@njit(cache=True, inline="always")
+def contact_force(y: np.ndarray, prm: np.ndarray, active: float) -> float:
+    """Unilateral spring-damper contact force of object II on object I [N] (>= 0, never pulls)."""
+    if active < 0.5:
+        return 0.0
+    overlap = y[S_U2] - y[S_U1]
+    if overlap <= 0.0:
+        return 0.0
+    return max(0.0, prm[P_K_CONTACT] * overlap + prm[P_C_CONTACT] * (y[S_V2] - y[S_V1]))
+
+
+@njit(cache=True, inline="always")
+def optimal_force(u1: float, v1: float, f_contact: float, prm: np.ndarray) -> float:
+    """Actually optimal total absorber force, Eq. (29): M_I v^2 / (2 (d - u)) + F_c + F_ext [N].
+
+    ``d - u`` is floored at the stroke-end margin (the env ends there) and a receding object (v < 0) has no
+    kinetic energy left to absorb, so the value stays finite in every state.
+    """
+    vp = max(v1, 0.0)
+    remaining = max(prm[P_STROKE] - u1, prm[P_END])
+    return prm[P_MASS1] * vp * vp / (2.0 * remaining) + f_contact + prm[P_F_EXT]
+
+
+@njit(cache=True)
+def rhs(y: np.ndarray, prm: np.ndarray, area_m2: float, active: float, dydt: np.ndarray) -> None:
+    """Time derivative of the ODE block ``y[:N_ODE]`` for valve area ``area_m2`` [m^2] (Eqs. 4-7, 13-14, 17-18)."""
+    kappa = prm[P_KAPPA]
+    gas_r = prm[P_R]
+    cv = gas_r / (kappa - 1.0)
+    cp = cv + gas_r
+    a = prm[P_AREA]
+    u1, v1 = y[S_U1], y[S_V1]
+    p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
+    q, t_up = mass_flow(area_m2, p1, t1, p2, t2, kappa, gas_r, prm[P_CD], prm[P_RLAM])
+    f_p = a * (p2 - p1)
+    f_dist = disturbance_force(u1, v1, prm)
+    f_c = contact_force(y, prm, active)
+    dv1 = (prm[P_F_EXT] - f_dist - f_p + f_c) / prm[P_MASS1]
+    dvol1 = a * v1  # dV1/dt
+    dvol2 = -a * v1  # dV2/dt
+    m1 = max(y[S_M1], MASS_FLOOR_KG)
+    m2 = max(y[S_M2], MASS_FLOOR_KG)
+    # q > 0: bottom (2) -> top (1); the receiving chamber gets c_p T_up, the sending one loses c_p T_own.
+    if q >= 0.0:
+        dt1 = (q * (cp * t_up - cv * t1) - p1 * dvol1) / (cv * m1)
+        dt2 = (-q * gas_r * t2 - p2 * dvol2) / (cv * m2)
+    else:
+        dt1 = (q * gas_r * t1 - p1 * dvol1) / (cv * m1)
+        dt2 = (-q * (cp * t_up - cv * t2) - p2 * dvol2) / (cv * m2)
+    dydt[S_U1] = v1
+    dydt[S_V1] = dv1
+    if active > 0.5:
+        dydt[S_U2] = y[S_V2]
+        dydt[S_V2] = -f_c / prm[P_MASS2]
+    else:
+        dydt[S_U2] = v1  # object II not yet arrived: its slot rides along, unused
+        dydt[S_V2] = 0.0
+    dydt[S_M1] = q
+    dydt[S_M2] = -q
+    dydt[S_T1] = dt1
+    dydt[S_T2] = dt2
+    dydt[S_W_DIST] = (f_dist - prm[P_F_EXT]) * v1
+    dydt[S_W_CONTACT] = f_c * (y[S_V2] - y[S_V1])
+
+
+@njit(cache=True)
+def _rk4(y: np.ndarray, prm: np.ndarray, area_m2: float, active: float, h: float, k: np.ndarray, tmp: np.ndarray):
+    rhs(y, prm, area_m2, active, k[0])
+    for j in range(N_ODE):
+        tmp[j] = y[j] + 0.5 * h * k[0, j]
+    rhs(tmp, prm, area_m2, active, k[1])
+    for j in range(N_ODE):
+        tmp[j] = y[j] + 0.5 * h * k[1, j]
+    rhs(tmp, prm, area_m2, active, k[2])
+    for j in range(N_ODE):
+        tmp[j] = y[j] + h * k[2, j]
+    rhs(tmp, prm, area_m2, active, k[3])
+    for j in range(N_ODE):
+        y[j] += h / 6.0 * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
+
+
+@njit(cache=True)
+def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, contact: bool) -> int:
+    """Number of RK4 sub-steps for a control step of ``dt`` [s], from the fastest rate of the model."""
+    kappa = prm[P_KAPPA]
+    gas_r = prm[P_R]
+    p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
+    # Bottom volume at the end of the step if the piston keeps its speed: the chamber shrinks fastest there.
+    vol2_end = max(vol2 - prm[P_AREA] * max(y[S_V1], 0.0) * dt, prm[P_AREA] * prm[P_END] * 0.5)
+    vol1_end = max(vol1 + prm[P_AREA] * min(y[S_V1], 0.0) * dt, VOLUME_FLOOR_M3)
+    vmin1 = min(vol1, vol1_end)
+    vmin2 = min(vol2, vol2_end)
+    t_up = max(t1, t2)
+    g = laminar_conductance(area_m2, t_up, kappa, gas_r, prm[P_CD], prm[P_RLAM])
+    rate = kappa * gas_r * t_up * g * (1.0 / vmin1 + 1.0 / vmin2)
+    p_hi = max(p1, p2) * (vol2 / vmin2) ** kappa
+    omega_gas = math.sqrt(kappa * prm[P_AREA] ** 2 * (p1 / vmin1 + p_hi / vmin2) / prm[P_MASS1])
+    rate = max(rate, omega_gas)
+    if contact:
+        inv_mu = 1.0 / prm[P_MASS1] + 1.0 / prm[P_MASS2]
+        rate = max(rate, math.sqrt(prm[P_K_CONTACT] * inv_mu), prm[P_C_CONTACT] * inv_mu)
+    n_rate = int(math.ceil(rate * dt / STABILITY_NUMBER))
+    n_acc = int(math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
+    return min(max(n_rate, n_acc, 1), MAX_SUBSTEPS)
+
+
+@njit(cache=True)
+def _observe(y: np.ndarray, prm: np.ndarray, area_m2: float, out: np.ndarray) -> float:
+    """Forces at the current state into ``out``; returns the clipped normalised squared tracking error."""
+    p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
+    active = y[S_SECOND_ACTIVE]
+    f_p = prm[P_AREA] * (p2 - p1)
+    f_dist = disturbance_force(y[S_U1], y[S_V1], prm)
+    f_c = contact_force(y, prm, active)
+    f_abs = f_p + f_dist  # Eq. (28)
+    f_opt = optimal_force(y[S_U1], y[S_V1], f_c, prm)
+    out[O_FORCE_ABS] = f_abs
+    out[O_FORCE_PNEU] = f_p
+    out[O_FORCE_OPT] = f_opt
+    out[O_FORCE_CONTACT] = f_c
+    out[O_ACCEL1] = (prm[P_F_EXT] - f_abs + f_c) / prm[P_MASS1]
+    out[O_P1] = p1
+    out[O_P2] = p2
+    cap = prm[P_ERR_CAP]
+    e = min(max((f_abs - f_opt) / prm[P_FREF], -cap), cap)
+    return e * e
+
+
+@njit(cache=True)
+def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out: np.ndarray) -> None:
+    """Advance one environment by one control step ``dt`` [s] at constant valve area ``area_m2`` [m^2].
+
+    Writes the end-of-step forces, the mean clipped squared tracking error over the step (trapezoidal over
+    the sub-steps), the peak total force over the sub-steps, and flags into ``out`` (layout ``O_*``).
+    """
+    k = np.empty((4, N_ODE))
+    tmp = np.empty(N_ODE)
+    y = state
+    t_contact = prm[P_T_CONTACT]
+    t0 = y[S_TIME]
+    t_end = t0 + dt
+    end_pos = prm[P_STROKE] - prm[P_END]
+    arrives = y[S_SECOND_ACTIVE] < 0.5 and t_contact < t_end and prm[P_MASS2] > 0.0
+    n = substep_count(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
+    err_prev = _observe(y, prm, area_m2, out)
+    peak = out[O_FORCE_ABS]
+    err_sum = 0.0
+    elapsed = 0.0
+    reached_end = y[S_U1] >= end_pos
+    # Two segments: up to the arrival of object II (if it arrives in this step), then the rest.
+    seg_edges = (t0, t_end)
+    if arrives:
+        seg_edges = (t0, max(t_contact, t0))
+    for seg in range(2):
+        if reached_end:
+            break
+        if seg == 0:
+            seg_len = seg_edges[1] - t0
+        else:
+            if arrives and y[S_SECOND_ACTIVE] < 0.5:
+                y[S_SECOND_ACTIVE] = 1.0
+                y[S_U2] = y[S_U1]  # object II touches object I at t_c with its own velocity
+            seg_len = t_end - y[S_TIME]
+        if seg_len <= 0.0:
+            continue
+        n_seg = max(1, int(math.ceil(n * seg_len / dt - 1e-9)))
+        h = seg_len / n_seg
+        for _ in range(n_seg):
+            _rk4(y, prm, area_m2, y[S_SECOND_ACTIVE], h, k, tmp)
+            y[S_TIME] += h
+            err = _observe(y, prm, area_m2, out)
+            err_sum += 0.5 * (err + err_prev) * h
+            elapsed += h
+            err_prev = err
+            peak = max(peak, out[O_FORCE_ABS])
+            if y[S_U1] >= end_pos:
+                reached_end = True
+                break
+    if reached_end and y[S_TIME] < t_end:
+        y[S_TIME] = t_end  # frozen at the stroke end for the rest of the step
+    out[O_ERR2_MEAN] = err_sum / elapsed if elapsed > 0.0 else err_prev
+    out[O_PEAK_FORCE] = peak
+    out[O_KINETIC] = 0.5 * prm[P_MASS1] * y[S_V1] ** 2 + 0.5 * prm[P_MASS2] * y[S_V2] ** 2
+    out[O_REACHED_END] = 1.0 if reached_end else 0.0
+    out[O_N_SUBSTEPS] = n
+    p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
+    out[O_GAS_ENERGY] = (p1 * vol1 + p2 * vol2) / (prm[P_KAPPA] - 1.0)
+    q, t_up = mass_flow(area_m2, p1, t1, p2, t2, prm[P_KAPPA], prm[P_R], prm[P_CD], prm[P_RLAM])
+    out[O_MASS_FLOW] = q
+
+
+@njit(cache=True)
+def step_batch(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, dt: float, out: np.ndarray) -> None:
+    """``step_one`` over every row (serial; the single env and small batches)."""
+    for i in range(state.shape[0]):
+        step_one(state[i], prm[i], area_m2[i], dt, out[i])
+
+
+@njit(cache=True, parallel=True)
+def step_batch_parallel(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, dt: float, out: np.ndarray) -> None:
+    """``step_one`` over every row on all cores; per row bit-identical to ``step_batch``."""
+    for i in prange(state.shape[0]):
+        step_one(state[i], prm[i], area_m2[i], dt, out[i])
+
+
+@njit(cache=True)
+def observe_batch(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, out: np.ndarray) -> None:
+    """Forces and pressures at the current state (reset), layout ``O_*``; the per-step fields are neutral."""
+    for i in range(state.shape[0]):
+        y = state[i]
+        _observe(y, prm[i], area_m2[i], out[i])
+        out[i, O_ERR2_MEAN] = 0.0
+        out[i, O_PEAK_FORCE] = out[i, O_FORCE_ABS]
+        out[i, O_KINETIC] = 0.5 * prm[i, P_MASS1] * y[S_V1] ** 2 + 0.5 * prm[i, P_MASS2] * y[S_V2] ** 2
+        out[i, O_REACHED_END] = 0.0
+        out[i, O_N_SUBSTEPS] = 0.0
+        p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm[i])
+        out[i, O_GAS_ENERGY] = (p1 * vol1 + p2 * vol2) / (prm[i, P_KAPPA] - 1.0)
+        out[i, O_MASS_FLOW] = 0.0

@@ -1,0 +1,149 @@
+"""Absorber parameters as plain data (SI units), with the paper's defaults.
+
+"Paper" is Graczykowski and Faraj, Sensors 2023, 23, 9471 (``shared/paper``). Every default taken from it
+names its table; the ones the paper does not give (valve size, discharge coefficient, flow regularisation,
+integration bounds) are ours and say why.
+
+| field                      | default    | unit   | source                                                |
+|----------------------------|------------|--------|-------------------------------------------------------|
+| piston_diameter_m          | 0.040      | m      | Table 2 (40 mm), rodless: both chamber areas equal   |
+| top_volume0_m3             | 7.54e-6    | m^3    | Table 2 (7.54 cm^3 = 6 mm of cylinder)                |
+| bottom_volume0_m3          | 118.12e-6  | m^3    | Table 2 (118.12 cm^3 = the 94 mm stroke)              |
+| stroke_m                   | 0.094      | m      | Table 2                                               |
+| pressure0_pa               | 300e3      | Pa     | Table 2 (300 kPa, both chambers)                      |
+| temperature0_k             | 293.15     | K      | Table 2                                               |
+| kappa                      | 1.4        | -      | air, ideal gas (Table 2: compressed air)              |
+| gas_constant_j_kgk         | 287.0      | J/kg K | air                                                   |
+| discharge_coefficient      | 1.0        | -      | not in the paper; 1.0 makes A_v the effective area    |
+| valve_area_max_m2          | 30e-6      | m^3    | ours, see below                                       |
+| laminar_pressure_ratio     | 0.99       | -      | ours, flow regularisation (see ``flow.py``)          |
+| end_margin_m               | 0.25e-3    | m      | ours, stroke end = stroke_m - end_margin_m            |
+
+``valve_area_max_m2``: the held-constant phase of the nominal case (5 kg at 5 m/s) needs at most about
+13.4 mm^2 of effective area in mid-stroke (``shared/reference/facts.md``). The required opening scales
+roughly as ``v sqrt(rho / (2 dp))`` with ``dp`` proportional to ``M v^2``, i.e. as ``1 / sqrt(M)``: the lightest
+default impact (3 kg) needs about 13.4 * sqrt(5 / 3) = 17.3 mm^2, and a light object on a warm, expanded gas
+somewhat more. 30 mm^2 leaves that margin and lets the final full opening equalise the chambers quickly,
+while staying small enough that the valve's authority per unit of action stays fine-grained.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class AbsorberParams:
+    """Geometry, gas and valve of the double-chamber pneumatic absorber (SI units, see module table)."""
+
+    piston_diameter_m: float = 0.040
+    top_volume0_m3: float = 7.54e-6
+    bottom_volume0_m3: float = 118.12e-6
+    stroke_m: float = 0.094
+    pressure0_pa: float = 300e3
+    temperature0_k: float = 293.15
+    kappa: float = 1.4
+    gas_constant_j_kgk: float = 287.0
+    discharge_coefficient: float = 1.0
+    valve_area_max_m2: float = 30e-6
+    laminar_pressure_ratio: float = 0.99
+    end_margin_m: float = 0.25e-3
+
+    def __post_init__(self) -> None:
+        positive = (
+            "piston_diameter_m",
+            "top_volume0_m3",
+            "bottom_volume0_m3",
+            "stroke_m",
+            "pressure0_pa",
+            "temperature0_k",
+            "gas_constant_j_kgk",
+            "discharge_coefficient",
+            "valve_area_max_m2",
+        )
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ValueError(f"AbsorberParams.{f.name} must be a finite number, got {value!r}")
+        for name in positive:
+            if getattr(self, name) <= 0.0:
+                raise ValueError(f"AbsorberParams.{name} must be > 0, got {getattr(self, name)!r}")
+        if not 1.0 < self.kappa <= 5.0 / 3.0:
+            raise ValueError(f"AbsorberParams.kappa must be in (1, 5/3], got {self.kappa!r}")
+        if not 0.9 <= self.laminar_pressure_ratio < 1.0:
+            raise ValueError(
+                f"AbsorberParams.laminar_pressure_ratio must be in [0.9, 1), got {self.laminar_pressure_ratio!r}"
+            )
+        if not 0.0 < self.end_margin_m < 0.1 * self.stroke_m:
+            raise ValueError(
+                f"AbsorberParams.end_margin_m must be in (0, {0.1 * self.stroke_m:g}) m, got {self.end_margin_m!r}"
+            )
+        if self.bottom_volume0_m3 < self.piston_area_m2 * self.stroke_m * (1.0 - 1e-3):
+            raise ValueError(
+                "AbsorberParams.bottom_volume0_m3 must hold the whole stroke "
+                f"(>= piston area * stroke = {self.piston_area_m2 * self.stroke_m:.6g} m^3), "
+                f"got {self.bottom_volume0_m3!r}"
+            )
+
+    @property
+    def piston_area_m2(self) -> float:
+        """Piston area A = pi D^2 / 4 [m^2], the same for both chambers (rodless piston)."""
+        return math.pi * self.piston_diameter_m**2 / 4.0
+
+    @property
+    def cv_j_kgk(self) -> float:
+        """Constant-volume heat capacity R / (kappa - 1) [J/(kg K)]."""
+        return self.gas_constant_j_kgk / (self.kappa - 1.0)
+
+    @property
+    def initial_gas_mass_kg(self) -> tuple[float, float]:
+        """Initial gas masses (top, bottom) from p V = m R T [kg]."""
+        rt = self.gas_constant_j_kgk * self.temperature0_k
+        return (self.pressure0_pa * self.top_volume0_m3 / rt, self.pressure0_pa * self.bottom_volume0_m3 / rt)
+
+
+# Column layout of the per-environment parameter row the compiled kernel reads (one row per env).
+P_MASS1, P_MASS2, P_T_CONTACT, P_V2_0 = 0, 1, 2, 3
+P_STIFF, P_DAMP, P_FRICTION, P_F_EXT = 4, 5, 6, 7
+P_K_CONTACT, P_C_CONTACT = 8, 9
+P_AREA, P_V1_0, P_V2V_0, P_STROKE, P_END = 10, 11, 12, 13, 14
+P_KAPPA, P_R, P_CD, P_RLAM, P_AMAX = 15, 16, 17, 18, 19
+P_FREF, P_TREF, P_EIMP, P_ERR_CAP = 20, 21, 22, 23
+N_PARAMS = 24
+
+# Column layout of the kernel state row (float64).
+S_U1, S_V1, S_U2, S_V2, S_M1, S_M2, S_T1, S_T2 = 0, 1, 2, 3, 4, 5, 6, 7
+S_W_DIST, S_W_CONTACT = 8, 9  # energy accumulators [J]: work of disturbance minus external force, of contact
+N_ODE = 10  # integrated variables: the above
+S_TIME, S_SECOND_ACTIVE = 10, 11  # time since first contact [s]; 1.0 once object II has arrived
+N_STATE = 12
+
+
+def absorber_row(params: AbsorberParams) -> np.ndarray:
+    """The absorber part of a kernel parameter row (scenario columns left at zero)."""
+    row = np.zeros(N_PARAMS)
+    row[P_AREA] = params.piston_area_m2
+    row[P_V1_0] = params.top_volume0_m3
+    row[P_V2V_0] = params.bottom_volume0_m3
+    row[P_STROKE] = params.stroke_m
+    row[P_END] = params.end_margin_m
+    row[P_KAPPA] = params.kappa
+    row[P_R] = params.gas_constant_j_kgk
+    row[P_CD] = params.discharge_coefficient
+    row[P_RLAM] = params.laminar_pressure_ratio
+    row[P_AMAX] = params.valve_area_max_m2
+    return row
+
+
+def initial_state(params: AbsorberParams, velocity_m_s: float, second_velocity_m_s: float) -> np.ndarray:
+    """Kernel state at first contact: piston at u = 0 with the object's velocity, gas at rest (Table 2)."""
+    m_top, m_bottom = params.initial_gas_mass_kg
+    state = np.zeros(N_STATE)
+    state[S_V1] = velocity_m_s
+    state[S_V2] = second_velocity_m_s
+    state[S_M1], state[S_M2] = m_top, m_bottom
+    state[S_T1] = state[S_T2] = params.temperature0_k
+    return state

@@ -1,0 +1,250 @@
+"""Impact scenarios: a validated ``Scenario`` (SI units), the randomization spec, and the paper's presets.
+
+A scenario is data, validated once at its boundary (``Scenario.from_dict``: reset options, JSON files), so
+the kernel never checks. Keys of the scenario dict (SI units; the second-impact keys absent or ``None`` for a
+single impact):
+
+| key               | unit   | accepted            | meaning                                                     |
+|-------------------|--------|---------------------|-------------------------------------------------------------|
+| mass              | kg     | > 0                 | object I with the piston, M_I                               |
+| velocity          | m/s    | > 0                 | its velocity at first contact, v_I0                         |
+| stiffness         | N/m    | >= 0                | elastic disturbance k u (paper 5.1: 2000)                   |
+| damping           | N s/m  | >= 0                | viscous disturbance c v (paper 5.1: 40)                     |
+| friction          | N      | >= 0                | Coulomb friction, opposing the motion                       |
+| external_force    | N      | finite              | constant force pushing object I into the absorber           |
+| second_mass       | kg     | > 0 or None         | object II, M_II                                             |
+| second_velocity   | m/s    | > 0 or None         | its velocity when it reaches object I                       |
+| second_time       | s      | > 0 or None         | when it reaches object I, after the first contact (t_c)    |
+| contact_stiffness | N/m    | > 0                 | unilateral contact spring between the objects               |
+| contact_damping   | N s/m  | >= 0                | contact damper: high = perfectly inelastic (paper Fig. 5)   |
+
+Contact defaults: 1e6 N/m and 4000 N s/m. For the paper's pair (4 kg and 2 kg, reduced mass 1.33 kg) that is
+a damping ratio of 1.7: the objects move together after the collision (perfectly inelastic, Fig. 5). The
+"non-perfectly inelastic" presets use 1000, 400 and 150 N s/m (damping ratios 0.43, 0.17, 0.065; Fig. 7).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Any
+
+import numpy as np
+
+DEFAULT_CONTACT_STIFFNESS_N_M = 1e6
+DEFAULT_CONTACT_DAMPING_N_S_M = 4000.0
+
+
+def _check(name: str, value: Any, *, low: float | None = None, strict: bool = False, owner: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{owner}.{name} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{owner}.{name} must be finite, got {value!r}")
+    if low is not None and (value <= low if strict else value < low):
+        rel = ">" if strict else ">="
+        raise ValueError(f"{owner}.{name} must be {rel} {low:g}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One impact: object I, disturbances, and optionally object II (keys and units: module table)."""
+
+    mass: float = 5.0
+    velocity: float = 5.0
+    stiffness: float = 0.0
+    damping: float = 0.0
+    friction: float = 0.0
+    external_force: float = 0.0
+    second_mass: float | None = None
+    second_velocity: float | None = None
+    second_time: float | None = None
+    contact_stiffness: float = DEFAULT_CONTACT_STIFFNESS_N_M
+    contact_damping: float = DEFAULT_CONTACT_DAMPING_N_S_M
+
+    def __post_init__(self) -> None:
+        own = "scenario"
+        set_ = object.__setattr__
+        set_(self, "mass", _check("mass", self.mass, low=0.0, strict=True, owner=own))
+        set_(self, "velocity", _check("velocity", self.velocity, low=0.0, strict=True, owner=own))
+        for name in ("stiffness", "damping", "friction", "contact_damping"):
+            set_(self, name, _check(name, getattr(self, name), low=0.0, owner=own))
+        set_(self, "external_force", _check("external_force", self.external_force, owner=own))
+        set_(
+            self,
+            "contact_stiffness",
+            _check("contact_stiffness", self.contact_stiffness, low=0.0, strict=True, owner=own),
+        )
+        second = {"second_mass": self.second_mass, "second_velocity": self.second_velocity,
+                  "second_time": self.second_time}
+        given = [k for k, v in second.items() if v is not None]
+        if given and len(given) != 3:
+            missing = sorted(set(second) - set(given))
+            raise ValueError(
+                f"scenario: a second impact needs second_mass, second_velocity and second_time; "
+                f"missing {', '.join(missing)}"
+            )
+        for name in given:
+            # second_time > 0: the second object cannot reach object I before (or at) the first contact.
+            set_(self, name, _check(name, second[name], low=0.0, strict=True, owner=own))
+
+    @property
+    def has_second_impact(self) -> bool:
+        return self.second_mass is not None
+
+    @property
+    def impact_energy_j(self) -> float:
+        """Kinetic energy of all impacting objects [J]."""
+        e = 0.5 * self.mass * self.velocity**2
+        if self.has_second_impact:
+            e += 0.5 * self.second_mass * self.second_velocity**2  # type: ignore[operator]
+        return e
+
+    def to_dict(self) -> dict[str, float | None]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any]) -> Scenario:
+        """Validated scenario from a dict; unknown keys are an error that lists the accepted ones."""
+        if isinstance(data, Scenario):
+            return data
+        if not isinstance(data, Mapping):
+            raise ValueError(f"scenario must be a dict of {SCENARIO_KEYS}, got {type(data).__name__}")
+        unknown = sorted(set(data) - set(SCENARIO_KEYS))
+        if unknown:
+            raise ValueError(f"scenario: unknown key(s) {unknown}; accepted keys are {list(SCENARIO_KEYS)}")
+        if "mass" not in data or "velocity" not in data:
+            raise ValueError("scenario: 'mass' [kg] and 'velocity' [m/s] are required")
+        return cls(**dict(data))
+
+
+SCENARIO_KEYS: tuple[str, ...] = tuple(f.name for f in fields(Scenario))
+
+
+def _paper_double(t_c: float, contact_damping: float = DEFAULT_CONTACT_DAMPING_N_S_M, **kw: float) -> Scenario:
+    # Table 3: M_I = 4 kg at 4.5 m/s, M_II = 2 kg at 5 m/s.
+    return Scenario(mass=4.0, velocity=4.5, second_mass=2.0, second_velocity=5.0, second_time=t_c,
+                    contact_damping=contact_damping, **kw)
+
+
+#: Named scenarios of the paper (Table 2 absorber). Section 5.1: single impact of 5 kg at 5 m/s (Table 2) with
+#: an elastic (k = 2000 N/m) or viscous (c = 40 N s/m) disturbance; section 5.2: double impact of Table 3 at the
+#: collision intervals of Fig. 5 (6.8, 10.4, 13.4 ms), perfectly and non-perfectly inelastic (Fig. 7); section
+#: 5.3: the double impact with the disturbances of 5.1 (Figs. 8, 10).
+PRESETS: dict[str, Scenario] = {
+    "single-nominal": Scenario(mass=5.0, velocity=5.0),
+    "single-elastic": Scenario(mass=5.0, velocity=5.0, stiffness=2000.0),
+    "single-viscous": Scenario(mass=5.0, velocity=5.0, damping=40.0),
+    "double-6.8ms": _paper_double(6.8e-3),
+    "double-10.4ms": _paper_double(10.4e-3),
+    "double-13.4ms": _paper_double(13.4e-3),
+    "double-10.4ms-contact-high": _paper_double(10.4e-3, 1000.0),
+    "double-10.4ms-contact-intermediate": _paper_double(10.4e-3, 400.0),
+    "double-10.4ms-contact-low": _paper_double(10.4e-3, 150.0),
+    "double-elastic": _paper_double(10.4e-3, stiffness=2000.0),
+    "double-viscous": _paper_double(10.4e-3, damping=40.0),
+    "double-elastic-contact-low": _paper_double(10.4e-3, 150.0, stiffness=2000.0),
+    "double-viscous-contact-low": _paper_double(10.4e-3, 150.0, damping=40.0),
+}
+
+
+def resolve_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
+    """A preset name, a scenario dict, or a ``Scenario`` to a validated ``Scenario``."""
+    if isinstance(spec, str):
+        if spec not in PRESETS:
+            raise ValueError(f"unknown scenario preset {spec!r}; presets are {sorted(PRESETS)}")
+        return PRESETS[spec]
+    return Scenario.from_dict(spec)
+
+
+Range = tuple[float, float]
+
+
+@dataclass(frozen=True)
+class RandomizationSpec:
+    """How ``reset`` draws a scenario when none is given (uniform ranges, SI units, probabilities in [0, 1]).
+
+    Each disturbance kind is present with its probability and then uniform in its range; a second impact
+    happens with ``p_second_impact``. Draws use the env's ``np_random``, in a fixed order, so a seed gives the
+    same scenario in the single and the vector env.
+    """
+
+    mass_kg: Range = (3.0, 8.0)
+    velocity_m_s: Range = (3.0, 6.0)
+    p_elastic: float = 0.5
+    stiffness_n_m: Range = (0.0, 4000.0)
+    p_viscous: float = 0.5
+    damping_n_s_m: Range = (0.0, 80.0)
+    p_friction: float = 0.25
+    friction_n: Range = (0.0, 30.0)
+    p_external: float = 0.25
+    external_force_n: Range = (0.0, 60.0)
+    p_second_impact: float = 0.3
+    second_mass_kg: Range = (1.0, 3.0)
+    second_velocity_m_s: Range = (4.0, 6.0)
+    second_time_s: Range = (4e-3, 14e-3)
+    contact_damping_n_s_m: Range = (1500.0, 5000.0)
+    contact_stiffness_n_m: Range = (DEFAULT_CONTACT_STIFFNESS_N_M, DEFAULT_CONTACT_STIFFNESS_N_M)
+
+    def __post_init__(self) -> None:
+        own = "randomization"
+        lows = {"mass_kg": (0.0, True), "velocity_m_s": (0.0, True), "second_mass_kg": (0.0, True),
+                "second_velocity_m_s": (0.0, True), "second_time_s": (0.0, True),
+                "contact_stiffness_n_m": (0.0, True), "stiffness_n_m": (0.0, False),
+                "damping_n_s_m": (0.0, False), "friction_n": (0.0, False),
+                "contact_damping_n_s_m": (0.0, False), "external_force_n": (None, False)}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name.startswith("p_"):
+                p = _check(f.name, value, low=0.0, owner=own)
+                if p > 1.0:
+                    raise ValueError(f"{own}.{f.name} must be in [0, 1], got {value!r}")
+                continue
+            if not isinstance(value, (tuple, list)) or len(value) != 2:
+                raise ValueError(f"{own}.{f.name} must be a (low, high) pair, got {value!r}")
+            low, strict = lows[f.name]
+            lo = _check(f"{f.name}[0]", value[0], low=low, strict=strict, owner=own)
+            hi = _check(f"{f.name}[1]", value[1], low=low, strict=strict, owner=own)
+            if hi < lo:
+                raise ValueError(f"{own}.{f.name} must have low <= high, got {value!r}")
+            object.__setattr__(self, f.name, (lo, hi))
+
+    @classmethod
+    def from_any(cls, spec: RandomizationSpec | Mapping[str, Any] | None) -> RandomizationSpec:
+        if spec is None:
+            return cls()
+        if isinstance(spec, cls):
+            return spec
+        if not isinstance(spec, Mapping):
+            raise ValueError(f"randomization must be a RandomizationSpec or a dict, got {type(spec).__name__}")
+        unknown = sorted(set(spec) - {f.name for f in fields(cls)})
+        if unknown:
+            raise ValueError(
+                f"randomization: unknown key(s) {unknown}; accepted keys are {[f.name for f in fields(cls)]}"
+            )
+        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
+
+    def sample(self, rng: np.random.Generator) -> Scenario:
+        """Draw one scenario. Every draw is made whether or not it is used, so the stream stays aligned."""
+        u = rng.random(16)
+
+        def pick(r: Range, x: float) -> float:
+            return r[0] + (r[1] - r[0]) * x
+
+        second = u[10] < self.p_second_impact
+        return Scenario(
+            mass=pick(self.mass_kg, u[0]),
+            velocity=pick(self.velocity_m_s, u[1]),
+            stiffness=pick(self.stiffness_n_m, u[3]) if u[2] < self.p_elastic else 0.0,
+            damping=pick(self.damping_n_s_m, u[5]) if u[4] < self.p_viscous else 0.0,
+            friction=pick(self.friction_n, u[7]) if u[6] < self.p_friction else 0.0,
+            external_force=pick(self.external_force_n, u[9]) if u[8] < self.p_external else 0.0,
+            second_mass=pick(self.second_mass_kg, u[11]) if second else None,
+            second_velocity=pick(self.second_velocity_m_s, u[12]) if second else None,
+            second_time=pick(self.second_time_s, u[13]) if second else None,
+            contact_damping=pick(self.contact_damping_n_s_m, u[14]) if second else DEFAULT_CONTACT_DAMPING_N_S_M,
+            contact_stiffness=pick(self.contact_stiffness_n_m, u[15]),
+        )
