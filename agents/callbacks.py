@@ -1,0 +1,122 @@
+"""Training callbacks: atomic checkpoints, and evaluation on a fixed-seed suite with EPPC's score beside it."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+EVAL_SUITE_SEED = 20231209  # fixed: every run and every evaluation sees the same scenarios
+
+
+class CheckpointRunCallback(BaseCallback):
+    """Every ``every`` env steps, save the run (model, normalisation, replay buffer) into ``out`` atomically.
+
+    With ``keep``, each checkpoint's policy is also kept in ``out/checkpoints/step_<N>`` (no replay buffer), for
+    learning curves evaluated after the run.
+    """
+
+    def __init__(self, out: Path, meta: dict[str, Any], every: int, replay: bool, keep: bool = False) -> None:
+        super().__init__()
+        self.out, self.meta, self.every, self.replay = Path(out), meta, max(int(every), 1), replay
+        self.keep = keep
+        self._last = 0
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= self.every:
+            from .train import save_run
+
+            vecnorm = self.model.get_vec_normalize_env()
+            save_run(self.model, vecnorm, self.out, self.meta, self.replay)
+            if self.keep:
+                save_run(self.model, vecnorm, self.out / "checkpoints" / f"step_{self.num_timesteps}", self.meta,
+                         replay=False)
+            self._last = self.num_timesteps
+        return True
+
+
+class SuiteEvalCallback(BaseCallback):
+    """Scores the policy on a fixed-seed random suite by the harness' metrics, next to EPPC and the oracle.
+
+    Logs ``eval/mean_return``, ``eval/mean_peak_force_ratio`` (peak over the oracle's peak on the same
+    scenario), ``eval/bottomed_out`` and EPPC's ``eval/eppc_*`` on the same suite to TensorBoard, appends them
+    to ``learning_curve.json`` and keeps the best policy (lowest mean peak ratio without bottoming out) in
+    ``out/best``.
+    """
+
+    def __init__(self, out: Path, meta: dict[str, Any], every: int, episodes: int,
+                 env_kwargs: dict[str, Any] | None = None) -> None:
+        super().__init__()
+        self.out, self.meta, self.every, self.episodes = Path(out), meta, max(int(every), 1), int(episodes)
+        self.env_kwargs = env_kwargs or {}
+        self._last = 0
+        self._reference: dict[str, Any] | None = None
+        self._best = np.inf
+        self.curve_path = self.out / "learning_curve.json"
+
+    def _suite(self) -> list[Any]:
+        from impact_gym import RandomizationSpec
+
+        rng = np.random.default_rng(EVAL_SUITE_SEED)
+        return [RandomizationSpec().sample(rng) for _ in range(self.episodes)]
+
+    def _references(self) -> dict[str, Any]:
+        if self._reference is None:
+            from baselines.evaluate import evaluate_controller
+
+            scenarios = self._suite()
+            oracle = evaluate_controller("oracle", scenarios, env_kwargs=self.env_kwargs)
+            eppc = evaluate_controller("eppc", scenarios, env_kwargs=self.env_kwargs)
+            peaks = np.array([r["peak_force"] for r in oracle])
+            self._reference = {"scenarios": scenarios, "oracle_peak": peaks,
+                               "eppc": self._summary(eppc, peaks)}
+        return self._reference
+
+    @staticmethod
+    def _summary(records: list[dict[str, Any]], oracle_peak: np.ndarray) -> dict[str, float]:
+        peaks = np.array([r["peak_force"] for r in records])
+        return {
+            "mean_return": float(np.mean([r["return"] for r in records])),
+            "mean_peak_force_ratio": float(np.mean(peaks / oracle_peak)),
+            "bottomed_out": float(np.mean([r["bottomed_out"] for r in records])),
+        }
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last >= self.every:
+            self._last = self.num_timesteps
+            self.evaluate_now(self.model)
+        return True
+
+    def evaluate_now(self, model: Any) -> dict[str, float]:
+        from baselines.evaluate import evaluate_controller
+
+        from .policy import AgentController
+
+        ref = self._references()
+        vecnorm = model.get_vec_normalize_env()
+        agent = AgentController(model, self.meta, obs_rms=vecnorm.obs_rms if vecnorm is not None else None,
+                                clip_obs=vecnorm.clip_obs if vecnorm is not None else 10.0)
+        records = evaluate_controller(agent, ref["scenarios"], env_kwargs=self.env_kwargs)
+        summary = self._summary(records, ref["oracle_peak"])
+        for key, value in summary.items():
+            self.logger.record(f"eval/{key}", value)
+            self.logger.record(f"eval/eppc_{key}", ref["eppc"][key])
+        entry = {"timesteps": int(model.num_timesteps), **summary,
+                 **{f"eppc_{k}": v for k, v in ref["eppc"].items()}}
+        curve = json.loads(self.curve_path.read_text()) if self.curve_path.is_file() else []
+        curve = [c for c in curve if c["timesteps"] < entry["timesteps"]] + [entry]
+        self.out.mkdir(parents=True, exist_ok=True)
+        tmp = self.curve_path.with_name(self.curve_path.name + ".tmp")
+        tmp.write_text(json.dumps(curve, indent=2))
+        os.replace(tmp, self.curve_path)
+        score = summary["mean_peak_force_ratio"] + 10.0 * summary["bottomed_out"]
+        if score < self._best and vecnorm is not None:
+            from .train import save_run
+
+            self._best = score
+            save_run(model, vecnorm, self.out / "best", {**self.meta, "eval": summary}, replay=False)
+        return summary

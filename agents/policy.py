@@ -1,0 +1,123 @@
+"""A trained agent as a controller: the SB3 model with the preprocessing it was trained with.
+
+A run directory (``agents.train``) holds ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and
+``agent.json`` (algorithm, frame stack, features). ``AgentController.load(path)`` accepts the directory or the
+zip inside it and rebuilds, for raw env observations, exactly the training pipeline
+``features -> frame stack -> normalisation -> policy``, so the harness scores it through the same
+``predict(obs, state, episode_start, deterministic)`` call as the scripted controllers.
+"""
+
+from __future__ import annotations
+
+import json
+import pickle
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .features import absorber_features
+
+ALGOS = ("ppo", "sac", "td3", "tqc")
+
+
+def algo_class(name: str):
+    """The SB3 (or sb3-contrib) class of an algorithm name."""
+    name = name.lower()
+    if name == "tqc":
+        from sb3_contrib import TQC
+
+        return TQC
+    import stable_baselines3 as sb3
+
+    classes = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
+    if name not in classes:
+        raise ValueError(f"algo must be one of {list(ALGOS)}, got {name!r}")
+    return classes[name]
+
+
+class AgentController:
+    """SB3 policy + preprocessing, with the controllers' ``predict``/``reset`` interface."""
+
+    privileged = False
+
+    def __init__(self, model: Any, meta: dict[str, Any], obs_rms: Any = None, clip_obs: float = 10.0,
+                 epsilon: float = 1e-8) -> None:
+        self.model = model
+        self.meta = meta
+        self.name = meta.get("name", f"agent-{meta.get('algo', '?')}")
+        self.frame_stack = int(meta.get("frame_stack", 1))
+        self.features = bool(meta.get("features", True))
+        self.obs_rms = obs_rms
+        self.clip_obs = clip_obs
+        self.epsilon = epsilon
+        self._stack: np.ndarray | None = None
+
+    @classmethod
+    def load(cls, path: str | Path, device: str = "cpu") -> AgentController:
+        """From a run directory or its ``model.zip``; clear errors for missing or incompatible files."""
+        path = Path(path)
+        run_dir = path if path.is_dir() else path.parent
+        model_path = path if path.suffix == ".zip" else run_dir / "model.zip"
+        if not model_path.is_file():
+            raise FileNotFoundError(f"no model file at {model_path} (expected a run directory or a .zip)")
+        meta_path = run_dir / "agent.json"
+        meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        errors = []
+        candidates = [meta["algo"]] if "algo" in meta else list(ALGOS)
+        model = None
+        for algo in candidates:
+            try:
+                model = algo_class(algo).load(str(model_path), device=device)
+                meta.setdefault("algo", algo)
+                break
+            except Exception as exc:  # noqa: BLE001 - try the next algorithm, report all at the end
+                errors.append(f"{algo}: {type(exc).__name__}: {exc}")
+        if model is None:
+            raise ValueError(f"could not load {model_path} as any of {candidates}: " + "; ".join(errors))
+        obs_rms, clip_obs, eps = None, 10.0, 1e-8
+        norm_path = run_dir / "vecnormalize.pkl"
+        if norm_path.is_file():
+            with norm_path.open("rb") as fh:
+                vecnorm = pickle.load(fh)
+            if getattr(vecnorm, "norm_obs", True):
+                obs_rms, clip_obs, eps = vecnorm.obs_rms, vecnorm.clip_obs, vecnorm.epsilon
+        agent = cls(model, meta, obs_rms, clip_obs, eps)
+        expected = model.observation_space.shape
+        got = (agent._width() * agent.frame_stack,)
+        if expected != got:
+            raise ValueError(f"{model_path}: the model expects observations of shape {expected}, "
+                             f"its agent.json preprocessing gives {got}")
+        return agent
+
+    def _width(self) -> int:
+        return 9 + (5 if self.features else 0)
+
+    def reset(self) -> None:
+        self._stack = None
+
+    def preprocess(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
+        """Raw observations ``(n, 9)`` to the policy's input, updating the frame stack (VecFrameStack's rule)."""
+        x = absorber_features(obs) if self.features else np.asarray(obs, dtype=np.float32)
+        n, width = x.shape
+        if self._stack is None or self._stack.shape[0] != n:
+            self._stack = np.zeros((n, width * self.frame_stack), dtype=np.float32)
+            episode_start = np.ones(n, dtype=bool)
+        if episode_start is not None:
+            self._stack[np.asarray(episode_start, dtype=bool).reshape(-1)] = 0.0
+        self._stack = np.roll(self._stack, shift=-width, axis=-1)
+        self._stack[:, -width:] = x
+        out = self._stack.copy()
+        if self.obs_rms is not None:
+            out = np.clip((out - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
+                          -self.clip_obs, self.clip_obs).astype(np.float32)
+        return out
+
+    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        obs = np.asarray(observation, dtype=np.float32)
+        single = obs.ndim == 1
+        x = self.preprocess(obs[None] if single else obs, episode_start)
+        action, _ = self.model.predict(x, deterministic=deterministic)
+        action = np.clip(np.asarray(action, dtype=np.float32).reshape(len(x), 1), -1.0, 1.0)
+        return (action[0] if single else action), state

@@ -1,0 +1,247 @@
+"""Train a stable-baselines3 agent on the optimal-path reward: ``impact-gym train`` / ``python -m agents.train``.
+
+Hyperparameters come from rl-zoo3-format YAML under ``agents/hyperparams/`` (top-level key the env id;
+``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``normalize``, ``frame_stack``, ``env_wrapper`` and
+the algorithm's own arguments), so the same file also drives ``python -m rl_zoo3.train``.
+
+The training env is the native vector env through ``NativeVecEnv`` (SB3 same-step autoreset semantics),
+then ``VecMonitor`` (raw episode returns), ``VecAbsorberFeatures``, ``VecFrameStack`` and ``VecNormalize``
+(observations only: the reward is already normalised by the scenario). Every checkpoint writes the model,
+the normalisation statistics and, for off-policy algorithms, the replay buffer, each through a temporary
+file and a rename, so an interrupted run leaves no torn file and ``--resume DIR`` continues where it stopped.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from impact_gym import ENV_ID
+
+from .policy import ALGOS, AgentController, algo_class
+
+HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
+OFF_POLICY = ("sac", "td3", "tqc")
+ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper", "policy_kwargs",
+                 "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std")
+
+
+def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str, Any]:
+    """The env's section of an rl-zoo3 YAML file (``agents/hyperparams/<algo>.yml`` by default)."""
+    import yaml
+
+    path = Path(conf_file) if conf_file else HYPERPARAMS_DIR / f"{algo}.yml"
+    if not path.is_file():
+        raise FileNotFoundError(f"no hyperparameter file {path}")
+    data = yaml.safe_load(path.read_text())
+    if not isinstance(data, dict) or ENV_ID not in data:
+        raise ValueError(f"{path}: expected a top-level key {ENV_ID!r} (rl-zoo3 format)")
+    return dict(data[ENV_ID])
+
+
+def _policy_kwargs(spec: Any) -> dict[str, Any]:
+    """rl-zoo3 writes policy_kwargs as a Python expression string; evaluate it with only dict/nn in scope."""
+    if spec is None:
+        return {}
+    if isinstance(spec, dict):
+        return spec
+    import torch.nn as nn
+
+    return eval(spec, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307 - trusted project file
+
+
+def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", **env_kwargs: Any):
+    """The training vec env before normalisation: native (or DummyVecEnv) -> monitor -> features -> stack."""
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
+
+    from .features import AbsorberFeatures, VecAbsorberFeatures
+    from .vec_adapter import NativeVecEnv
+
+    if vec == "native":
+        venv = VecMonitor(NativeVecEnv(n_envs, seed=seed, **env_kwargs))
+        venv = VecAbsorberFeatures(venv)
+    elif vec == "dummy":
+        import gymnasium as gym
+        from stable_baselines3.common.monitor import Monitor
+
+        def make(i: int):
+            return lambda: AbsorberFeatures(Monitor(gym.make(ENV_ID, **env_kwargs)))
+
+        venv = DummyVecEnv([make(i) for i in range(n_envs)])
+        venv.seed(seed)
+    else:
+        raise ValueError(f"vec must be 'native' or 'dummy', got {vec!r}")
+    if frame_stack > 1:
+        venv = VecFrameStack(venv, n_stack=frame_stack)
+    return venv
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def save_run(model: Any, venv: Any, out: Path, meta: dict[str, Any], replay: bool) -> None:
+    """Model, normalisation, metadata (and replay buffer) into ``out``, each written atomically."""
+    out.mkdir(parents=True, exist_ok=True)
+    # SB3 appends ".zip" unless the name ends with it, so the temporary name keeps the suffix.
+    tmp_model = out / "model.tmp.zip"
+    model.save(str(tmp_model))
+    os.replace(tmp_model, out / "model.zip")
+    _atomic_write(out / "vecnormalize.pkl", lambda p: venv.save(str(p)))
+    if replay and hasattr(model, "save_replay_buffer"):
+        tmp = out / "replay_buffer.tmp.pkl"
+        model.save_replay_buffer(str(tmp))
+        os.replace(tmp, out / "replay_buffer.pkl")
+    meta = {**meta, "num_timesteps": int(model.num_timesteps)}
+    _atomic_write(out / "agent.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
+
+
+def train(
+    algo: str,
+    timesteps: int | None,
+    seed: int,
+    out: str | Path,
+    conf_file: str | Path | None = None,
+    resume: str | Path | None = None,
+    n_envs: int | None = None,
+    eval_freq: int = 50_000,
+    eval_episodes: int = 20,
+    checkpoint_freq: int = 100_000,
+    vec: str = "native",
+    keep_checkpoints: bool = False,
+    progress_bar: bool = True,
+    tensorboard: bool = True,
+    verbose: int = 0,
+) -> Path:
+    """Train (or resume) and save into ``out``; returns the run directory."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .callbacks import CheckpointRunCallback, SuiteEvalCallback
+
+    algo = algo.lower()
+    if algo not in ALGOS:
+        raise ValueError(f"--algo must be one of {list(ALGOS)}, got {algo!r}")
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
+    out = Path(out)
+    hp = load_hyperparams(algo, conf_file)
+    n_envs = int(n_envs or hp.get("n_envs", 1))
+    total = int(timesteps if timesteps is not None else float(hp.get("n_timesteps", 100_000)))
+    frame_stack = int(hp.get("frame_stack", 1))
+    env_kwargs = dict(hp.get("env_kwargs", {}) or {})
+    normalize = hp.get("normalize", True)
+    norm_kwargs = {"norm_obs": True, "norm_reward": False}
+    if isinstance(normalize, str):
+        norm_kwargs.update(_policy_kwargs(normalize))
+    venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, **env_kwargs)
+    algo_kwargs = {k: v for k, v in hp.items() if k not in ZOO_ONLY_KEYS and k != "env_kwargs"}
+    for key in ("learning_rate", "clip_range"):
+        if isinstance(algo_kwargs.get(key), str) and algo_kwargs[key].startswith("lin_"):
+            start = float(algo_kwargs[key][4:])
+            algo_kwargs[key] = lambda progress, s=start: progress * s
+    if hp.get("noise_type") == "normal":  # rl-zoo3's action-noise keys (TD3)
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        algo_kwargs["action_noise"] = NormalActionNoise(np.zeros(1), float(hp.get("noise_std", 0.1)) * np.ones(1))
+    cls = algo_class(algo)
+    tb = str(out / "tb") if tensorboard else None
+    if resume is not None:
+        rdir = Path(resume)
+        venv = VecNormalize.load(str(rdir / "vecnormalize.pkl"), venv)
+        model = cls.load(str(rdir / "model.zip"), env=venv, device="cpu", tensorboard_log=tb)
+        if algo in OFF_POLICY and (rdir / "replay_buffer.pkl").is_file():
+            model.load_replay_buffer(str(rdir / "replay_buffer.pkl"))
+        remaining = max(total - model.num_timesteps, 0)
+        reset_num_timesteps = False
+    else:
+        venv = VecNormalize(venv, gamma=float(hp.get("gamma", 0.99)), **norm_kwargs)
+        model = cls(hp.get("policy", "MlpPolicy"), venv, seed=seed, device="cpu", verbose=verbose,
+                    tensorboard_log=tb, policy_kwargs=_policy_kwargs(hp.get("policy_kwargs")), **algo_kwargs)
+        remaining = total
+        reset_num_timesteps = True
+    meta = {
+        "name": f"agent-{algo}",
+        "algo": algo,
+        "env_id": ENV_ID,
+        "env_kwargs": env_kwargs,
+        "frame_stack": frame_stack,
+        "features": True,
+        "seed": seed,
+        "n_envs": n_envs,
+        "total_timesteps": total,
+        "hyperparams": {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
+                        for k, v in hp.items()},
+        "command": " ".join(shlex.quote(a) for a in sys.argv),
+    }
+    callbacks = [CheckpointRunCallback(out, meta, every=checkpoint_freq, replay=algo in OFF_POLICY,
+                                       keep=keep_checkpoints)]
+    if eval_freq > 0:
+        callbacks.append(SuiteEvalCallback(out, meta, every=eval_freq, episodes=eval_episodes,
+                                           env_kwargs=env_kwargs))
+    t0 = time.time()
+    if remaining > 0:
+        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress_bar,
+                    reset_num_timesteps=reset_num_timesteps, tb_log_name=algo)
+    meta["train_wall_time_s"] = time.time() - t0 + float(_previous_wall_time(resume))
+    save_run(model, venv, out, meta, replay=algo in OFF_POLICY)
+    if eval_freq > 0:
+        callbacks[-1].evaluate_now(model)
+    venv.close()
+    return out
+
+
+def _previous_wall_time(resume: str | Path | None) -> float:
+    if resume is None:
+        return 0.0
+    meta = Path(resume) / "agent.json"
+    return json.loads(meta.read_text()).get("train_wall_time_s", 0.0) if meta.is_file() else 0.0
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--algo", choices=ALGOS, default="ppo")
+    p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the YAML's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", required=True, help="run directory (model.zip, vecnormalize.pkl, agent.json, tb/)")
+    p.add_argument("--conf-file", default=None, help="rl-zoo3 YAML (default agents/hyperparams/<algo>.yml)")
+    p.add_argument("--resume", default=None, help="continue the run saved in this directory")
+    p.add_argument("--n-envs", type=int, default=None)
+    p.add_argument("--eval-freq", type=int, default=50_000, help="env steps between suite evaluations (0: none)")
+    p.add_argument("--eval-episodes", type=int, default=20)
+    p.add_argument("--checkpoint-freq", type=int, default=100_000)
+    p.add_argument("--vec", choices=("native", "dummy"), default="native")
+    p.add_argument("--keep-checkpoints", action="store_true", help="keep every checkpoint in DIR/checkpoints/")
+    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-tensorboard", action="store_true")
+
+
+def run_from_args(args: argparse.Namespace) -> int:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    out = train(args.algo, args.timesteps, args.seed, args.out, conf_file=args.conf_file, resume=args.resume,
+                n_envs=args.n_envs, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                checkpoint_freq=args.checkpoint_freq, vec=args.vec,
+                keep_checkpoints=args.keep_checkpoints, progress_bar=not args.no_progress,
+                tensorboard=not args.no_tensorboard)
+    agent = AgentController.load(out)
+    print(f"saved {agent.meta['algo']} agent after {agent.model.num_timesteps} steps to {out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    return run_from_args(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

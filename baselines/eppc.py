@@ -1,0 +1,654 @@
+"""Equivalent Parameter Predictive Control (EPPC), Graczykowski and Faraj, Sensors 2023, 23, 9471.
+
+Two controllers share the identification, the target and the termination logic of the paper's section 3 and
+differ in how they solve the path-tracking problem over the prediction interval ``[t_i, t_i + H]`` (Eq. 37;
+the paper's Eq. 31 takes ``H`` = one control step ``dt``, see "Prediction horizon" below).
+
+``EPPC`` (``"eppc"``), the sub-optimal analytical strategy of section 4 and Fig. 2, at each control step:
+
+1. *Identification* (Eq. 36): ``M_eq = -F_p / a`` from the measured pressures (``F_p = A (p2 - p1)``) and the
+   measured acceleration. The controller works with the inverse mass ``mu = 1 / M_eq = -a / F_p``, which passes
+   smoothly through zero where ``M_eq`` passes through infinity (the acceleration changes sign at a second
+   impact, paper Figs. 6, 9). A pushed object that does not decelerate (``a >= 0``, or ``M_eq`` above the cap)
+   is treated as a heavy one: ``mu >= 1 / equivalent_mass_cap_kg`` (100 kg by default, 16 times the paper's
+   largest total mass), so its target force is large and the valve closes.
+2. *Target* (Eq. 37): ``F* = M_eq v^2 / (2 (d - u))`` with ``d`` the stroke (less ``stroke_margin_m``, 0 by
+   default). While ``F_p <= force_threshold_n`` (1 N; no pressure difference to identify from yet, or the top
+   chamber pushing the object in) Eq. (37) is used in its kinematic form ``F* = F_p a_opt / (-a)``,
+   ``a_opt = v^2 / (2 (d - u))``: the valve is closed if the object decelerates less than ``a_opt`` (the start of
+   every impact: compression is the only way to build the force) and fully open otherwise (the disturbance
+   alone stops the object in time, e.g. a stiff spring at the end of the stroke).
+3. *Analytical dynamics prediction* (Eqs. 44-52, 55-63) for the linear force law
+   ``F_p(beta, tau) = F_p(t_i) + beta tau``, ``tau = t - t_i``: with ``a = -mu F_p`` the velocity and displacement
+   are polynomials in ``tau``; the work done on the gas ``W = integral F_p v dtau`` (a quartic; it equals the
+   kinetic-energy form of Eq. 50 but stays finite as ``mu -> 0``) gives the gas energy
+   ``S = p1 V1 + p2 V2 = S(t_i) + (kappa - 1) W``; with ``p2 - p1 = F_p / A`` and the constant total volume
+   (rodless piston) ``p2 = (S + F_p V1 / A) / (V1 + V2)`` and ``p1 = p2 - F_p / A``. The upstream (bottom)
+   chamber is isentropic (Eq. 49): ``m2 = m2(t_i) (V2 / V2(t_i)) (p2 / p2(t_i))^(1/kappa)``, so the required
+   mass flow is, in closed form, ``Q = -dm2/dt = m2 (A v / V2 - (dp2/dt) / (kappa p2))`` with
+   ``dp2/dt = (kappa F_p v + beta V1 / A) / (V1 + V2)``. The valve area is ``A_v(beta, tau) = Q / Q_1`` (Eq. 63)
+   with ``Q_1`` the flow through a unit area (``flow.mass_flow`` with area 1) at the predicted state. Only
+   the nominal ``AbsorberParams`` and the measurement enter (a prior model, never the simulator's state).
+   Rebound direction: if ``p1 > p2`` in the prediction, the top chamber is the isentropic upstream one
+   (``Q = dm1/dt = m1 (A v / V1 + (dp1/dt) / (kappa p1))``, ``Q`` and ``Q_1`` both negative). The predicted
+   force cannot cross zero (``Q_1 -> 0`` there, so ``A_v -> infinity``): ``beta`` is kept above ``-F_p(t_i) / H``.
+4. *Control determination* (Eqs. 68-70): for the linear law the tracking integral
+   ``integral_0^H (F_p(t_i) + beta tau - F*)^2 dtau`` is a convex quadratic in ``beta`` with the unconstrained
+   minimum ``beta* = -3 (F_p(t_i) - F*) / (2 H)``. ``A_v(beta, tau)`` decreases with ``beta`` (a faster force rise
+   needs less outflow), so the valve-range constraints ``0 <= A_v(beta, tau) <= A_max`` at ``tau = 0`` (linear in
+   ``beta``, solved exactly) and ``tau = H`` (bisection) make an interval ``[beta_open, beta_closed]``, and the
+   constrained minimum of the convex objective is ``beta*`` projected onto it. The interior extremum of Eqs.
+   71-72 is not checked: over a fraction of a millisecond ``A_v(beta, tau)`` is monotone in ``tau`` (the
+   paper's remark after Eq. 72).
+5. *Prediction with extreme openings, control execution, termination* (Fig. 2): if ``beta*`` asks for a faster
+   force rise than the closed valve gives (``beta* >= beta_closed``) the valve is closed for the step: the
+   paper's initial closed-valve phase, and its re-closing at a second impact, emerge here. If it asks for a
+   faster drop than the full opening gives (``beta* <= beta_open``) the valve is fully open. Otherwise the
+   applied opening is the time average over the control step ``[0, dt]`` of the continuous ``A_v(beta*, tau)``
+   (Simpson's rule on ``tau = 0, dt/2, dt``): the env holds one opening per control period, and the average is
+   the constant opening that passes the same gas mass as the paper's continuous law to first order.
+   Termination: once the object has stopped (``v <= stop_velocity_m_s``, 1 mm/s) or has reached the target
+   stroke end ``d - stroke_margin_m``, the valve is fully opened (static equilibrium, end of Fig. 2). The env
+   ends the episode 0.25 mm before ``d`` (``end_margin_m``), where on the optimal path the object has under
+   0.5 % of the impact energy left, well below its 2 % bottoming-out threshold.
+
+Prediction horizon (``horizon_steps``, ``H = horizon_steps * dt``; 2 by default, the paper's is 1). With
+``H = dt`` the linear law corrects a force error ``e`` to ``-e / 2`` at the step end: stable as long as the
+identified mass does not react to the force itself. After a second impact it does: object II is coupled to
+object I through the contact's spring-damper and does not follow a force oscillation at the control
+frequency, so a force deviation ``delta`` shows up in object I's deceleration with the gain ``1 / M_I`` instead
+of ``1 / (M_I + M_II)``, lowers the identified ``M_eq`` and with it ``F*``, and the one-step update maps ``delta`` to
+``(1 - 1.5 M / M_I) delta``: unstable for ``M / M_I > 4/3`` (6 / 4 for the paper's Table 3). That is a valve
+chattering at half the control frequency that grows towards the stroke end (``-1.25 delta`` per step, 15 %
+above the realisable optimum on "double-6.8ms"). A two-step horizon halves the gain (``1 - 0.75 M / M_I``,
+stable up to ``M / M_I = 8/3``), the receding-horizon MPC the paper builds on (section 3.1), and removes it:
+the double-impact presets then match a privileged oracle within 0.1 %, the single impacts are unchanged or
+better (nominal 809.2 N against 811.5 N with ``H = dt``).
+
+An optional valve rate limit (``valve_rate_limit_m2_s``, the speed constraint of Eq. 68) bounds the change of
+the applied opening between consecutive control steps; the applied opening is monotone in ``beta``, so
+clipping it is the projection of ``beta`` onto the rate-feasible interval.
+
+``EPPCOptimal`` (``"eppc-optimal"``), the optimal strategy of Eq. (53): numerical dynamics prediction through
+the same compiled physics kernel (``kernel.step_one``) with the nominal absorber, the object mass ``M_eq`` and
+neither disturbances nor a second object (the equivalent equation of motion, Eq. 45), from the measured state
+(gas masses from ``p V = m R T``), for a constant opening over the prediction interval. ``objective`` chooses
+the criterion:
+
+- ``"mean-force"`` (default, with ``horizon_steps = 1`` as in the paper): the opening whose predicted mean force
+  over the step equals ``F*`` (bracketed bisection). The paper's optimal strategy varies the opening
+  continuously within the step, fully closed or open until ``F_p`` reaches ``F*`` and then holding it, so each
+  step delivers the target's impulse ``F* dt``; a valve held constant over the step delivers that impulse
+  exactly when its mean force is ``F*``. On the paper's single impacts its force tracks within 1 % of EPPC's
+  while the opening jumps between consecutive steps (the chattering of the paper's Fig. 3c-d against EPPC's
+  smooth Fig. 3e-f): the end-of-step error is ``-e``, not ``-e / 2``. That is marginal stability, and any
+  feedback of the force on the identified mass tips it: an external force (``M_eq = M F_p / (F_p - F_ext)``)
+  or a second impact make the oscillation grow: at 0.1 ms 10-20 % above the realisable optimum, and more at
+  longer control periods (about 1.3 at 0.2 ms and 3 at 1 ms on "double-10.4ms", where EPPC stays within 6 %).
+  ``objective="integral", horizon_steps=2`` is the robust numerical counterpart of ``EPPC``.
+- ``"integral"``: the opening minimising the predicted ``integral (F_p - F*)^2 dt`` (golden section). With one
+  opening per step this is the linear law's problem again, and it reproduces EPPC's valve signal and forces
+  within about 0.1 % for the same horizon: with a zero-order-hold valve the two strategies coincide to
+  first order, and the analytical and the numerical predictions agree.
+
+Both write ``memory["equivalent_mass"]`` (identified ``-F_p / a`` [kg] as measured, ``+-inf`` at ``a = 0``, ``nan``
+for ``0 / 0``), ``memory["equivalent_mass_used"]`` (after the cap, ``nan`` when not used),
+``memory["target_force"]`` [N] and ``memory["phase"]`` (``"build"`` closed, ``"track"``, ``"open"`` fully open,
+``"end"`` termination); ``EPPC`` also ``memory["beta"]`` [N/s].
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numba import njit
+
+from impact_gym.physics.flow import mass_flow
+from impact_gym.physics.kernel import N_OUT, O_FORCE_PNEU, step_one
+from impact_gym.physics.params import (
+    N_STATE,
+    P_ERR_CAP,
+    P_FREF,
+    P_MASS1,
+    P_MASS2,
+    P_T_CONTACT,
+    S_M1,
+    S_M2,
+    S_T1,
+    S_T2,
+    S_U1,
+    S_U2,
+    S_V1,
+    AbsorberParams,
+    absorber_row,
+)
+
+from .base import Controller
+
+# Layout of the constant model vector ``c`` (nominal absorber and controller settings), built once.
+C_AREA, C_V1_0, C_V2_0, C_KAPPA, C_R, C_CD, C_RLAM = 0, 1, 2, 3, 4, 5, 6
+C_AMAX, C_STROKE, C_DT, C_MU_MIN, C_F_MIN, C_V_STOP, C_RATE, C_HORIZON = 7, 8, 9, 10, 11, 12, 13, 14
+N_C = 15
+
+# Phase codes returned by the compiled step (``PHASES`` names them).
+PH_BUILD, PH_TRACK, PH_OPEN, PH_END = 0, 1, 2, 3
+PHASES = ("build", "track", "open", "end")
+
+_BIG = 1e30  # stands for an infinite required opening (sign kept)
+_BISECT_ITERS = 48
+
+
+@njit(cache=True)
+def _required_area(
+    beta: float,
+    tau: float,
+    f0: float,
+    mu: float,
+    v0: float,
+    u0: float,
+    p1i: float,
+    p2i: float,
+    t1i: float,
+    t2i: float,
+    c: np.ndarray,
+) -> float:
+    """Valve area [m^2] that the linear force law ``F_p(t_i) + beta tau`` needs at ``tau`` (Eqs. 55-63).
+
+    Analytical dynamics prediction of the equivalent model ``M_eq a = -F_p`` (``mu = 1 / M_eq``), gas energy
+    from the work on the gas, isentropic upstream chamber, mass flow in closed form, divided by the flow
+    through a unit area. ``+-_BIG`` where the law needs an infinite opening (predicted force reaching zero)
+    or an impossible state (non-positive pressure).
+    """
+    area = c[C_AREA]
+    kappa = c[C_KAPPA]
+    f = f0 + beta * tau
+    tau2 = tau * tau
+    v = v0 - mu * (f0 * tau + 0.5 * beta * tau2)
+    du = v0 * tau - mu * (0.5 * f0 * tau2 + beta * tau2 * tau / 6.0)
+    work = f0 * v0 * tau + 0.5 * (beta * v0 - mu * f0 * f0) * tau2 - 0.5 * mu * f0 * beta * tau2 * tau
+    work -= 0.125 * mu * beta * beta * tau2 * tau2
+    vol1i = c[C_V1_0] + area * u0
+    vol2i = c[C_V2_0] - area * u0
+    vol_t = vol1i + vol2i
+    vol1 = vol1i + area * du
+    vol2 = max(vol2i - area * du, 1e-12)
+    s = p1i * vol1i + p2i * vol2i + (kappa - 1.0) * work
+    p2 = (s + f * vol1 / area) / vol_t
+    p1 = p2 - f / area
+    if p1 <= 0.0 or p2 <= 0.0:
+        return -_BIG if f > 0.0 else _BIG
+    dp2 = (kappa * f * v + beta * vol1 / area) / vol_t
+    if f >= 0.0:
+        # Bottom chamber upstream: isentropic (Eq. 49), Q = -dm2/dt > 0 means outflow 2 -> 1.
+        ratio = p2 / p2i
+        m2 = p2i * vol2i / (c[C_R] * t2i) * (vol2 / vol2i) * ratio ** (1.0 / kappa)
+        t2 = t2i * ratio ** ((kappa - 1.0) / kappa)
+        t1 = t1i
+        q = m2 * (area * v / vol2 - dp2 / (kappa * p2))
+    else:
+        # Rebound direction: the top chamber is upstream, Q = dm1/dt < 0 means outflow 1 -> 2.
+        dp1 = dp2 - beta / area
+        ratio = p1 / p1i
+        m1 = p1i * vol1i / (c[C_R] * t1i) * (vol1 / vol1i) * ratio ** (1.0 / kappa)
+        t1 = t1i * ratio ** ((kappa - 1.0) / kappa)
+        t2 = t2i
+        q = m1 * (area * v / vol1 + dp1 / (kappa * p1))
+    q_unit, _ = mass_flow(1.0, p1, t1, p2, t2, kappa, c[C_R], c[C_CD], c[C_RLAM])
+    if q_unit == 0.0:
+        if q == 0.0:
+            return 0.0
+        return _BIG if (q > 0.0) == (f >= 0.0) else -_BIG
+    return q / q_unit
+
+
+@njit(cache=True)
+def _beta_at_area_end(
+    target: float,
+    tau: float,
+    beta_guess: float,
+    beta_floor: float,
+    f0: float,
+    mu: float,
+    v0: float,
+    u0: float,
+    p1i: float,
+    p2i: float,
+    t1i: float,
+    t2i: float,
+    c: np.ndarray,
+) -> float:
+    """``beta`` with ``A_v(beta, tau) = target`` (bisection; ``A_v`` decreases in ``beta``), ``beta >= beta_floor``."""
+    lo = max(beta_guess, beta_floor)
+    hi = lo
+    width = max(abs(beta_guess), abs(f0) / tau, 1.0) * 0.05
+    # Bracket: A_v(lo) >= target >= A_v(hi).
+    if _required_area(lo, tau, f0, mu, v0, u0, p1i, p2i, t1i, t2i, c) >= target:
+        for _ in range(80):
+            hi = lo + width
+            if _required_area(hi, tau, f0, mu, v0, u0, p1i, p2i, t1i, t2i, c) < target:
+                break
+            lo = hi
+            width *= 2.0
+    else:
+        hi = lo
+        for _ in range(80):
+            lo = max(hi - width, beta_floor)
+            if lo <= beta_floor or _required_area(lo, tau, f0, mu, v0, u0, p1i, p2i, t1i, t2i, c) >= target:
+                break
+            hi = lo
+            width *= 2.0
+    for _ in range(_BISECT_ITERS):
+        mid = 0.5 * (lo + hi)
+        if _required_area(mid, tau, f0, mu, v0, u0, p1i, p2i, t1i, t2i, c) >= target:
+            lo = mid
+        else:
+            hi = mid
+        if hi - lo <= 1e-9 * (abs(lo) + abs(hi)) + 1e-9:
+            break
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
+def _identify(
+    u: float, v: float, acc: float, p1: float, p2: float, c: np.ndarray
+) -> tuple[float, float, float, float, int]:
+    """Identification and target (Eqs. 36-37) with the termination checks of Fig. 2.
+
+    Returns ``(F_p, mu, M_eq identified, F*, phase)``; ``phase`` is ``PH_TRACK`` when the step must be solved,
+    else the extreme opening to apply: ``PH_BUILD`` closed, ``PH_OPEN`` fully open (kinematic rule below the
+    force threshold), ``PH_END`` fully open (stopped, or at the target stroke end).
+    """
+    f0 = c[C_AREA] * (p2 - p1)
+    m_raw = math.nan if f0 == 0.0 else math.copysign(math.inf, f0)  # a = 0: M_eq passes through infinity
+    if acc != 0.0:
+        m_raw = -f0 / acc
+    remaining = c[C_STROKE] - u
+    if v <= c[C_V_STOP] or remaining <= 0.0:
+        return f0, 0.0, m_raw, 0.0, PH_END
+    if f0 <= c[C_F_MIN]:
+        # No pneumatic force to identify from: Eq. (37) in its kinematic form F* = F_p a_opt / (-a) says
+        # whether more force is wanted (decelerating less than a_opt = v^2 / (2 (d - u))): then close to build
+        # it (the start of every impact); else the disturbance alone suffices: open fully.
+        if -acc < v * v / (2.0 * remaining):
+            return f0, 0.0, m_raw, math.inf, PH_BUILD
+        return f0, 0.0, m_raw, 0.0, PH_OPEN
+    mu = max(-acc / f0, c[C_MU_MIN])
+    f_star = v * v / (2.0 * mu * remaining)
+    return f0, mu, m_raw, f_star, PH_TRACK
+
+
+@njit(cache=True, inline="always")
+def _rate_limited(area_m2: float, prev_area: float, c: np.ndarray) -> float:
+    """The opening moved at most ``valve_rate_limit * dt`` from the last applied one (no limit when 0)."""
+    rate = c[C_RATE]
+    if rate > 0.0:
+        step = rate * c[C_DT]
+        area_m2 = min(max(area_m2, prev_area - step), prev_area + step)
+    return area_m2
+
+
+@njit(cache=True)
+def eppc_step(
+    u: float,
+    v: float,
+    acc: float,
+    p1: float,
+    p2: float,
+    t1: float,
+    t2: float,
+    prev_area: float,
+    c: np.ndarray,
+) -> tuple[float, float, float, float, float, int]:
+    """One EPPC decision (sub-optimal analytical strategy, module docstring steps 1-5).
+
+    Returns ``(valve area [m^2], M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], phase)``.
+    """
+    dt = c[C_DT]
+    horizon = c[C_HORIZON] * dt
+    amax = c[C_AMAX]
+    f0, mu, m_raw, f_star, phase = _identify(u, v, acc, p1, p2, c)
+    if phase != PH_TRACK:
+        extreme = 0.0 if phase == PH_BUILD else amax
+        return _rate_limited(extreme, prev_area, c), m_raw, mu, f_star, 0.0, phase
+    beta_star = -1.5 * (f0 - f_star) / horizon
+    beta_floor = -f0 / horizon * (1.0 - 1e-9)  # the predicted force must not reach zero within the horizon
+    # tau = 0: A_v(beta, 0) is linear in beta; solve A_v = 0 and A_v = A_max exactly.
+    area = c[C_AREA]
+    kappa = c[C_KAPPA]
+    vol1i = c[C_V1_0] + area * u
+    vol2i = c[C_V2_0] - area * u
+    vol_t = vol1i + vol2i
+    m2i = p2 * vol2i / (c[C_R] * t2)
+    q_unit0, _ = mass_flow(1.0, p1, t1, p2, t2, kappa, c[C_R], c[C_CD], c[C_RLAM])
+    scale = area / vol1i
+    base = area * v / vol2i * vol_t * kappa * p2 - kappa * f0 * v
+    beta_closed0 = scale * base
+    beta_open0 = scale * (base - amax * q_unit0 / m2i * vol_t * kappa * p2)
+    # tau = horizon: bisection from the tau = 0 edges.
+    beta_closed1 = _beta_at_area_end(0.0, horizon, beta_closed0, beta_floor, f0, mu, v, u, p1, p2, t1, t2, c)
+    beta_open1 = _beta_at_area_end(amax, horizon, beta_open0, beta_floor, f0, mu, v, u, p1, p2, t1, t2, c)
+    beta_hi = min(beta_closed0, beta_closed1)  # A_v >= 0 at both ends
+    beta_lo = max(beta_open0, beta_open1, beta_floor)  # A_v <= A_max at both ends
+    if beta_lo <= beta_hi:
+        if beta_star >= beta_hi:
+            return _rate_limited(0.0, prev_area, c), m_raw, mu, f_star, beta_hi, PH_BUILD
+        if beta_star <= beta_lo:
+            return _rate_limited(amax, prev_area, c), m_raw, mu, f_star, beta_lo, PH_OPEN
+        beta = beta_star
+    else:
+        # No beta keeps the opening in range at both ends of the step: take the one between the two edges
+        # closest to beta* and clip the opening.
+        beta = min(max(beta_star, beta_hi), beta_lo)
+    a0 = _required_area(beta, 0.0, f0, mu, v, u, p1, p2, t1, t2, c)
+    am = _required_area(beta, 0.5 * dt, f0, mu, v, u, p1, p2, t1, t2, c)
+    a1 = _required_area(beta, dt, f0, mu, v, u, p1, p2, t1, t2, c)
+    a0 = min(max(a0, 0.0), amax)
+    am = min(max(am, 0.0), amax)
+    a1 = min(max(a1, 0.0), amax)
+    mean = (a0 + 4.0 * am + a1) / 6.0
+    return _rate_limited(mean, prev_area, c), m_raw, mu, f_star, beta, PH_TRACK
+
+
+@njit(cache=True)
+def _predicted_cost(
+    area_m2: float, state0: np.ndarray, prm: np.ndarray, f0: float, f_star: float, n_sub: int, dt: float,
+    mean_force: bool, work: np.ndarray, out: np.ndarray,
+) -> float:
+    """Numerical dynamics prediction over the step for a constant opening (composite Simpson, ``n_sub`` even).
+
+    ``mean_force`` False: the predicted ``integral_0^dt (F_p - F*)^2 dtau`` (Eq. 53); True: the predicted mean
+    force minus ``F*`` (its root matches the step's impulse to the target's).
+    """
+    for j in range(state0.shape[0]):
+        work[j] = state0[j]
+    h = dt / n_sub
+    e = f0 - f_star
+    total = e if mean_force else e * e
+    for k in range(1, n_sub + 1):
+        step_one(work, prm, area_m2, h, out)
+        e = out[O_FORCE_PNEU] - f_star
+        w = 1.0 if k == n_sub else (4.0 if k % 2 == 1 else 2.0)
+        total += w * (e if mean_force else e * e)
+    total *= h / 3.0
+    return total / dt if mean_force else total
+
+
+@njit(cache=True)
+def optimal_step(
+    u: float,
+    v: float,
+    acc: float,
+    p1: float,
+    p2: float,
+    t1: float,
+    t2: float,
+    prev_area: float,
+    c: np.ndarray,
+    prm: np.ndarray,
+    n_sub: int,
+    n_eval: int,
+    mean_force: bool,
+) -> tuple[float, float, float, float, int]:
+    """One EPPCOptimal decision (Eq. 53) over the constant openings ``[0, A_max]``.
+
+    ``mean_force`` False: golden-section minimum of the predicted tracking integral (``n_eval`` predictions,
+    the closed valve also a candidate); True: bisection root of the predicted mean force minus ``F*``
+    (decreasing in the opening), the extremes when it has none. ``prm`` is a kernel parameter row of the
+    nominal absorber (its mass column is overwritten with ``M_eq``).
+    Returns ``(valve area [m^2], M_eq identified [kg], mu used [1/kg], F* [N], phase)``.
+    """
+    amax = c[C_AMAX]
+    dt = c[C_HORIZON] * c[C_DT]  # prediction interval, the opening held constant over it
+    f0, mu, m_raw, f_star, phase = _identify(u, v, acc, p1, p2, c)
+    if phase != PH_TRACK:
+        extreme = 0.0 if phase == PH_BUILD else amax
+        return _rate_limited(extreme, prev_area, c), m_raw, mu, f_star, phase
+    prm[P_MASS1] = 1.0 / mu
+    gas_r = c[C_R]
+    area = c[C_AREA]
+    state0 = np.zeros(N_STATE)
+    state0[S_U1] = u
+    state0[S_V1] = v
+    state0[S_U2] = u
+    state0[S_M1] = p1 * (c[C_V1_0] + area * u) / (gas_r * t1)
+    state0[S_M2] = p2 * (c[C_V2_0] - area * u) / (gas_r * t2)
+    state0[S_T1] = t1
+    state0[S_T2] = t2
+    work = np.empty(N_STATE)
+    out = np.empty(N_OUT)
+    if mean_force:
+        if _predicted_cost(0.0, state0, prm, f0, f_star, n_sub, dt, True, work, out) <= 0.0:
+            return _rate_limited(0.0, prev_area, c), m_raw, mu, f_star, PH_BUILD
+        if _predicted_cost(amax, state0, prm, f0, f_star, n_sub, dt, True, work, out) >= 0.0:
+            return _rate_limited(amax, prev_area, c), m_raw, mu, f_star, PH_OPEN
+        lo, hi = 0.0, amax
+        for _ in range(n_eval):
+            mid = 0.5 * (lo + hi)
+            if _predicted_cost(mid, state0, prm, f0, f_star, n_sub, dt, True, work, out) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+        return _rate_limited(0.5 * (lo + hi), prev_area, c), m_raw, mu, f_star, PH_TRACK
+    ratio = 0.5 * (math.sqrt(5.0) - 1.0)
+    lo, hi = 0.0, amax
+    x1 = hi - ratio * (hi - lo)
+    x2 = lo + ratio * (hi - lo)
+    j1 = _predicted_cost(x1, state0, prm, f0, f_star, n_sub, dt, False, work, out)
+    j2 = _predicted_cost(x2, state0, prm, f0, f_star, n_sub, dt, False, work, out)
+    for _ in range(n_eval - 3):
+        if j1 <= j2:
+            hi, x2, j2 = x2, x1, j1
+            x1 = hi - ratio * (hi - lo)
+            j1 = _predicted_cost(x1, state0, prm, f0, f_star, n_sub, dt, False, work, out)
+        else:
+            lo, x1, j1 = x1, x2, j2
+            x2 = lo + ratio * (hi - lo)
+            j2 = _predicted_cost(x2, state0, prm, f0, f_star, n_sub, dt, False, work, out)
+    best, j_best = (x1, j1) if j1 <= j2 else (x2, j2)
+    # The ends of the interval are never evaluated by the search: the closed valve is a candidate of its own
+    # (the build-up phase), the full opening is taken when the search ends next to it.
+    j_closed = _predicted_cost(0.0, state0, prm, f0, f_star, n_sub, dt, False, work, out)
+    if j_closed <= j_best:
+        return _rate_limited(0.0, prev_area, c), m_raw, mu, f_star, PH_BUILD
+    if hi >= amax and best >= amax * (1.0 - 2e-3):
+        return _rate_limited(amax, prev_area, c), m_raw, mu, f_star, PH_OPEN
+    return _rate_limited(best, prev_area, c), m_raw, mu, f_star, PH_TRACK
+
+
+def model_constants(
+    absorber: AbsorberParams,
+    valve_area_max_m2: float,
+    control_period_s: float,
+    equivalent_mass_cap_kg: float,
+    force_threshold_n: float,
+    stop_velocity_m_s: float,
+    stroke_margin_m: float,
+    valve_rate_limit_m2_s: float | None,
+    horizon_steps: float = 1.0,
+) -> np.ndarray:
+    """The constant vector ``c`` of the compiled steps (layout ``C_*``) from the nominal absorber (SI)."""
+    c = np.zeros(N_C)
+    c[C_AREA] = absorber.piston_area_m2
+    c[C_V1_0] = absorber.top_volume0_m3
+    c[C_V2_0] = absorber.bottom_volume0_m3
+    c[C_KAPPA] = absorber.kappa
+    c[C_R] = absorber.gas_constant_j_kgk
+    c[C_CD] = absorber.discharge_coefficient
+    c[C_RLAM] = absorber.laminar_pressure_ratio
+    c[C_AMAX] = valve_area_max_m2
+    c[C_STROKE] = absorber.stroke_m - stroke_margin_m
+    c[C_DT] = control_period_s
+    c[C_MU_MIN] = 1.0 / equivalent_mass_cap_kg
+    c[C_F_MIN] = force_threshold_n
+    c[C_V_STOP] = stop_velocity_m_s
+    c[C_RATE] = 0.0 if valve_rate_limit_m2_s is None else valve_rate_limit_m2_s
+    c[C_HORIZON] = horizon_steps
+    return c
+
+
+class EPPC(Controller):
+    """EPPC, sub-optimal analytical strategy (paper section 4, Fig. 2; the algorithm is in the module docstring).
+
+    Parameters beyond the base class (SI units):
+
+    - ``equivalent_mass_cap_kg``: the mass assumed for a pushed object that does not decelerate (``M_eq``
+      through infinity, or negative) and the largest one used (100 kg).
+    - ``force_threshold_n``: below this pneumatic force the kinematic rule of step 2 decides (1 N).
+    - ``stop_velocity_m_s``: at or below this velocity the object counts as stopped: full opening (1 mm/s).
+    - ``stroke_margin_m``: subtracted from the stroke ``d`` in the target force (0: the full stroke, Eq. 37).
+    - ``valve_rate_limit_m2_s``: largest change of the opening per second between steps (``None``: unlimited).
+    - ``horizon_steps``: the prediction interval in control periods (2; the paper's is 1, see the module
+      docstring for why 2).
+    """
+
+    name = "eppc"
+
+    def __init__(
+        self,
+        valve_area_max_m2: float,
+        control_period_s: float,
+        absorber: AbsorberParams | None = None,
+        equivalent_mass_cap_kg: float = 100.0,
+        force_threshold_n: float = 1.0,
+        stop_velocity_m_s: float = 1e-3,
+        stroke_margin_m: float = 0.0,
+        valve_rate_limit_m2_s: float | None = None,
+        horizon_steps: float = 2.0,
+    ) -> None:
+        super().__init__(valve_area_max_m2, control_period_s, absorber)
+        checks = (
+            ("equivalent_mass_cap_kg", equivalent_mass_cap_kg, equivalent_mass_cap_kg > 0.0, "> 0 kg"),
+            ("force_threshold_n", force_threshold_n, force_threshold_n >= 0.0, ">= 0 N"),
+            ("stop_velocity_m_s", stop_velocity_m_s, stop_velocity_m_s >= 0.0, ">= 0 m/s"),
+            ("stroke_margin_m", stroke_margin_m, 0.0 <= stroke_margin_m < 0.5 * self.absorber.stroke_m,
+             "in [0, stroke / 2) m"),
+            ("horizon_steps", horizon_steps, 1.0 <= horizon_steps <= 100.0, "in [1, 100]"),
+        )
+        for label, value, ok, rule in checks:
+            if not (math.isfinite(value) and ok):
+                raise ValueError(f"{label} must be {rule}, got {value!r}")
+        if valve_rate_limit_m2_s is not None and not valve_rate_limit_m2_s > 0.0:
+            raise ValueError(f"valve_rate_limit_m2_s must be > 0 m^2/s or None, got {valve_rate_limit_m2_s!r}")
+        self.equivalent_mass_cap_kg = float(equivalent_mass_cap_kg)
+        self.horizon_steps = float(horizon_steps)
+        self._c = model_constants(
+            self.absorber,
+            self.valve_area_max_m2,
+            self.control_period_s,
+            equivalent_mass_cap_kg,
+            force_threshold_n,
+            stop_velocity_m_s,
+            stroke_margin_m,
+            valve_rate_limit_m2_s,
+            horizon_steps,
+        )
+        self._warm_up()
+
+    def _warm_up(self) -> None:
+        """Compile (or load from numba's cache) the decision now, so no control step pays for it."""
+        self.decide(_WARM_UP_MEASUREMENT, {})
+
+    def _record(self, memory: dict[str, Any], m_raw: float, mu: float, f_star: float, phase: int) -> None:
+        memory["equivalent_mass"] = m_raw
+        memory["equivalent_mass_used"] = 1.0 / mu if mu > 0.0 else math.nan
+        memory["target_force"] = f_star
+        memory["phase"] = PHASES[phase]
+
+    def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
+        """Valve area [m^2] for the coming step: identification, analytical prediction, projected ``beta*``."""
+        m = measurement
+        area, m_raw, mu, f_star, beta, phase = eppc_step(
+            m["displacement_m"],
+            m["velocity_m_s"],
+            m["acceleration_m_s2"],
+            m["pressure_top_pa"],
+            m["pressure_bottom_pa"],
+            m["temperature_top_k"],
+            m["temperature_bottom_k"],
+            m["valve_area_m2"],
+            self._c,
+        )
+        self._record(memory, m_raw, mu, f_star, phase)
+        memory["beta"] = beta
+        return area
+
+
+class EPPCOptimal(EPPC):
+    """EPPC, optimal strategy (Eq. 53): numerical prediction through the physics kernel, best constant opening.
+
+    Same identification, target, termination and parameters as ``EPPC``; per step the constant opening is
+    chosen on the kernel's prediction over ``horizon_steps`` control periods (1 by default, as in the paper)
+    by ``objective`` (module docstring): ``"mean-force"`` (default; bisection, ``n_evaluations`` predictions)
+    or ``"integral"`` (golden section, ``n_evaluations`` predictions). Each prediction is ``n_substeps`` kernel
+    steps per control period, integrated with composite Simpson (``n_substeps`` even).
+    """
+
+    name = "eppc-optimal"
+
+    def __init__(
+        self,
+        valve_area_max_m2: float,
+        control_period_s: float,
+        absorber: AbsorberParams | None = None,
+        objective: str = "mean-force",
+        n_evaluations: int = 20,
+        n_substeps: int = 4,
+        horizon_steps: float = 1.0,
+        **kwargs: Any,
+    ) -> None:
+        if objective not in ("integral", "mean-force"):
+            raise ValueError(f"objective must be 'integral' or 'mean-force', got {objective!r}")
+        if not isinstance(n_evaluations, int) or n_evaluations < 3:
+            raise ValueError(f"n_evaluations must be an int >= 3, got {n_evaluations!r}")
+        if not isinstance(n_substeps, int) or n_substeps < 2 or n_substeps % 2:
+            raise ValueError(f"n_substeps must be an even int >= 2, got {n_substeps!r}")
+        self.objective = objective
+        self.n_evaluations = n_evaluations
+        self.n_substeps = n_substeps
+        prm = absorber_row(absorber if absorber is not None else AbsorberParams())
+        prm[P_MASS1] = 1.0  # overwritten with M_eq at each decision
+        prm[P_MASS2] = 0.0
+        prm[P_T_CONTACT] = math.inf
+        prm[P_FREF] = 1.0
+        prm[P_ERR_CAP] = 10.0
+        self._prm = prm
+        # Simpson nodes over the prediction interval: n_substeps per control period, an even total.
+        self._n_nodes = 2 * math.ceil(0.5 * n_substeps * horizon_steps)
+        super().__init__(valve_area_max_m2, control_period_s, absorber, horizon_steps=horizon_steps, **kwargs)
+
+    def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
+        """Valve area [m^2] for the coming step from the numerical dynamics prediction (Eq. 53)."""
+        m = measurement
+        area, m_raw, mu, f_star, phase = optimal_step(
+            m["displacement_m"],
+            m["velocity_m_s"],
+            m["acceleration_m_s2"],
+            m["pressure_top_pa"],
+            m["pressure_bottom_pa"],
+            m["temperature_top_k"],
+            m["temperature_bottom_k"],
+            m["valve_area_m2"],
+            self._c,
+            self._prm,
+            self._n_nodes,
+            self.n_evaluations,
+            self.objective == "mean-force",
+        )
+        self._record(memory, m_raw, mu, f_star, phase)
+        return area
+
+
+#: A mid-stroke state of the nominal impact: the warm-up decision compiles the tracking branch.
+_WARM_UP_MEASUREMENT: dict[str, float] = {
+    "displacement_m": 0.05,
+    "velocity_m_s": 3.0,
+    "acceleration_m_s2": -160.0,
+    "pressure_top_pa": 150e3,
+    "pressure_bottom_pa": 790e3,
+    "temperature_top_k": 300.0,
+    "temperature_bottom_k": 400.0,
+    "valve_area_m2": 10e-6,
+    "time_s": 0.02,
+}

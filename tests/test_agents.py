@@ -1,0 +1,154 @@
+"""Agents: the SB3 vec-env adapter, short training runs of every algorithm, resume, rl-zoo3, evaluation."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import impact_gym
+from agents.policy import AgentController
+from agents.train import HYPERPARAMS_DIR, load_hyperparams, train
+from agents.vec_adapter import NativeVecEnv
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _short_conf(tmp_path: Path, algo: str, **overrides) -> Path:
+    hp = load_hyperparams(algo)
+    hp.update(overrides)
+    path = tmp_path / f"{algo}.yml"
+    path.write_text(yaml.safe_dump({impact_gym.ENV_ID: hp}))
+    return path
+
+
+SHORT = {
+    "ppo": {"n_envs": 4, "n_steps": 128, "batch_size": 128, "n_epochs": 2},
+    "sac": {"n_envs": 2, "learning_starts": 200, "batch_size": 64, "buffer_size": 5000},
+    "td3": {"n_envs": 2, "learning_starts": 200, "batch_size": 64, "buffer_size": 5000},
+    "tqc": {"n_envs": 2, "learning_starts": 200, "batch_size": 64, "buffer_size": 5000},
+}
+
+
+def _rollout(agent, scenario: str, seed: int = 0) -> tuple[list[float], dict]:
+    env = gym.make(impact_gym.ENV_ID)
+    obs, info = env.reset(seed=seed, options={"scenario": scenario})
+    agent.reset()
+    actions, start = [], True
+    while True:
+        action, _ = agent.predict(obs, episode_start=np.array([start]), deterministic=True)
+        start = False
+        actions.append(float(action[0]))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return actions, info
+
+
+def test_native_adapter_matches_dummy_vec_env_semantics() -> None:
+    """Same seeds and actions: the adapter's observations, rewards, dones and terminal observations equal
+    DummyVecEnv's over single envs (SB3 same-step autoreset)."""
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    n = 3
+    native = NativeVecEnv(n, max_episode_time_s=0.004)  # short limit: exercises truncation too
+    dummy = DummyVecEnv([lambda: gym.make(impact_gym.ENV_ID, max_episode_time_s=0.004) for _ in range(n)])
+    native.seed(7)
+    dummy.seed(7)
+    obs_n, obs_d = native.reset(), dummy.reset()
+    np.testing.assert_array_equal(obs_n, obs_d)
+    rng = np.random.default_rng(0)
+    dones_seen = 0
+    for _ in range(120):
+        act = rng.uniform(-1, 1, size=(n, 1)).astype(np.float32)
+        on, rn, dn, inf_n = native.step(act)
+        od, rd, dd, inf_d = dummy.step(act)
+        np.testing.assert_array_equal(on, od)
+        np.testing.assert_allclose(rn, rd, rtol=1e-6)
+        np.testing.assert_array_equal(dn, dd)
+        for i in np.flatnonzero(dn):
+            dones_seen += 1
+            np.testing.assert_array_equal(inf_n[i]["terminal_observation"], inf_d[i]["terminal_observation"])
+            assert inf_n[i]["TimeLimit.truncated"] == inf_d[i].get("TimeLimit.truncated", False)
+            assert inf_n[i]["peak_force"] > 0.0
+    assert dones_seen >= n  # every sub-env went through at least one autoreset
+
+
+@pytest.mark.parametrize("algo", ["ppo", "sac", "td3", "tqc"])
+def test_short_training_gives_a_loadable_agent(tmp_path: Path, algo: str) -> None:
+    conf = _short_conf(tmp_path, algo, **SHORT[algo])
+    out = train(algo, 600 if algo != "ppo" else 1024, seed=1, out=tmp_path / "run", conf_file=conf,
+                eval_freq=0, progress_bar=False, tensorboard=False)
+    for name in ("model.zip", "vecnormalize.pkl", "agent.json"):
+        assert (out / name).is_file()
+    meta = json.loads((out / "agent.json").read_text())
+    assert meta["algo"] == algo and meta["num_timesteps"] >= 600
+    agent = AgentController.load(out / "model.zip")
+    actions, info = _rollout(agent, "single-nominal")
+    assert all(-1.0 <= a <= 1.0 for a in actions)
+    assert info["peak_force"] > 0.0 and "bottomed_out" in info
+
+
+def test_resume_continues_the_step_count_and_replay_buffer(tmp_path: Path) -> None:
+    conf = _short_conf(tmp_path, "sac", **SHORT["sac"])
+    first = train("sac", 400, seed=2, out=tmp_path / "a", conf_file=conf, eval_freq=0,
+                  progress_bar=False, tensorboard=False)
+    assert (first / "replay_buffer.pkl").is_file()
+    from sb3_contrib import TQC  # noqa: F401 - import check of the extra
+    from stable_baselines3 import SAC
+
+    size_before = SAC.load(first / "model.zip")
+    size_before.load_replay_buffer(first / "replay_buffer.pkl")
+    n_before = size_before.replay_buffer.size()
+    resumed = train("sac", 800, seed=2, out=tmp_path / "b", conf_file=conf, resume=first, eval_freq=0,
+                    progress_bar=False, tensorboard=False)
+    meta = json.loads((resumed / "agent.json").read_text())
+    assert meta["num_timesteps"] == 800
+    model = SAC.load(resumed / "model.zip")
+    model.load_replay_buffer(resumed / "replay_buffer.pkl")
+    assert model.replay_buffer.size() > n_before  # the old transitions were kept and new ones added
+
+
+def test_agent_evaluation_is_deterministic(tmp_path: Path) -> None:
+    conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"])
+    out = train("ppo", 512, seed=3, out=tmp_path / "run", conf_file=conf, eval_freq=0,
+                progress_bar=False, tensorboard=False)
+    agent = AgentController.load(out)
+    a1, i1 = _rollout(agent, "double-10.4ms")
+    a2, i2 = _rollout(agent, "double-10.4ms")
+    assert a1 == a2 and i1["peak_force"] == i2["peak_force"]
+
+
+def test_missing_or_incompatible_model_files_are_clear_errors(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="no model file"):
+        AgentController.load(tmp_path / "nothing.zip")
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    (bad / "model.zip").write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="could not load"):
+        AgentController.load(bad)
+
+
+def test_rl_zoo3_entry_point_trains_on_our_yaml(tmp_path: Path) -> None:
+    conf = _short_conf(tmp_path, "sac", **SHORT["sac"])
+    cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", "sac", "--env", impact_gym.ENV_ID,
+           "--gym-packages", "impact_gym", "--conf-file", str(conf), "-n", "400", "-f", str(tmp_path / "zoo"),
+           "--eval-freq", "-1", "--seed", "0"]
+    proc = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert list((tmp_path / "zoo").rglob("*.zip")), "rl-zoo3 saved no model"
+
+
+def test_shipped_yaml_files_are_rl_zoo3_format() -> None:
+    for algo in ("ppo", "sac", "td3", "tqc"):
+        data = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
+        assert list(data) == [impact_gym.ENV_ID]
+        assert {"n_envs", "n_timesteps", "policy", "normalize", "policy_kwargs"} <= set(data[impact_gym.ENV_ID])
