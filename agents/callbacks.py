@@ -58,22 +58,27 @@ class SuiteEvalCallback(BaseCallback):
         self._best = np.inf
         self.curve_path = self.out / "learning_curve.json"
 
-    def _suite(self) -> list[Any]:
-        from impact_gym import RandomizationSpec
+    def _run(self, controller: Any, name: str) -> list[dict[str, Any]]:
+        from baselines.evaluate import make_env, run_episode
 
-        rng = np.random.default_rng(EVAL_SUITE_SEED)
-        return [RandomizationSpec().sample(rng) for _ in range(self.episodes)]
+        env = make_env(**self.env_kwargs)
+        try:
+            return [run_episode(env, controller, e.scenario, controller_name=name, scenario_name=e.name,
+                                group=e.group).record for e in self._reference["suite"]]
+        finally:
+            env.close()
 
     def _references(self) -> dict[str, Any]:
         if self._reference is None:
-            from baselines.evaluate import evaluate_controller
+            from baselines.controllers import make_controller
+            from baselines.evaluate import make_env, oracle_peak_force, random_suite
 
-            scenarios = self._suite()
-            oracle = evaluate_controller("oracle", scenarios, env_kwargs=self.env_kwargs)
-            eppc = evaluate_controller("eppc", scenarios, env_kwargs=self.env_kwargs)
-            peaks = np.array([r["peak_force"] for r in oracle])
-            self._reference = {"scenarios": scenarios, "oracle_peak": peaks,
-                               "eppc": self._summary(eppc, peaks)}
+            suite = random_suite(self.episodes, seed=EVAL_SUITE_SEED)
+            env = make_env(**self.env_kwargs)
+            peaks = np.array([oracle_peak_force(e.scenario, env=env) for e in suite])
+            self._reference = {"suite": suite, "oracle_peak": peaks}
+            self._reference["eppc"] = self._summary(self._run(make_controller("eppc", env), "eppc"), peaks)
+            env.close()
         return self._reference
 
     @staticmethod
@@ -92,15 +97,13 @@ class SuiteEvalCallback(BaseCallback):
         return True
 
     def evaluate_now(self, model: Any) -> dict[str, float]:
-        from baselines.evaluate import evaluate_controller
-
         from .policy import AgentController
 
         ref = self._references()
         vecnorm = model.get_vec_normalize_env()
         agent = AgentController(model, self.meta, obs_rms=vecnorm.obs_rms if vecnorm is not None else None,
                                 clip_obs=vecnorm.clip_obs if vecnorm is not None else 10.0)
-        records = evaluate_controller(agent, ref["scenarios"], env_kwargs=self.env_kwargs)
+        records = self._run(agent, self.meta.get("name", "agent"))
         summary = self._summary(records, ref["oracle_peak"])
         for key, value in summary.items():
             self.logger.record(f"eval/{key}", value)

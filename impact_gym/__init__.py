@@ -9,6 +9,7 @@ from gymnasium.envs.registration import register, registry
 
 from .observation import OBS_FIELDS, decode_observation, encode_observation
 from .physics.params import AbsorberParams
+from .realism import REALISM_PROFILES, RealismParams
 from .reward import RewardParams
 from .scenario import PRESETS, SCENARIO_KEYS, RandomizationSpec, Scenario, resolve_scenario
 
@@ -25,9 +26,11 @@ __all__ = [
     "ENV_ID",
     "OBS_FIELDS",
     "PRESETS",
+    "REALISM_PROFILES",
     "SCENARIO_KEYS",
     "AbsorberParams",
     "RandomizationSpec",
+    "RealismParams",
     "RewardParams",
     "Scenario",
     "decode_observation",

@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from .physics.params import AbsorberParams
+from .realism import RealismParams
 from .reward import RewardParams
 from .scenario import RandomizationSpec, Scenario, resolve_scenario
 
@@ -44,6 +45,7 @@ class EnvConfig:
     randomization: RandomizationSpec
     reward: RewardParams
     scenario: Scenario | None
+    realism: RealismParams = RealismParams()  # sensors, valve, faults, leakage (realism.py); ideal
 
     @classmethod
     def build(
@@ -54,6 +56,7 @@ class EnvConfig:
         randomization: RandomizationSpec | Mapping[str, Any] | None = None,
         reward: RewardParams | Mapping[str, Any] | None = None,
         scenario: str | Mapping[str, Any] | Scenario | None = None,
+        realism: str | Mapping[str, Any] | RealismParams | None = None,
     ) -> EnvConfig:
         lo, hi = CONTROL_PERIOD_RANGE_S
         if not isinstance(control_period_s, (int, float)) or not (lo <= control_period_s <= hi):
@@ -72,4 +75,5 @@ class EnvConfig:
             randomization=RandomizationSpec.from_any(randomization),
             reward=_as(RewardParams, reward, "reward"),
             scenario=None if scenario is None else resolve_scenario(scenario),
+            realism=RealismParams.from_any(realism),
         )

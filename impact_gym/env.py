@@ -87,7 +87,9 @@ class PneumaticAbsorberEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ``terminated`` when object I has stopped (velocity <= 0, no second object still to come or still pushing)
     or reached the stroke end (``d - end_margin``); it has *bottomed out* (``info["bottomed_out"]``) if it
-    arrives there with more than 2 % of the impact energy. ``truncated`` at ``max_episode_time_s``.
+    arrives there with more than 2 % of the impact energy. The same holds at the top end of the cylinder
+    (top chamber down to ``end_margin``), which only a rebound while object II is still to come, or a pulling
+    external force, can reach. ``truncated`` at ``max_episode_time_s``.
 
     ## Info
 
@@ -101,10 +103,27 @@ class PneumaticAbsorberEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Arguments
 
     ``gym.make("ImpactGym/PneumaticAbsorber-v0", render_mode=None, absorber=None, control_period_s=1e-4,
-    max_episode_time_s=0.15, randomization=None, reward=None, scenario=None)``: ``absorber`` an
+    max_episode_time_s=0.15, randomization=None, reward=None, scenario=None, realism=None)``: ``absorber`` an
     ``AbsorberParams`` or dict, ``randomization`` a ``RandomizationSpec`` or dict, ``reward`` a ``RewardParams``
     or dict, ``scenario`` fixes the scenario of every reset. ``render_mode="rgb_array"`` draws force vs.
     optimal force, valve opening and displacement so far.
+
+    ``realism`` (default ``None`` = ``"ideal"``, bit for bit the paper's ideal case): real sensors, valve,
+    faults and leakage (``impact_gym.realism``): a profile name, a dict of ``RealismParams`` fields (optionally
+    with ``"profile"`` as the base), or a ``RealismParams``. Ranges are drawn at every reset from a generator
+    derived from ``np_random`` (the scenarios of a seed do not change). Only the observation is degraded;
+    ``info`` keeps the true values, ``valve_area`` is the valve's actual (mean) opening over the step, and
+    ``info["valve_command"]`` (present when realism is on) the commanded one.
+
+    | profile | sensor noise std (p, u, a); bias; ADC; delay    | valve                                | leak [mm^2] |
+    |---------|-------------------------------------------------|--------------------------------------|-------------|
+    | ideal   | none                                            | ideal                                | 0           |
+    | lab     | 1 kPa, 20 um, 2 m/s^2; yes; 16 bit; 1 period    | lag 0.15-0.25 ms                     | 0.05-0.2    |
+    | harsh   | 5 kPa, 0.2 mm, 10 m/s^2; yes; 12 bit; 2 periods | lag 0.4-0.6 ms, 10-20 mm^2/ms, dead  | 0.3-1.5     |
+    |         |                                                 | 0-1 period, min 0-2 %; faults: 4 %   |             |
+    |         |                                                 | stuck, 4 % max opening 30-70 %       |             |
+
+    (noise scaled by 0.5-1.5 per episode; the full table with units is in ``impact_gym.realism``).
 
     ## Version History
 
@@ -122,15 +141,17 @@ class PneumaticAbsorberEnv(gym.Env[np.ndarray, np.ndarray]):
         randomization: Any = None,
         reward: Any = None,
         scenario: Any = None,
+        realism: Any = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        self.config = EnvConfig.build(absorber, control_period_s, max_episode_time_s, randomization, reward, scenario)
+        self.config = EnvConfig.build(absorber, control_period_s, max_episode_time_s, randomization, reward, scenario,
+                                      realism)
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
         self.observation_space = observation_space()
         self._sim = AbsorberBatch(1, self.config.absorber, self.config.control_period_s,
-                                  self.config.max_episode_time_s, self.config.reward)
+                                  self.config.max_episode_time_s, self.config.reward, realism=self.config.realism)
         self._scenario_dict: dict[str, Any] = {}
         self._history: list[tuple[float, ...]] = []
         self._done = True
@@ -162,7 +183,7 @@ class PneumaticAbsorberEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         scenario = self._pick_scenario(options)
-        self._sim.load(0, scenario)
+        self._sim.load(0, scenario, self.np_random)
         self._scenario_dict = scenario.to_dict()
         self._done = False
         info = self._sim.info_row(0)

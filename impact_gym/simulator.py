@@ -42,6 +42,7 @@ from .physics.params import (
     absorber_row,
     initial_state,
 )
+from .realism import RealismBatch, RealismParams
 from .reward import BOTTOM_OUT_ENERGY_FRACTION, RewardParams, reference_force_n, reference_time_s
 from .scenario import Scenario
 
@@ -117,6 +118,7 @@ class AbsorberBatch:
         max_episode_time_s: float,
         reward: RewardParams,
         parallel: bool = False,
+        realism: RealismParams | None = None,
     ) -> None:
         self.n = n
         self.absorber = absorber
@@ -137,8 +139,12 @@ class AbsorberBatch:
         self.max_displacement = np.zeros(n)
         self.valve_travel = np.zeros(n)
         self.scenarios: list[Scenario | None] = [None] * n
+        # Realism (``realism.py``): None on the ideal path. ``command`` is what was asked of the valve [m^2],
+        # ``area`` what it applied over the last step.
+        self.command = np.zeros(n)
+        self.realism = RealismBatch.create(realism, n, absorber.valve_area_max_m2, control_period_s)
 
-    def load(self, i: int, scenario: Scenario) -> None:
+    def load(self, i: int, scenario: Scenario, rng: np.random.Generator | None = None) -> None:
         """Put absorber ``i`` at the first contact of ``scenario`` (valve closed)."""
         row = self._row.copy()
         row[P_MASS1] = scenario.mass
@@ -173,9 +179,15 @@ class AbsorberBatch:
         self.reward[i] = 0.0
         self.components[i] = 0.0
         _encode(self.state[i : i + 1], self.out[i : i + 1], self.area[i : i + 1], self.obs[i : i + 1])
+        self.command[i] = 0.0
+        if self.realism is not None:  # the episode's leak, valve and sensors, from the env's np_random ``rng``
+            self.realism.load(i, rng, self)
 
     def step(self, area_m2: np.ndarray) -> None:
         """Advance every absorber by one control period at the given valve areas [m^2] (already validated)."""
+        self.command[:] = area_m2
+        if self.realism is not None:  # the valve model between the command and the kernel
+            area_m2 = self.realism.actuate(area_m2, self.state[:, S_TIME])
         self.valve_travel += np.abs(area_m2 - self.area)
         self.area[:] = area_m2
         self._step(self.state, self.prm, self.area, self.dt, self.out)
@@ -200,6 +212,8 @@ class AbsorberBatch:
             self.components,
         )
         _encode(self.state, self.out, self.area, self.obs)
+        if self.realism is not None:  # the sensor model replaces the ideal observation
+            self.realism.sense(self)
 
     def equivalent_mass(self) -> np.ndarray:
         """M_eq = -F_p / a from the true state (Eq. 36) [kg], limited to +-1e6 kg where a passes through zero."""
@@ -224,6 +238,7 @@ class AbsorberBatch:
             "pressure_top": out[:, K.O_P1].copy(),
             "pressure_bottom": out[:, K.O_P2].copy(),
             "valve_area": self.area.copy(),
+            **({"valve_command": self.command.copy()} if self.realism is not None else {}),
             "equivalent_mass": self.equivalent_mass(),
             "kinetic_energy": out[:, K.O_KINETIC].copy(),
             "bottomed_out": self.flags[:, 2].copy(),
@@ -250,6 +265,7 @@ class AbsorberBatch:
             "pressure_top": float(out[K.O_P1]),
             "pressure_bottom": float(out[K.O_P2]),
             "valve_area": float(self.area[i]),
+            **({"valve_command": float(self.command[i])} if self.realism is not None else {}),
             "equivalent_mass": min(max(m_eq, -EQUIVALENT_MASS_LIMIT_KG), EQUIVALENT_MASS_LIMIT_KG),
             "kinetic_energy": float(out[K.O_KINETIC]),
             "bottomed_out": bool(self.flags[i, 2]),

@@ -1,10 +1,11 @@
 """The native vector env of ``ImpactGym/PneumaticAbsorber-v0``: many absorbers, one compiled kernel call a step.
 
 ``gym.make_vec("ImpactGym/PneumaticAbsorber-v0", num_envs=n, vectorization_mode="vector_entry_point")``.
-Same arguments as the single env. Sub-env ``i`` reset with ``seed=s`` draws its scenarios from
-``np_random`` seeded with ``s + i``, exactly like ``SyncVectorEnv`` over single envs, so sub-env ``i`` equals a
-single env reset with ``seed=s + i``, step for step and bit for bit. Autoreset is Gymnasium's ``NEXT_STEP``
-mode: the step after an episode ends resets that sub-env (its action is ignored, reward 0).
+Same arguments as the single env (including ``realism``). Sub-env ``i`` reset with ``seed=s`` draws its
+scenarios (and its realism) from ``np_random`` seeded with ``s + i``, exactly like ``SyncVectorEnv`` over
+single envs, so sub-env ``i`` equals a single env reset with ``seed=s + i``, step for step and bit for bit.
+Autoreset is Gymnasium's ``NEXT_STEP`` mode: the step after an episode ends resets that sub-env (its action
+is ignored, reward 0).
 
 ``reset(options={"scenario": s})`` gives every sub-env scenario ``s``; ``{"scenarios": [s_0, ..., s_n-1]}`` one
 each; ``{"reset_mask": mask}`` resets only the masked sub-envs. ``info`` holds the single env's quantities as
@@ -45,12 +46,14 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
         randomization: Any = None,
         reward: Any = None,
         scenario: Any = None,
+        realism: Any = None,
     ) -> None:
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if render_mode is not None:
             raise ValueError("the vector env does not render; use the single env with render_mode='rgb_array'")
-        self.config = EnvConfig.build(absorber, control_period_s, max_episode_time_s, randomization, reward, scenario)
+        self.config = EnvConfig.build(absorber, control_period_s, max_episode_time_s, randomization, reward, scenario,
+                                      realism)
         self.num_envs = int(num_envs)
         self.render_mode = None
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
@@ -59,7 +62,7 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._sim = AbsorberBatch(self.num_envs, self.config.absorber, self.config.control_period_s,
                                   self.config.max_episode_time_s, self.config.reward,
-                                  parallel=self.num_envs >= PARALLEL_MIN_ENVS)
+                                  parallel=self.num_envs >= PARALLEL_MIN_ENVS, realism=self.config.realism)
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._started = False
@@ -120,7 +123,7 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
     def _load(self, i: int, scenario: Scenario | None) -> None:
         if scenario is None:
             scenario = self.config.scenario or self.config.randomization.sample(self._rngs[i])
-        self._sim.load(i, scenario)
+        self._sim.load(i, scenario, self._rngs[i])
 
     def step(self, actions: np.ndarray):
         if not self._started:

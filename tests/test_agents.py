@@ -152,3 +152,18 @@ def test_shipped_yaml_files_are_rl_zoo3_format() -> None:
         data = yaml.safe_load((HYPERPARAMS_DIR / f"{algo}.yml").read_text())
         assert list(data) == [impact_gym.ENV_ID]
         assert {"n_envs", "n_timesteps", "policy", "normalize", "policy_kwargs"} <= set(data[impact_gym.ENV_ID])
+
+
+def test_suite_eval_callback_logs_agent_and_eppc_scores(tmp_path: Path) -> None:
+    conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"])
+    out = train("ppo", 1024, seed=4, out=tmp_path / "run", conf_file=conf, eval_freq=512, eval_episodes=3,
+                progress_bar=False, tensorboard=False)
+    curve = json.loads((out / "learning_curve.json").read_text())
+    assert [c["timesteps"] for c in curve] == sorted(c["timesteps"] for c in curve) and len(curve) >= 2
+    last = curve[-1]
+    assert last["timesteps"] == 1024
+    # EPPC on the same fixed suite: near the oracle (ratio >= ~1), the untrained agent far worse or equal.
+    assert 0.95 < last["eppc_mean_peak_force_ratio"] < 1.2
+    assert last["eppc_bottomed_out"] == 0.0
+    assert np.isfinite(last["mean_return"]) and last["mean_peak_force_ratio"] > 0.5
+    assert (out / "best" / "model.zip").is_file()

@@ -31,7 +31,8 @@ start of the step with the bottom volume the piston will leave at its end, so th
 bottom chamber vanishes at the stroke end. The arrival of object II is an event: the step is split there.
 
 Nothing here produces NaN or inf for any valve signal: volumes, masses and temperatures are floored before
-they divide, pressure ratios are clipped to [0, 1], and the integration stops at the stroke end.
+they divide, pressure ratios are clipped to [0, 1], and the integration stops at the stroke end (and at the top
+end of the cylinder, ``top_position``; no sub-step carries the piston more than half the end margin there).
 """
 
 from __future__ import annotations
@@ -55,6 +56,7 @@ from .params import (
     P_FRICTION,
     P_K_CONTACT,
     P_KAPPA,
+    P_LEAK_AREA,
     P_MASS1,
     P_MASS2,
     P_R,
@@ -81,6 +83,10 @@ from .params import (
 STABILITY_NUMBER = 1.0  # largest rate * sub-step kept (RK4 is stable below ~2.8)
 MAX_SUBSTEP_S = 2.5e-5  # accuracy bound on the sub-step [s]
 MAX_SUBSTEPS = 2000  # per control step; the rate bound needs far fewer in any state the env can reach
+# Test-engineer fix: the cap also scales with the control period, at most dt / MIN_SUBSTEP_S sub-steps (the fixed
+# 2000 let RK4 diverge for control periods above ~1 ms, which EnvConfig accepts up to 10 ms). Unchanged
+# (2000) for dt <= 0.1 ms.
+MIN_SUBSTEP_S = 5e-8
 FRICTION_VELOCITY_M_S = 1e-3  # Coulomb friction smoothing velocity [m/s]
 VOLUME_FLOOR_M3 = 1e-12  # floors keep every division finite
 MASS_FLOOR_KG = 1e-15
@@ -124,7 +130,11 @@ def contact_force(y: np.ndarray, prm: np.ndarray, active: float) -> float:
     if active < 0.5:
         return 0.0
     overlap = y[S_U2] - y[S_U1]
-    if overlap <= 0.0:
+    # Test-engineer fix: ``< 0`` (was ``<= 0``). At the arrival of object II the overlap is exactly 0 while the
+    # objects close at v2 - v1 > 0; the force's right limit there is c_c (v2 - v1), and returning 0 made the
+    # first RK4 stage after a mid-step arrival wrong (an O(h) error: 4.5 mm/s in v1 for double impacts whose
+    # t_c is not a multiple of the control period). At zero overlap and opening speed max(0, .) gives 0.
+    if overlap < 0.0:
         return 0.0
     return max(0.0, prm[P_K_CONTACT] * overlap + prm[P_C_CONTACT] * (y[S_V2] - y[S_V1]))
 
@@ -151,7 +161,8 @@ def rhs(y: np.ndarray, prm: np.ndarray, area_m2: float, active: float, dydt: np.
     a = prm[P_AREA]
     u1, v1 = y[S_U1], y[S_V1]
     p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
-    q, t_up = mass_flow(area_m2, p1, t1, p2, t2, kappa, gas_r, prm[P_CD], prm[P_RLAM])
+    # The parasitic leak (``P_LEAK_AREA``, 0 by default) is an orifice in parallel with the valve.
+    q, t_up = mass_flow(area_m2 + prm[P_LEAK_AREA], p1, t1, p2, t2, kappa, gas_r, prm[P_CD], prm[P_RLAM])
     f_p = a * (p2 - p1)
     f_dist = disturbance_force(u1, v1, prm)
     f_c = contact_force(y, prm, active)
@@ -199,6 +210,18 @@ def _rk4(y: np.ndarray, prm: np.ndarray, area_m2: float, active: float, h: float
         y[j] += h / 6.0 * (k[0, j] + 2.0 * k[1, j] + 2.0 * k[2, j] + k[3, j])
 
 
+@njit(cache=True, inline="always")
+def top_position(prm: np.ndarray) -> float:
+    """Test-engineer fix: the top end of the cylinder, where the top chamber is down to ``end_margin`` [m] (< 0).
+
+    A rebounding object I (while object II is still to come or still moving) or a pulling external force
+    could drive the piston back past the top (u = -V1_0 / A, -6 mm): with the valve open V1 went to the
+    1e-12 m^3 floor and the kernel returned T1 ~ -1.6e12 K and an energy error of 1e190 J. The integration
+    now stops there as it does at the stroke end (``O_REACHED_END``), which ends the episode.
+    """
+    return prm[P_END] - prm[P_V1_0] / prm[P_AREA]
+
+
 @njit(cache=True)
 def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, contact: bool) -> int:
     """Number of RK4 sub-steps for a control step of ``dt`` [s], from the fastest rate of the model."""
@@ -211,7 +234,7 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
     vmin1 = min(vol1, vol1_end)
     vmin2 = min(vol2, vol2_end)
     t_up = max(t1, t2)
-    g = laminar_conductance(area_m2, t_up, kappa, gas_r, prm[P_CD], prm[P_RLAM])
+    g = laminar_conductance(area_m2 + prm[P_LEAK_AREA], t_up, kappa, gas_r, prm[P_CD], prm[P_RLAM])
     rate = kappa * gas_r * t_up * g * (1.0 / vmin1 + 1.0 / vmin2)
     p_hi = max(p1, p2) * (vol2 / vmin2) ** kappa
     omega_gas = math.sqrt(kappa * prm[P_AREA] ** 2 * (p1 / vmin1 + p_hi / vmin2) / prm[P_MASS1])
@@ -219,9 +242,28 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
     if contact:
         inv_mu = 1.0 / prm[P_MASS1] + 1.0 / prm[P_MASS2]
         rate = max(rate, math.sqrt(prm[P_K_CONTACT] * inv_mu), prm[P_C_CONTACT] * inv_mu)
+    # Test-engineer fix: the disturbance's own rates. The smoothed Coulomb friction is a damper of F_fric / v_eps
+    # near v = 0, plus the viscous c and the spring k; light objects with strong friction made RK4 unstable
+    # at the stop. In the default ranges this rate is <= 1e4 /s, so the count does not change there.
+    m1 = prm[P_MASS1]
+    rate = max(rate, (prm[P_DAMP] + prm[P_FRICTION] / FRICTION_VELOCITY_M_S) / m1, math.sqrt(prm[P_STIFF] / m1))
     n_rate = int(math.ceil(rate * dt / STABILITY_NUMBER))
     n_acc = int(math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
-    return min(max(n_rate, n_acc, 1), MAX_SUBSTEPS)
+    # Test-engineer fix: if the piston can reach the stroke end within this step, no sub-step may carry it more
+    # than half the end margin, so no RK4 stage lands beyond u = d (there V2 was floored to 1e-12 m^3 and a
+    # fast bottom-out returned p2 ~ 1e19 Pa, v1 ~ -2e5 m/s and a reward of -3e8, e.g. 35 kg at 27 m/s).
+    # The same at the top end of the cylinder (see ``top_position``), reached on a rebound.
+    v_fwd = max(y[S_V1], 0.0) + max(prm[P_F_EXT], 0.0) / m1 * dt
+    if contact:
+        v_fwd = max(v_fwd, y[S_V2])
+    v_back = max(-y[S_V1], 0.0) + max(-prm[P_F_EXT], 0.0) / m1 * dt
+    n_end = 1
+    if y[S_U1] + v_fwd * dt >= prm[P_STROKE] - prm[P_END]:
+        n_end = int(math.ceil(v_fwd * dt / (0.5 * prm[P_END])))
+    if y[S_U1] - v_back * dt <= top_position(prm):
+        n_end = max(n_end, int(math.ceil(v_back * dt / (0.5 * prm[P_END]))))
+    n_max = max(MAX_SUBSTEPS, int(dt / MIN_SUBSTEP_S))
+    return min(max(n_rate, n_acc, n_end, 1), n_max)
 
 
 @njit(cache=True)
@@ -266,7 +308,8 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     peak = out[O_FORCE_ABS]
     err_sum = 0.0
     elapsed = 0.0
-    reached_end = y[S_U1] >= end_pos
+    top_pos = top_position(prm)  # test-engineer fix: either end of the cylinder stops the integration
+    reached_end = y[S_U1] >= end_pos or y[S_U1] <= top_pos
     # Two segments: up to the arrival of object II (if it arrives in this step), then the rest.
     seg_edges = (t0, t_end)
     if arrives:
@@ -293,7 +336,7 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
             elapsed += h
             err_prev = err
             peak = max(peak, out[O_FORCE_ABS])
-            if y[S_U1] >= end_pos:
+            if y[S_U1] >= end_pos or y[S_U1] <= top_pos:
                 reached_end = True
                 break
     if reached_end and y[S_TIME] < t_end:
@@ -305,7 +348,7 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     out[O_N_SUBSTEPS] = n
     p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
     out[O_GAS_ENERGY] = (p1 * vol1 + p2 * vol2) / (prm[P_KAPPA] - 1.0)
-    q, t_up = mass_flow(area_m2, p1, t1, p2, t2, prm[P_KAPPA], prm[P_R], prm[P_CD], prm[P_RLAM])
+    q, t_up = mass_flow(area_m2 + prm[P_LEAK_AREA], p1, t1, p2, t2, prm[P_KAPPA], prm[P_R], prm[P_CD], prm[P_RLAM])
     out[O_MASS_FLOW] = q
 
 

@@ -112,7 +112,8 @@ P_K_CONTACT, P_C_CONTACT = 8, 9
 P_AREA, P_V1_0, P_V2V_0, P_STROKE, P_END = 10, 11, 12, 13, 14
 P_KAPPA, P_R, P_CD, P_RLAM, P_AMAX = 15, 16, 17, 18, 19
 P_FREF, P_TREF, P_EIMP, P_ERR_CAP = 20, 21, 22, 23
-N_PARAMS = 24
+P_LEAK_AREA = 24  # parasitic orifice between the chambers [m^2], added to the valve area in the flow (0: none)
+N_PARAMS = 25
 
 # Column layout of the kernel state row (float64).
 S_U1, S_V1, S_U2, S_V2, S_M1, S_M2, S_T1, S_T2 = 0, 1, 2, 3, 4, 5, 6, 7

@@ -1,0 +1,257 @@
+"""The ``impact-gym`` command line (also ``python -m baselines``).
+
+Subcommands:
+
+- ``eval --controller NAME|PATH.zip``: one controller on a suite; prints the summary table.
+- ``compare --controllers a,b,c``: several controllers on the same suite; one table of per controller x
+  scenario group mean peak-force ratio (to the oracle, 1.0 = the realisable optimum), its maximum,
+  bottom-outs, mean return, hold-phase force spread, residual energy and decision time.
+- ``plot --run FILE.json --out DIR``: one PNG per scenario from a saved run (its traces are in the companion
+  ``FILE.npz`` that ``eval``/``compare --out FILE.json`` write beside the JSON).
+- ``demo --out DIR``: the project's main job: ``compare`` of all baselines on the paper suite and a random
+  suite (50 episodes, seed 0), writing ``table.md`` (markdown, for the README), ``table.txt``, ``run.json`` +
+  ``run.npz``, ``run.csv`` and ``figures/`` (every paper scenario, the first random ones) to ``DIR``.
+- ``train``: registered by the agents package when importable (``agents.cli.add_train_parser``).
+
+Suite options (``eval``, ``compare``): ``--suite {paper,random,paper+random}``, ``--episodes N`` and ``--seed S``
+(random suite: scenario ``i`` is the draw of ``env.reset(seed=S + i)``), ``--scenarios FILE.json`` (a JSON list
+of scenario dicts, each optionally with a ``"name"``; overrides ``--suite``), ``--control-period S`` [s].
+Outputs: ``--out FILE.json`` (records + companion ``.npz`` traces), ``--csv FILE.csv``, ``--plots DIR``.
+
+Errors (unknown controller, bad scenario file, missing run file...) print ``impact-gym: error: ...`` and exit
+with status 2.
+
+Extending: another package adds a subcommand with a function ``add_<name>_parser(subparsers)`` that creates
+its parser and sets ``func`` (``args -> exit status``) with ``set_defaults``; list it in ``PLUGIN_PARSERS``
+(imported lazily, skipped when the module is not importable).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+#: (module, function) pairs that add subcommands when importable (``train`` from the agents package).
+PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("agents.cli", "add_train_parser"),)
+
+DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-optimal", "hpc", "hpc-analog", "passive",
+                                     "passive-tuned")
+DEMO_RANDOM_EPISODES = 50
+DEMO_RANDOM_FIGURES = 6
+
+
+class CLIError(Exception):
+    """A user error: printed without a traceback, exit status 2."""
+
+
+def _console():
+    from rich.console import Console
+
+    return Console(width=max(160, int(os.environ.get("COLUMNS", "0") or 0)))
+
+
+def _add_suite_args(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("scenarios")
+    g.add_argument("--suite", default="paper", choices=["paper", "random", "paper+random"],
+                   help="scenario suite (default: paper = all paper presets)")
+    g.add_argument("--episodes", type=int, default=50, help="number of random scenarios (random suite; default 50)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the random suite (default 0)")
+    g.add_argument("--scenarios", metavar="FILE.json", default=None,
+                   help="JSON list of scenario dicts (keys of impact_gym.scenario, optional 'name'); overrides --suite")
+    g.add_argument("--control-period", type=float, default=None, metavar="S",
+                   help="control period [s] (default: the env's, 1e-4)")
+    o = p.add_argument_group("outputs")
+    o.add_argument("--out", metavar="FILE.json", default=None,
+                   help="write the records (JSON) and the traces (companion FILE.npz)")
+    o.add_argument("--csv", metavar="FILE.csv", default=None, help="write the records as CSV")
+    o.add_argument("--plots", metavar="DIR", default=None, help="write one figure per scenario to DIR")
+    o.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="impact-gym",
+        description="Evaluate controllers of the pneumatic shock absorber testbed (impact-gym).",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("eval", help="evaluate one controller on a suite")
+    p.add_argument("--controller", required=True, help="registry name (eppc, hpc, oracle, ...) or PATH.zip")
+    _add_suite_args(p)
+    p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("compare", help="compare controllers on a suite (one table)")
+    p.add_argument("--controllers", required=True, help="comma-separated names or model paths")
+    _add_suite_args(p)
+    p.add_argument("--markdown", metavar="FILE.md", default=None, help="also write the table as markdown")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("plot", help="figures from a saved run (JSON + companion .npz)")
+    p.add_argument("--run", required=True, metavar="FILE.json", help="run file written by eval/compare --out")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory for the PNG figures")
+    p.add_argument("--scenario", action="append", default=None, help="only this scenario (repeatable)")
+    p.set_defaults(func=cmd_plot)
+
+    p = sub.add_parser("demo", help="all baselines on the paper and a random suite: tables, JSON, CSV, figures")
+    p.add_argument("--out", default="results/demo", metavar="DIR", help="output directory (default results/demo)")
+    p.add_argument("--episodes", type=int, default=DEMO_RANDOM_EPISODES,
+                   help=f"random scenarios (default {DEMO_RANDOM_EPISODES})")
+    p.add_argument("--seed", type=int, default=0, help="seed of the random suite (default 0)")
+    p.add_argument("--controllers", default=",".join(DEMO_CONTROLLERS), help="comma-separated controllers")
+    p.add_argument("--random-figures", type=int, default=DEMO_RANDOM_FIGURES,
+                   help=f"figures for the first N random scenarios (default {DEMO_RANDOM_FIGURES})")
+    p.add_argument("--control-period", type=float, default=None, metavar="S", help="control period [s]")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_demo)
+
+    for module, func in PLUGIN_PARSERS:
+        try:
+            adder = getattr(importlib.import_module(module), func)
+        except (ImportError, AttributeError):
+            continue
+        adder(sub)
+    return parser
+
+
+# --------------------------------------------------------------------------------------------- commands
+
+
+def _suite(args: argparse.Namespace):
+    from .evaluate import build_suite
+
+    if args.episodes is not None and args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    return build_suite(args.suite, episodes=args.episodes, seed=args.seed, scenarios_file=args.scenarios)
+
+
+def _write_outputs(run: Any, args: argparse.Namespace, console: Any) -> None:
+    from .evaluate import save_csv, save_run
+
+    if args.out:
+        npz = save_run(run, args.out)
+        console.print(f"wrote {args.out}" + (f" (traces: {npz})" if npz else ""))
+    if args.csv:
+        save_csv(run.records, args.csv)
+        console.print(f"wrote {args.csv}")
+    if args.plots:
+        from .plots import plot_run
+
+        paths = plot_run(run, args.plots)
+        console.print(f"wrote {len(paths)} figure(s) to {args.plots}")
+
+
+def _run_and_report(controllers: list[str], args: argparse.Namespace, title: str) -> tuple[Any, list[dict]]:
+    from .evaluate import evaluate, summarize, summary_table
+
+    console = _console()
+    suite = _suite(args)
+    run = evaluate(controllers, suite, control_period_s=args.control_period, progress=not args.no_progress,
+                   keep_traces=bool(args.out or args.plots))
+    rows = summarize(run.records)
+    console.print(summary_table(rows, title=title))
+    _write_outputs(run, args, console)
+    return run, rows
+
+
+def cmd_eval(args: argparse.Namespace) -> int:
+    _run_and_report([args.controller], args, f"impact-gym eval: {args.controller}")
+    return 0
+
+
+def _split(spec: str) -> list[str]:
+    names = [s.strip() for s in spec.split(",") if s.strip()]
+    if not names:
+        raise CLIError("--controllers: give at least one controller name (comma-separated)")
+    return names
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .evaluate import summary_markdown
+
+    names = _split(args.controllers)
+    _, rows = _run_and_report(names, args, "impact-gym compare")
+    if args.markdown:
+        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.markdown).write_text(summary_markdown(rows))
+    return 0
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from .evaluate import load_run
+    from .plots import plot_run
+
+    run = load_run(args.run, traces=True)
+    paths = plot_run(run, args.out, scenarios=args.scenario)
+    if args.scenario and not paths:
+        raise CLIError(f"none of the scenarios {args.scenario} is in {args.run}")
+    _console().print(f"wrote {len(paths)} figure(s) to {args.out}")
+    return 0
+
+
+def cmd_demo(args: argparse.Namespace) -> int:
+    from .evaluate import build_suite, evaluate, save_csv, save_run, summarize, summary_markdown, summary_table
+    from .plots import plot_run
+
+    console = _console()
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    names = _split(args.controllers)
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    suite = build_suite("paper+random", episodes=args.episodes, seed=args.seed)
+    t0 = time.perf_counter()
+    run = evaluate(names, suite, control_period_s=args.control_period, progress=not args.no_progress)
+    run.meta["suite"] = f"paper (all {sum(e.group.startswith('paper') for e in suite)} presets) + random " \
+                        f"({args.episodes} scenarios, seed {args.seed})"
+    rows = summarize(run.records)
+    title = (f"impact-gym demo: {len(names)} controllers, paper presets + {args.episodes} random scenarios "
+             f"(seed {args.seed}); peak ratio = peak force / oracle's (1.0 = realisable optimum)")
+    table = summary_table(rows, title=title)
+    console.print(table)
+    md = [f"<!-- impact-gym demo: {run.meta['suite']}; written by `impact-gym demo` -->", "",
+          "Peak-force ratio: a controller's peak total force over the privileged oracle's on the same scenario "
+          "(1.0 = the realisable optimum). Bottom-outs: episodes that reached the stroke end with more than "
+          "2 % of the impact energy; the env ends an episode at the stroke end, so the peak force of a "
+          "bottomed-out episode leaves out the end-stop impact: read its ratio together with the bottom-outs. "
+          "Hold force spread: std / mean of the total force while it is held (baselines.evaluate).", "",
+          summary_markdown(rows)]
+    (out / "table.md").write_text("\n".join(md))
+    from rich.console import Console
+
+    with (out / "table.txt").open("w") as fh:
+        Console(file=fh, width=200, force_terminal=False, color_system=None).print(table)
+    npz = save_run(run, out / "run.json")
+    save_csv(run.records, out / "run.csv")
+    paper = [e.name for e in suite if e.group.startswith("paper")]
+    rand = [e.name for e in suite if e.group.startswith("random")][: max(args.random_figures, 0)]
+    figs = plot_run(run, out / "figures", scenarios=paper + rand)
+    console.print(f"wrote {out / 'table.md'}, {out / 'table.txt'}, {out / 'run.json'} (+ {npz.name if npz else '-'}),"
+                  f" {out / 'run.csv'} and {len(figs)} figures in {out / 'figures'} "
+                  f"({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``impact-gym`` console script; returns the exit status."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    parser = build_parser()
+    args = parser.parse_args(list(argv) if argv is not None else None)
+    try:
+        status = args.func(args)
+    except (CLIError, ValueError, FileNotFoundError) as exc:
+        print(f"impact-gym: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("impact-gym: interrupted", file=sys.stderr)
+        return 130
+    return int(status or 0)
+
+

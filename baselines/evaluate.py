@@ -1,0 +1,687 @@
+"""The evaluation harness: episodes -> records (metrics) and traces, suites of scenarios, run files.
+
+``run_episode(env, controller, scenario)`` plays one episode, calling the controller only through its
+SB3-style ``predict(obs, state, episode_start, deterministic=True)`` (scripted controllers and SB3 models
+alike), and returns an ``EpisodeResult``: a flat ``record`` of metrics and a per-step ``trace``.
+
+Trace (numpy arrays, one row per control-step boundary: row 0 the state at first contact, row k the state
+after step k): ``t`` [s], ``force_abs`` (total absorber force ``F_p + F_dist``, Eq. 28), ``force_pneumatic``,
+``force_opt`` (the actually optimal force, Eq. 29), ``force_contact`` [N], ``valve_area`` [m^2] (row k: the
+opening applied during step k, row 0: 0, closed at the start), ``displacement`` [m], ``velocity`` [m/s],
+``acceleration`` [m/s^2], ``equivalent_mass`` [kg] (row k: the controller's identified ``M_eq`` from the
+observation of row k, ``memory["equivalent_mass"]``, when it keeps one, else the env's Eq. 36 value on the true
+state; ``nan`` where there is none; the record says which: ``equivalent_mass_source``), ``equivalent_mass_true``
+[kg] (the env's), ``kinetic_energy`` [J] of the objects and ``reward`` (row k: the reward of step k, row 0: 0).
+
+Record (one episode; SI units):
+
+| key                     | meaning                                                                              |
+|-------------------------|--------------------------------------------------------------------------------------|
+| controller              | the registry name or model path it was built from                                    |
+| privileged              | whether it reads the simulator's hidden state (the oracle)                           |
+| scenario, scenario_name | the scenario dict (``Scenario.to_dict``) and its name; ``group`` its scenario group     |
+| return                  | sum of the env's rewards                                                             |
+| peak_force              | largest total force [N] over the episode, at sub-step resolution (env ``peak_force``) |
+| oracle_peak_force       | the oracle's peak on the same scenario, absorber and control period [N]             |
+| peak_force_ratio        | ``peak_force / oracle_peak_force`` (1.0: the realisable optimum, facts.md)          |
+| max_displacement        | largest stroke used [m]                                                              |
+| bottomed_out            | reached the stroke end with more than 2 % of the impact energy                       |
+| residual_energy         | kinetic energy left at the end [J]; ``impact_energy`` the scenario's [J]               |
+| absorbed_energy         | ``integral F_abs du`` over the trace [J] (trapezoidal; area under force-displacement)  |
+| valve_travel            | total variation of the opening [m^2], from the closed start (env ``valve_travel``)   |
+| peak_valve_area         | largest opening applied before the object stopped [m^2]                              |
+| decision_time_s         | mean wall time of one ``predict`` call [s] (after one untimed warm-up call)         |
+| hold_start_s            | start of the hold phase [s] (below), ``nan`` if the force never reaches it           |
+| hold_force_spread       | std / mean of ``F_abs`` over the hold phase (0: perfectly flat force)                |
+| hold_tracking_error     | RMS of ``F_abs - F_opt`` over the hold phase / mean ``F_opt`` there                  |
+| duration_s, n_steps     | simulated time and control steps of the episode; ``terminated``, ``truncated``        |
+
+Hold phase: from the first trace row at which the total force reaches 95 % of the actually optimal force
+(``F_abs >= 0.95 F_opt``: the end of the closed build-up phase) to the earliest of: the row at which the objects
+have stopped (kinetic energy at most ``STOPPED_ENERGY_FRACTION`` = 1e-4 of the impact energy, velocity below 1 %
+of the impact velocity), the last row at which ``F_abs`` is still at least ``RELEASED_FRACTION`` (5 %) of the peak
+force (after it, the force has been released for good: a fixed orifice leaves the object creeping with almost
+no force once the pressures have equalised, and that tail is no part of holding the force), the episode end.
+Its force spread is what "keeping the force constant" means; for a double impact it includes the step up to the
+joint force (which the paper's strategy cannot avoid either), so compare it within a scenario.
+
+Suites: ``paper_suite()`` (every ``impact_gym.PRESETS`` entry; groups ``paper-single`` / ``paper-double``),
+``random_suite(n, seed)`` (scenario ``i`` is what ``env.reset(seed=seed + i)`` draws from the default
+``RandomizationSpec``; groups ``random-single`` / ``random-double``), ``file_suite(path)`` (a JSON list of scenario
+dicts, each optionally with a ``"name"``, or preset names; group ``file``).
+
+Run files (``save_run``/``load_run``): ``FILE.json`` holds ``{"meta": ..., "records": [...]}`` and, when traces
+are kept, the companion ``FILE.npz`` beside it holds the traces, array ``"{trace_index:05d}/{field}"`` for the
+record whose ``trace_index`` it is (``baselines.plots`` reads both).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+import time
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import impact_gym
+from impact_gym.scenario import PRESETS, RandomizationSpec, Scenario, resolve_scenario
+
+from .passive import STOPPED_ENERGY_FRACTION
+
+HOLD_FRACTION = 0.95
+RELEASED_FRACTION = 0.05
+TRACE_FIELDS: tuple[str, ...] = (
+    "t",
+    "force_abs",
+    "force_pneumatic",
+    "force_opt",
+    "force_contact",
+    "valve_area",
+    "displacement",
+    "velocity",
+    "acceleration",
+    "equivalent_mass",
+    "equivalent_mass_true",
+    "kinetic_energy",
+    "reward",
+)
+_INFO_FIELDS = {
+    "t": "time",
+    "force_abs": "force_abs",
+    "force_pneumatic": "force_pneumatic",
+    "force_opt": "force_opt",
+    "force_contact": "force_contact",
+    "valve_area": "valve_area",
+    "displacement": "displacement",
+    "velocity": "velocity",
+    "acceleration": "acceleration",
+    "equivalent_mass_true": "equivalent_mass",
+    "kinetic_energy": "kinetic_energy",
+}
+
+
+@dataclass(frozen=True)
+class SuiteEntry:
+    """One scenario of a suite: its name, the validated scenario and its group."""
+
+    name: str
+    scenario: Scenario
+    group: str
+
+
+@dataclass
+class EpisodeResult:
+    """One episode: flat metrics (``record``) and per-step arrays (``trace``, fields ``TRACE_FIELDS``)."""
+
+    record: dict[str, Any]
+    trace: dict[str, np.ndarray]
+
+
+@dataclass
+class RunResult:
+    """Records of many episodes, their traces (same order; ``None`` when not kept) and run metadata."""
+
+    records: list[dict[str, Any]]
+    traces: list[dict[str, np.ndarray] | None] = field(default_factory=list)
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------- suites
+
+
+def _group(prefix: str, scenario: Scenario) -> str:
+    return f"{prefix}-{'double' if scenario.has_second_impact else 'single'}"
+
+
+def paper_suite() -> list[SuiteEntry]:
+    """Every paper preset (``impact_gym.PRESETS``)."""
+    return [SuiteEntry(name, sc, _group("paper", sc)) for name, sc in PRESETS.items()]
+
+
+def random_suite(n: int, seed: int = 0, spec: RandomizationSpec | None = None) -> list[SuiteEntry]:
+    """``n`` scenarios of ``spec`` (default ``RandomizationSpec``); entry ``i`` is the draw of ``reset(seed=seed + i)``.
+
+    Gymnasium seeds ``np_random`` with ``PCG64(SeedSequence(seed))``, which is reproduced here.
+    """
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"random suite: the number of episodes must be an integer >= 1, got {n!r}")
+    spec = spec or RandomizationSpec()
+    out = []
+    for i in range(n):
+        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed + i)))
+        sc = spec.sample(rng)
+        out.append(SuiteEntry(f"random-s{seed + i}", sc, _group("random", sc)))
+    return out
+
+
+def file_suite(path: str | Path) -> list[SuiteEntry]:
+    """Scenarios from a JSON file: a list of scenario dicts (optional ``"name"`` key) or preset names.
+
+    Errors name the file, the entry index and the field: ``ValueError("scenarios file F: entry 2: ...")``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise ValueError(f"scenarios file {path}: no such file")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"scenarios file {path}: not valid JSON: {exc.msg} at line {exc.lineno} column "
+                         f"{exc.colno}") from exc
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"scenarios file {path}: not a text (UTF-8) file: {exc}") from exc
+    if isinstance(data, dict) and "scenarios" in data:
+        data = data["scenarios"]
+    if not isinstance(data, list) or not data:
+        raise ValueError(f"scenarios file {path}: expected a non-empty JSON list of scenario dicts, got "
+                         f"{type(data).__name__}{'' if data else ' (empty)'}")
+    out: list[SuiteEntry] = []
+    for i, entry in enumerate(data):
+        try:
+            if isinstance(entry, str):
+                sc, name = resolve_scenario(entry), entry
+            elif isinstance(entry, dict):
+                body = dict(entry)
+                name = body.pop("name", None)
+                if name is not None and not isinstance(name, str):
+                    raise ValueError(f"'name' must be a string, got {name!r}")
+                sc = Scenario.from_dict(body)
+                name = name or f"{path.stem}-{i}"
+            else:
+                raise ValueError(f"expected a scenario dict or a preset name, got {type(entry).__name__}")
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"scenarios file {path}: entry {i}: {exc}") from exc
+        out.append(SuiteEntry(name, sc, "file"))
+    names = [e.name for e in out]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"scenarios file {path}: duplicate scenario names {dup}")
+    return out
+
+
+def build_suite(suite: str | None = "paper", episodes: int = 50, seed: int = 0,
+                scenarios_file: str | Path | None = None) -> list[SuiteEntry]:
+    """A suite by name (``paper``, ``random``, ``paper+random``), or from a scenarios file (which wins)."""
+    if scenarios_file is not None:
+        return file_suite(scenarios_file)
+    parts = (suite or "paper").split("+")
+    out: list[SuiteEntry] = []
+    for part in parts:
+        if part == "paper":
+            out += paper_suite()
+        elif part == "random":
+            out += random_suite(episodes, seed)
+        else:
+            raise ValueError(f"unknown suite {part!r}: expected 'paper', 'random' or 'paper+random'")
+    return out
+
+
+# --------------------------------------------------------------------------------------------- episodes
+
+
+def make_env(control_period_s: float | None = None, **env_kwargs: Any) -> gym.Env:
+    """The single env for evaluation (``gym.make``), with an optional control period [s]."""
+    if control_period_s is not None:
+        env_kwargs["control_period_s"] = control_period_s
+    return gym.make(impact_gym.ENV_ID, **env_kwargs)
+
+
+def _controller_memory(controller: Any) -> dict[str, Any]:
+    # Scripted controllers (``baselines.base.Controller``) keep one memory dict per sub-env; the harness reads
+    # sub-env 0's (read-only) for the identified equivalent mass.
+    mem = getattr(controller, "_memory", None)
+    if isinstance(mem, dict):
+        m0 = mem.get(0)
+        if isinstance(m0, dict):
+            return m0
+    return {}
+
+
+def hold_phase_metrics(trace: dict[str, np.ndarray], impact_energy_j: float) -> tuple[float, float, float]:
+    """``(hold_start_s, hold_force_spread, hold_tracking_error)`` of a trace (definitions: module docstring)."""
+    f = trace["force_abs"]
+    f_opt = trace["force_opt"]
+    reached = np.flatnonzero((f >= HOLD_FRACTION * f_opt) & (f > 0.0))
+    if reached.size == 0:
+        return math.nan, math.nan, math.nan
+    k = int(reached[0])
+    stopped = np.flatnonzero(trace["kinetic_energy"][k:] <= STOPPED_ENERGY_FRACTION * impact_energy_j)
+    end = k + int(stopped[0]) + 1 if stopped.size else len(f)
+    carrying = np.flatnonzero(f >= RELEASED_FRACTION * float(np.max(f)))
+    end = max(min(end, int(carrying[-1]) + 1), k + 1)
+    seg, seg_opt = f[k:end], f_opt[k:end]
+    mean = float(np.mean(seg))
+    spread = float(np.std(seg) / mean) if mean > 0.0 else math.nan
+    mean_opt = float(np.mean(seg_opt))
+    err = float(np.sqrt(np.mean((seg - seg_opt) ** 2)) / mean_opt) if mean_opt > 0.0 else math.nan
+    return float(trace["t"][k]), spread, err
+
+
+def absorbed_energy_j(trace: dict[str, np.ndarray]) -> float:
+    """``integral F_abs du`` [J] over the trace (trapezoidal rule)."""
+    f, u = trace["force_abs"], trace["displacement"]
+    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(u)))
+
+
+def run_episode(
+    env: gym.Env,
+    controller: Any,
+    scenario: str | dict[str, Any] | Scenario,
+    *,
+    controller_name: str | None = None,
+    scenario_name: str | None = None,
+    group: str = "",
+    oracle_peak_force: float | None = None,
+    seed: int | None = 0,
+) -> EpisodeResult:
+    """One episode of ``controller`` on ``scenario`` in ``env`` (see the module docstring for the outputs).
+
+    ``oracle_peak_force`` [N] gives ``peak_force_ratio``; when ``None`` it is ``nan`` (``evaluate`` fills it).
+    """
+    sc = resolve_scenario(scenario)
+    if scenario_name is None:
+        scenario_name = scenario if isinstance(scenario, str) else "scenario"
+    if hasattr(controller, "reset"):
+        controller.reset()
+    obs, info = env.reset(seed=seed, options={"scenario": sc})
+    rows: list[dict[str, float]] = []
+    m_eq: list[float] = []
+    rewards: list[float] = [0.0]
+    own_mass = True
+    episode_start = np.ones((1,), dtype=bool)
+    decision_s = 0.0
+    n_decisions = 0
+    state = None
+    terminated = truncated = False
+    while True:
+        rows.append({k: float(info[v]) for k, v in _INFO_FIELDS.items()})
+        if terminated or truncated:
+            m_eq.append(math.nan)
+            break
+        t0 = time.perf_counter()
+        action, state = controller.predict(obs, state=state, episode_start=episode_start, deterministic=True)
+        decision_s += time.perf_counter() - t0
+        n_decisions += 1
+        episode_start = np.zeros((1,), dtype=bool)
+        memory = _controller_memory(controller)
+        if "equivalent_mass" in memory:
+            m_eq.append(float(memory["equivalent_mass"]))
+        else:
+            own_mass = False
+            m_eq.append(math.nan)
+        action = np.asarray(action, dtype=np.float32).reshape(env.action_space.shape)
+        obs, reward, terminated, truncated, info = env.step(action)
+        rewards.append(float(reward))
+    trace = {k: np.array([r[k] for r in rows]) for k in _INFO_FIELDS}
+    trace["equivalent_mass"] = np.array(m_eq) if own_mass else trace["equivalent_mass_true"].copy()
+    trace["reward"] = np.array(rewards)
+    trace = {k: trace[k] for k in TRACE_FIELDS}
+    hold_start, spread, track_err = hold_phase_metrics(trace, float(info["impact_energy"]))
+    moving = trace["velocity"][:-1] > 0.0  # rows at which the object still moved into the absorber
+    opened = trace["valve_area"][1:][moving]
+    peak = float(info["peak_force"])
+    name = controller_name or getattr(controller, "name", type(controller).__name__)
+    record: dict[str, Any] = {
+        "controller": name,
+        "privileged": bool(getattr(controller, "privileged", False)),
+        "scenario_name": scenario_name,
+        "group": group,
+        "scenario": sc.to_dict(),
+        "return": float(np.sum(rewards)),
+        "peak_force": peak,
+        "oracle_peak_force": math.nan if oracle_peak_force is None else float(oracle_peak_force),
+        "peak_force_ratio": math.nan if oracle_peak_force is None else peak / float(oracle_peak_force),
+        "max_displacement": float(info["max_displacement"]),
+        "bottomed_out": bool(info["bottomed_out"]),
+        "residual_energy": float(info["residual_energy"]),
+        "impact_energy": float(info["impact_energy"]),
+        "absorbed_energy": absorbed_energy_j(trace),
+        "valve_travel": float(info["valve_travel"]),
+        "peak_valve_area": float(opened.max()) if opened.size else 0.0,
+        "decision_time_s": decision_s / max(n_decisions, 1),
+        "hold_start_s": hold_start,
+        "hold_force_spread": spread,
+        "hold_tracking_error": track_err,
+        "duration_s": float(trace["t"][-1]),
+        "n_steps": n_decisions,
+        "terminated": bool(terminated),
+        "truncated": bool(truncated),
+        "equivalent_mass_source": "controller" if own_mass else "env",
+        "control_period_s": float(env.unwrapped.control_period_s),
+    }
+    return EpisodeResult(record, trace)
+
+
+# --------------------------------------------------------------------------------------------- oracle cache
+
+_ORACLE_PEAKS: dict[str, float] = {}
+
+
+def _oracle_key(env: gym.Env, scenario: Scenario) -> str:
+    cfg = env.unwrapped.config
+    return json.dumps(
+        [dataclasses.asdict(cfg.absorber), cfg.control_period_s, cfg.max_episode_time_s, scenario.to_dict()],
+        sort_keys=True,
+    )
+
+
+def oracle_peak_force(scenario: Scenario, control_period_s: float | None = None, env: gym.Env | None = None) -> float:
+    """The oracle's peak force [N] on ``scenario`` (cached per absorber, control period and scenario)."""
+    from .oracle import Oracle
+
+    own = env is None
+    env = env if env is not None else make_env(control_period_s)
+    try:
+        key = _oracle_key(env, scenario)
+        if key not in _ORACLE_PEAKS:
+            res = run_episode(env, Oracle.from_env(env), scenario, controller_name="oracle")
+            _ORACLE_PEAKS[key] = res.record["peak_force"]
+        return _ORACLE_PEAKS[key]
+    finally:
+        if own:
+            env.close()
+
+
+# --------------------------------------------------------------------------------------------- evaluate
+
+
+def _warm_up(env: gym.Env, controller: Any, scenario: Scenario) -> None:
+    """One untimed ``predict`` (compiles or loads the numba functions), then a clean controller."""
+    obs, _ = env.reset(seed=0, options={"scenario": scenario})
+    controller.predict(obs, state=None, episode_start=np.ones((1,), dtype=bool), deterministic=True)
+    if hasattr(controller, "reset"):
+        controller.reset()
+
+
+def _progress(enabled: bool, total: int):
+    if not enabled:
+        return None
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                    TextColumn("{task.fields[what]}"), transient=False)
+    prog.start()
+    prog.add_task("evaluating", total=total, what="")
+    return prog
+
+
+def evaluate(
+    controller_names: Sequence[str],
+    scenarios: Iterable[SuiteEntry] | Sequence[SuiteEntry],
+    *,
+    control_period_s: float | None = None,
+    progress: bool = True,
+    keep_traces: bool = True,
+    suites_for: dict[str, set[str]] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+) -> RunResult:
+    """Every controller on every scenario; records with the oracle's peak ratio (oracle run once per scenario).
+
+    ``suites_for`` optionally restricts a controller to some scenario groups (``{"eppc-optimal": {"paper-single",
+    ...}}``); controllers are built with ``baselines.controllers.make_controller`` (names or model paths).
+    """
+    from .controllers import make_controller
+
+    entries = list(scenarios)
+    if not entries:
+        raise ValueError("evaluate: no scenarios")
+    names = list(dict.fromkeys(controller_names))
+    if not names:
+        raise ValueError("evaluate: no controllers")
+    env_kwargs = dict(env_kwargs or {})
+    ref_env = make_env(control_period_s, **env_kwargs)
+    plan = [(n, e) for n in names for e in entries if suites_for is None or n not in suites_for
+            or e.group in suites_for[n]]
+    missing_oracle = [e for e in entries if _oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS]
+    prog = _progress(progress, len(plan) + (0 if "oracle" in names else len(missing_oracle)))
+    records: list[dict[str, Any]] = []
+    traces: list[dict[str, np.ndarray] | None] = []
+    t_start = time.perf_counter()
+    try:
+        # References first: the oracle's peak on every scenario (from the oracle's own run when it is evaluated).
+        from .oracle import Oracle
+
+        oracle = Oracle.from_env(ref_env)
+        _warm_up(ref_env, oracle, entries[0].scenario)
+        oracle_results: dict[int, EpisodeResult] = {}
+        for i, e in enumerate(entries):
+            key = _oracle_key(ref_env, e.scenario)
+            if key in _ORACLE_PEAKS and "oracle" not in names:
+                continue
+            res = run_episode(ref_env, oracle, e.scenario, controller_name="oracle", scenario_name=e.name,
+                              group=e.group)
+            _ORACLE_PEAKS[key] = res.record["peak_force"]
+            oracle_results[i] = res
+            if prog is not None and "oracle" not in names:
+                prog.update(prog.task_ids[0], advance=1, what=f"oracle reference {e.name}")
+        for name in names:
+            if name != "oracle":
+                env = make_env(control_period_s, **env_kwargs)
+                ctrl = make_controller(name, env)
+                _warm_up(env, ctrl, entries[0].scenario)
+            for i, e in enumerate(entries):
+                if suites_for is not None and name in suites_for and e.group not in suites_for[name]:
+                    continue
+                if name == "oracle":
+                    res = oracle_results[i]
+                else:
+                    res = run_episode(env, ctrl, e.scenario, controller_name=name, scenario_name=e.name,
+                                      group=e.group)
+                ref = _ORACLE_PEAKS[_oracle_key(ref_env, e.scenario)]
+                res.record["oracle_peak_force"] = ref
+                res.record["peak_force_ratio"] = res.record["peak_force"] / ref
+                records.append(res.record)
+                traces.append(res.trace if keep_traces else None)
+                if prog is not None:
+                    prog.update(prog.task_ids[0], advance=1, what=f"{name} on {e.name}")
+            if name != "oracle":
+                env.close()
+    finally:
+        if prog is not None:
+            prog.stop()
+    meta = {
+        "controllers": names,
+        "scenarios": [e.name for e in entries],
+        "control_period_s": float(ref_env.unwrapped.control_period_s),
+        "wall_time_s": time.perf_counter() - t_start,
+        "impact_gym_version": getattr(impact_gym, "__version__", "0.1.0"),
+    }
+    return RunResult(records, traces, meta)
+
+
+# --------------------------------------------------------------------------------------------- run files
+
+CSV_EXCLUDE = ("scenario",)
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, (np.floating, np.integer, np.bool_)):
+        return _json_safe(x.item())
+    return x
+
+
+def companion_npz(json_path: str | Path) -> Path:
+    """The traces file beside a run JSON: same name, ``.npz``."""
+    return Path(json_path).with_suffix(".npz")
+
+
+def save_run(run: RunResult, json_path: str | Path) -> Path | None:
+    """Write ``run`` to ``json_path`` (+ the traces to ``companion_npz(json_path)``); returns the npz path."""
+    json_path = Path(json_path)
+    json_path.parent.mkdir(parents=True, exist_ok=True)
+    records = []
+    arrays: dict[str, np.ndarray] = {}
+    for i, (rec, tr) in enumerate(zip(run.records, run.traces or [None] * len(run.records), strict=False)):
+        rec = dict(rec)
+        if tr is not None:
+            rec["trace_index"] = i
+            for k, v in tr.items():
+                arrays[f"{i:05d}/{k}"] = np.asarray(v)
+        records.append(rec)
+    npz = None
+    if arrays:
+        npz = companion_npz(json_path)
+        np.savez_compressed(npz, **arrays)
+        meta = {**run.meta, "traces": npz.name}
+    else:
+        meta = dict(run.meta)
+    json_path.write_text(json.dumps(_json_safe({"meta": meta, "records": records}), indent=1))
+    return npz
+
+
+def load_run(json_path: str | Path, traces: bool = True) -> RunResult:
+    """Read a run JSON (and its companion ``.npz`` traces when ``traces``); clear errors for missing files."""
+    json_path = Path(json_path)
+    if not json_path.is_file():
+        raise ValueError(f"run file {json_path}: no such file")
+    try:
+        data = json.loads(json_path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"run file {json_path}: not valid JSON: {exc}") from exc
+    if not isinstance(data, dict) or "records" not in data:
+        raise ValueError(f"run file {json_path}: expected an object with 'records' (written by impact-gym eval)")
+    records = data["records"]
+    out: list[dict[str, np.ndarray] | None] = [None] * len(records)
+    if traces:
+        npz = companion_npz(json_path)
+        if not npz.is_file():
+            raise ValueError(f"run file {json_path}: its traces file {npz} is missing (eval/compare write it beside "
+                             "the JSON)")
+        with np.load(npz) as z:
+            for i, rec in enumerate(records):
+                idx = rec.get("trace_index")
+                if idx is None:
+                    continue
+                out[i] = {k: z[f"{idx:05d}/{k}"] for k in TRACE_FIELDS if f"{idx:05d}/{k}" in z}
+    return RunResult(records, out, data.get("meta", {}))
+
+
+def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
+    """A record for CSV: the scenario dict flattened to ``scenario.<key>`` columns."""
+    out = {k: v for k, v in rec.items() if k not in CSV_EXCLUDE}
+    for k, v in (rec.get("scenario") or {}).items():
+        out[f"scenario.{k}"] = v
+    return out
+
+
+def save_csv(records: Sequence[dict[str, Any]], csv_path: str | Path) -> None:
+    """One CSV row per record (``flat_record``)."""
+    csv_path = Path(csv_path)
+    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    rows = [flat_record(r) for r in records]
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+    with csv_path.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=cols)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+
+
+# --------------------------------------------------------------------------------------------- summaries
+
+SUMMARY_COLUMNS: tuple[tuple[str, str], ...] = (
+    ("controller", "controller"),
+    ("group", "scenarios"),
+    ("n", "n"),
+    ("peak_ratio_mean", "peak / oracle (mean)"),
+    ("peak_ratio_max", "peak / oracle (max)"),
+    ("peak_force_mean", "peak force [N] (mean)"),
+    ("bottom_outs", "bottom-outs"),
+    ("return_mean", "return (mean)"),
+    ("hold_spread_mean", "hold force spread (mean)"),
+    ("residual_energy_mean", "residual energy [J] (mean)"),
+    ("decision_time_us", "decision time [us]"),
+)
+
+
+def summarize(records: Sequence[dict[str, Any]], groups: str = "group") -> list[dict[str, Any]]:
+    """Per controller x scenario group (and per controller over all): means, maxima and counts."""
+    def nanmean(xs: list[float]) -> float:
+        a = np.array([x for x in xs if x is not None], dtype=float)
+        a = a[np.isfinite(a)]
+        return float(a.mean()) if a.size else math.nan
+
+    def nanmax(xs: list[float]) -> float:
+        a = np.array([x for x in xs if x is not None], dtype=float)
+        a = a[np.isfinite(a)]
+        return float(a.max()) if a.size else math.nan
+
+    controllers = list(dict.fromkeys(r["controller"] for r in records))
+    group_names = list(dict.fromkeys(r[groups] for r in records))
+    out = []
+    for c in controllers:
+        mine = [r for r in records if r["controller"] == c]
+        for g in [*group_names, "all"]:
+            rs = mine if g == "all" else [r for r in mine if r[groups] == g]
+            if not rs or (g == "all" and len({r[groups] for r in mine}) < 2):
+                continue
+            out.append({
+                "controller": c,
+                "group": g,
+                "n": len(rs),
+                "peak_ratio_mean": nanmean([r["peak_force_ratio"] for r in rs]),
+                "peak_ratio_max": nanmax([r["peak_force_ratio"] for r in rs]),
+                "peak_force_mean": nanmean([r["peak_force"] for r in rs]),
+                "bottom_outs": int(sum(bool(r["bottomed_out"]) for r in rs)),
+                "return_mean": nanmean([r["return"] for r in rs]),
+                "hold_spread_mean": nanmean([r["hold_force_spread"] for r in rs]),
+                "residual_energy_mean": nanmean([r["residual_energy"] for r in rs]),
+                "decision_time_us": nanmean([r["decision_time_s"] for r in rs]) * 1e6,
+            })
+    return out
+
+
+def _fmt(key: str, v: Any) -> str:
+    if isinstance(v, str):
+        return v
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, int):
+        return str(v)
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "-"
+    if key.startswith("peak_ratio") or key == "hold_spread_mean":
+        return f"{v:.3f}"
+    if key in ("peak_force_mean", "decision_time_us"):
+        return f"{v:.0f}" if v >= 100 else f"{v:.1f}"
+    return f"{v:.3f}" if abs(v) < 100 else f"{v:.0f}"
+
+
+def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
+    """The summary as a GitHub markdown table."""
+    head = "| " + " | ".join(t for _, t in SUMMARY_COLUMNS) + " |"
+    sep = "|" + "|".join("---" if k in ("controller", "group") else "---:" for k, _ in SUMMARY_COLUMNS) + "|"
+    lines = [head, sep]
+    for r in rows:
+        lines.append("| " + " | ".join(_fmt(k, r[k]) for k, _ in SUMMARY_COLUMNS) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def summary_table(rows: Sequence[dict[str, Any]], title: str = "impact-gym evaluation"):
+    """The summary as a ``rich.table.Table``."""
+    from rich.table import Table
+
+    table = Table(title=title)
+    for k, t in SUMMARY_COLUMNS:
+        table.add_column(t, justify="left" if k in ("controller", "group") else "right")
+    last = None
+    for r in rows:
+        if last is not None and r["controller"] != last:
+            table.add_section()
+        last = r["controller"]
+        table.add_row(*[_fmt(k, r[k]) for k, _ in SUMMARY_COLUMNS])
+    return table

@@ -1,0 +1,143 @@
+"""Figures from episode traces in the style of the paper's Figs. 3-11, one PNG per scenario comparing controllers.
+
+Each figure (``plot_scenario``) has four panels, every controller in its own colour:
+
+(a) valve opening ``A_v`` [mm^2] vs time [ms] (paper Figs. 3c-f, 6, 9), drawn as steps: the opening is held
+    over each control period;
+(b) total absorber force ``F_abs`` [N] vs displacement [mm] (Figs. 4, 8, 11); the legend gives the absorbed
+    energy, the area under the curve ``integral F_abs du`` [J], against the impact energy;
+(c) total force vs time with the actually optimal force ``F_opt`` of Eq. (29) on the same trajectory (dotted,
+    Figs. 3a-b, 5, 7, 10);
+(d) equivalent mass ``M_eq`` [kg] vs time (Eq. 36, Figs. 6, 9): the controller's identified value where it keeps
+    one, else the env's value on the true state (the oracle's is the true mass of its target, ``M_I`` and then
+    ``M_I + M_II``). ``M_eq`` passes through infinity when the acceleration changes
+    sign at a second impact, so the axis is symmetric-logarithmic (linear within +-1 kg) and clipped to
+    +-``MASS_CLIP_KG``.
+
+The privileged oracle (the reference of the peak-force ratio) is drawn dashed on top. Time axes end shortly
+after the force has been released (``active_end_ms``). ``plot_run(run, out_dir)`` writes one figure per
+scenario of a ``RunResult`` (see ``evaluate.load_run``).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+MASS_CLIP_KG = 1e3
+COLOURS = {
+    "oracle": "black",
+    "eppc": "tab:blue",
+    "eppc-optimal": "tab:cyan",
+    "hpc": "tab:orange",
+    "hpc-analog": "tab:brown",
+    "passive": "tab:gray",
+    "passive-tuned": "tab:green",
+}
+_FALLBACK = ["tab:red", "tab:purple", "tab:pink", "tab:olive", "gold", "navy"]
+
+
+def _colour(name: str, i: int) -> str:
+    return COLOURS.get(name, _FALLBACK[i % len(_FALLBACK)])
+
+
+def safe_filename(name: str) -> str:
+    """A scenario name as a file name (letters, digits, ``-_.`` kept)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "scenario"
+
+
+def _absorbed(trace: dict[str, np.ndarray]) -> float:
+    f, u = trace["force_abs"], trace["displacement"]
+    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(u)))
+
+
+def active_end_ms(trace: dict[str, np.ndarray], released_fraction: float = 0.05) -> float:
+    """Last time [ms] at which the total force is still at least ``released_fraction`` of its peak.
+
+    The time axes end a little after it, not at the episode end: a fixed orifice leaves the object creeping
+    with almost no force (pressures equalised) until the time limit.
+    """
+    f = trace["force_abs"]
+    carrying = np.flatnonzero(f >= released_fraction * float(np.nanmax(f))) if f.size else np.array([], dtype=int)
+    if carrying.size == 0:
+        return float(trace["t"][-1]) * 1e3 if f.size else 0.0
+    return float(trace["t"][min(int(carrying[-1]) + 1, f.size - 1)]) * 1e3
+
+
+def plot_scenario(
+    scenario_name: str,
+    episodes: Sequence[tuple[dict[str, Any], dict[str, np.ndarray]]],
+    out_path: str | Path,
+    dpi: int = 110,
+) -> Path:
+    """One 2x2 figure for ``scenario_name`` from ``(record, trace)`` pairs (one per controller); returns the path."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=False)
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8), constrained_layout=True)
+    ax_a, ax_b, ax_c, ax_d = axes.ravel()
+    e_imp = None
+    t_end_ms = 0.0
+    for i, (rec, tr) in enumerate(episodes):
+        name = str(rec["controller"])
+        col = _colour(name, i)
+        # The oracle (the reference) on top, dashed, so the controllers that reach it stay visible under it.
+        ref = bool(rec.get("privileged", False))
+        style = {"color": col, "zorder": 5 if ref else 2, "ls": (0, (4, 2)) if ref else "-"}
+        t_ms = tr["t"] * 1e3
+        t_end_ms = max(t_end_ms, active_end_ms(tr))
+        e_imp = rec.get("impact_energy", e_imp)
+        area = tr["valve_area"] * 1e6
+        ax_a.step(t_ms, area, where="pre", lw=1.0, label=name, **style)
+        ax_b.plot(tr["displacement"] * 1e3, tr["force_abs"], lw=1.2,
+                  label=f"{name}: {_absorbed(tr):.1f} J, peak {rec['peak_force']:.0f} N", **style)
+        ax_c.plot(t_ms, tr["force_abs"], lw=1.2, label=f"{name} F_abs", **style)
+        ax_c.plot(t_ms, tr["force_opt"], color=col, lw=0.7, ls=":", alpha=0.8, zorder=1)
+        m_eq = np.clip(np.nan_to_num(tr["equivalent_mass"], nan=np.nan, posinf=MASS_CLIP_KG, neginf=-MASS_CLIP_KG),
+                       -MASS_CLIP_KG, MASS_CLIP_KG)
+        src = rec.get("equivalent_mass_source", "")
+        kind = "identified" if src == "controller" and not ref else "true"
+        ax_d.plot(t_ms, m_eq, lw=1.0, label=f"{name} ({kind})", **style)
+    ax_a.set(xlabel="time [ms]", ylabel="valve opening A_v [mm^2]", title="(a) valve opening")
+    title_b = "(b) force vs displacement (legend: absorbed energy"
+    title_b += f" of {e_imp:.1f} J)" if e_imp is not None else ")"
+    ax_b.set(xlabel="displacement u [mm]", ylabel="total force F_abs [N]", title=title_b)
+    ax_c.set(xlabel="time [ms]", ylabel="force [N]", title="(c) total force and optimal force Eq. 29 (dotted)")
+    ax_d.set(xlabel="time [ms]", ylabel="M_eq [kg]", title="(d) equivalent mass, Eq. 36 (symlog, clipped)")
+    ax_d.set_yscale("symlog", linthresh=1.0)
+    ax_d.set_ylim(-MASS_CLIP_KG * 1.2, MASS_CLIP_KG * 1.2)
+    peak = max((float(np.nanmax(tr["force_abs"])) for _, tr in episodes), default=1.0)
+    ax_c.set_ylim(bottom=min(0.0, ax_c.get_ylim()[0]), top=1.15 * peak)
+    for ax in (ax_a, ax_c, ax_d):
+        ax.set_xlim(0.0, 1.08 * t_end_ms if t_end_ms > 0.0 else None)
+    for ax in axes.ravel():
+        ax.grid(True, alpha=0.3)
+    ax_a.legend(fontsize=8, loc="best")
+    ax_b.legend(fontsize=7, loc="best")
+    ax_d.legend(fontsize=7, loc="best")
+    fig.suptitle(f"impact-gym: {scenario_name}")
+    out_path = Path(out_path)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out_path, dpi=dpi)
+    plt.close(fig)
+    return out_path
+
+
+def plot_run(run: Any, out_dir: str | Path, scenarios: Sequence[str] | None = None) -> list[Path]:
+    """One figure per scenario of ``run`` (a ``RunResult`` with traces) into ``out_dir``; returns the paths."""
+    out_dir = Path(out_dir)
+    by_scenario: dict[str, list[tuple[dict[str, Any], dict[str, np.ndarray]]]] = {}
+    for rec, tr in zip(run.records, run.traces, strict=False):
+        if tr is None:
+            continue
+        by_scenario.setdefault(rec["scenario_name"], []).append((rec, tr))
+    if not by_scenario:
+        raise ValueError("no traces to plot: the run was saved without traces (its .npz is missing or empty)")
+    names = list(by_scenario) if scenarios is None else [s for s in scenarios if s in by_scenario]
+    return [plot_scenario(n, by_scenario[n], out_dir / f"{safe_filename(n)}.png") for n in names]

@@ -1,0 +1,395 @@
+"""Realism options: real sensors, a non-ideal valve with faults, and leakage between the chambers.
+
+The paper's simulations (and this testbed by default) assume ideal measurements and an ideal valve; its
+Table 1 and conclusion name what a real absorber adds: noisy unsteady measurements during a 20-40 ms impact,
+non-ideal valves, fluid leakage (ref. 45), actuator time delay and actuator faults. ``RealismParams`` (frozen,
+validated) switches these on: ``gym.make(ENV_ID, realism="lab")`` (a profile name), a dict of fields (with an
+optional ``"profile"`` key as the base the other keys override) or a ``RealismParams``; ``make_vec`` likewise.
+Everything is off by default (profile ``ideal``), and then the env is bit for bit the ideal one.
+
+Models: ``sensors.py`` (noise, bias, quantisation, sampling delay, accelerometer low-pass; only the
+observation is degraded, ``info`` keeps the true values), ``valve.py`` (dead time, lag, rate limit, minimum
+opening, stuck and reduced-maximum faults; ``info["valve_area"]`` is the actual opening, ``info["valve_command"]``
+the command), and the kernel's parasitic orifice ``P_LEAK_AREA`` in parallel with the valve.
+
+Fields. A *range* ``(low, high)`` is drawn uniformly at every reset (a single number fixes it); integer ranges
+are drawn uniformly over ``low..high``. Per-channel fields are 9-tuples in ``OBS_FIELDS`` order
+(displacement, velocity, acceleration, top and bottom pressure, top and bottom temperature, valve area,
+time) or dicts keyed by those names (missing channels 0), in the channel's SI unit.
+
+| field                    | kind        | unit    | accepted       | meaning                                  |
+|--------------------------|-------------|---------|----------------|------------------------------------------|
+| noise_std                | per channel | SI      | >= 0           | std of the Gaussian measurement noise    |
+| noise_scale              | range       | -       | [0, 10]        | episode multiplier of noise_std          |
+| bias                     | per channel | SI      | >= 0           | bound b: episode bias uniform in [-b, b] |
+| quantization             | per channel | SI      | >= 0           | quantisation step (0: none)              |
+| sensor_delay_steps       | int range   | periods | [0, 100]       | observation is this many periods old     |
+| accel_filter_tau_s       | range       | s       | [0, 0.1]       | accelerometer low-pass (0: none)         |
+| valve_tau_s              | range       | s       | [0, 0.1]       | first-order lag of the opening (0: none) |
+| valve_full_stroke_time_s | range       | s       | [0, 1]         | rate limit A_max / T_full (0: none)      |
+| valve_dead_steps         | int range   | periods | [0, 100]       | dead time of the valve                   |
+| valve_min_opening_frac   | range       | A_max   | [0, 1]         | minimum opening (closed-valve leakage)   |
+| leak_area_m2             | range       | m^2     | [0, 1e-4]      | parasitic orifice between the chambers   |
+| p_valve_stuck            | probability | -       | [0, 1]         | valve stuck at its opening from t_f      |
+| p_valve_reduced          | probability | -       | [0, 1-p_stuck] | maximum opening reduced from t_f         |
+| fault_time_s             | range       | s       | [0, 10]        | fault time t_f (since first contact)     |
+| fault_max_opening_frac   | range       | A_max   | [0, 1]         | the reduced maximum opening              |
+
+Profiles (``REALISM_PROFILES``; channels u [m], v [m/s], a [m/s^2], p_top, p_bottom [Pa], T_top, T_bottom [K],
+A_v [m^2], t [s]). ``lab``: a well-instrumented test stand with 16-bit acquisition; ``harsh``: a field unit
+with 12-bit acquisition, a slower valve and worn seals. All three keep the accurate clock (no time noise).
+
+| field                    | ideal | lab                          | harsh                         |
+|--------------------------|-------|------------------------------|-------------------------------|
+| noise_std u, v, a        | 0     | 2e-5 m, 5e-3 m/s, 2 m/s^2    | 2e-4 m, 0.03 m/s, 10 m/s^2    |
+| noise_std p, T, A_v      | 0     | 1 kPa, 0.2 K, 1e-7 m^2       | 5 kPa, 1 K, 5e-7 m^2          |
+| noise_scale              | 1     | 0.5 - 1.5                    | 0.5 - 1.5                     |
+| bias u, v, a             | 0     | 5e-5 m, 0.01 m/s, 1 m/s^2    | 5e-4 m, 0.05 m/s, 5 m/s^2     |
+| bias p, T, A_v           | 0     | 1 kPa, 1 K, 2e-7 m^2         | 5 kPa, 3 K, 1e-6 m^2          |
+| quantization u, v, a     | 0     | 1e-6 m, 1e-3 m/s, 0.05 m/s^2 | 2.5e-5 m, 5e-3 m/s, 0.5 m/s^2 |
+| quantization p, T, A_v   | 0     | 20 Pa, 0.01 K, 1e-9 m^2      | 250 Pa, 0.1 K, 1e-8 m^2       |
+| sensor_delay_steps       | 0     | 1                            | 2                             |
+| accel_filter_tau_s       | 0     | 0.05 - 0.1 ms                | 0.2 - 0.4 ms                  |
+| valve_tau_s              | 0     | 0.15 - 0.25 ms               | 0.4 - 0.6 ms                  |
+| valve_full_stroke_time_s | 0     | 0 (none)                     | 1.5 - 3 ms (10 - 20 mm^2/ms)  |
+| valve_dead_steps         | 0     | 0                            | 0 - 1                         |
+| valve_min_opening_frac   | 0     | 0                            | 0 - 2 % (0 - 0.6 mm^2)        |
+| leak_area_m2             | 0     | 0.05 - 0.2 mm^2              | 0.3 - 1.5 mm^2                |
+| p_valve_stuck / reduced  | 0 / 0 | 0 / 0                        | 0.04 / 0.04 (8 % faulty)      |
+| fault_time_s             | -     | -                            | 0 - 20 ms                     |
+| fault_max_opening_frac   | -     | -                            | 0.3 - 0.7                     |
+
+Reproducibility: each env derives a realism generator from its ``np_random`` without drawing from it (a child
+of its seed sequence), so the scenarios of a seed are the same with and without realism, and sub-env ``i``
+of the vector env equals a single env seeded ``seed + i``. At every reset that generator draws, in a fixed
+order, the episode's ranges, the fault, the biases and a 64-bit noise key (``sensors.py``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+from typing import Any
+
+import numpy as np
+
+from .observation import N_OBS, OBS_FIELDS
+from .physics.params import P_LEAK_AREA
+from .sensors import SensorBatch
+from .valve import FAULT_NONE, FAULT_REDUCED, FAULT_STUCK, ValveBatch
+
+Range = tuple[float, float]
+IntRange = tuple[int, int]
+Channels = tuple[float, ...]
+ZERO_CHANNELS: Channels = (0.0,) * N_OBS
+REALISM_SPAWN_KEY = 0x5E45  # spawn-key word of the realism generator in the env's seed sequence
+FAULT_NAMES = {FAULT_NONE: "none", FAULT_STUCK: "stuck", FAULT_REDUCED: "reduced_max"}
+
+# Accepted values of the range fields: (low, high, unit) and the integer ones.
+_RANGES: dict[str, tuple[float, float, str]] = {
+    "noise_scale": (0.0, 10.0, ""),
+    "accel_filter_tau_s": (0.0, 0.1, " s"),
+    "valve_tau_s": (0.0, 0.1, " s"),
+    "valve_full_stroke_time_s": (0.0, 1.0, " s"),
+    "valve_min_opening_frac": (0.0, 1.0, " (fraction of A_max)"),
+    "leak_area_m2": (0.0, 1e-4, " m^2"),
+    "fault_time_s": (0.0, 10.0, " s"),
+    "fault_max_opening_frac": (0.0, 1.0, " (fraction of A_max)"),
+}
+_INT_RANGES: dict[str, tuple[int, int]] = {"sensor_delay_steps": (0, 100), "valve_dead_steps": (0, 100)}
+_CHANNELS = ("noise_std", "bias", "quantization")
+_PROBABILITIES = ("p_valve_stuck", "p_valve_reduced")
+
+
+def _number(owner: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{owner} must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"{owner} must be finite, got {value!r}")
+    return value
+
+
+def _range(name: str, value: Any) -> Range:
+    lo_ok, hi_ok, unit = _RANGES[name]
+    accepted = f"a number or a (low, high) pair within [{lo_ok:g}, {hi_ok:g}]{unit}"
+    pair = (value, value) if not isinstance(value, (tuple, list, np.ndarray)) else tuple(value)
+    if len(pair) != 2:
+        raise ValueError(f"realism.{name} must be {accepted}, got {value!r}")
+    lo, hi = (_number(f"realism.{name}", v) for v in pair)
+    if not (lo_ok <= lo <= hi <= hi_ok):
+        raise ValueError(f"realism.{name} must be {accepted} with low <= high, got {value!r}")
+    return (lo, hi)
+
+
+def _int_range(name: str, value: Any) -> IntRange:
+    lo_ok, hi_ok = _INT_RANGES[name]
+    accepted = f"an integer or a (low, high) pair of integers within [{lo_ok}, {hi_ok}] control periods"
+    pair = (value, value) if not isinstance(value, (tuple, list, np.ndarray)) else tuple(value)
+    if len(pair) != 2:
+        raise ValueError(f"realism.{name} must be {accepted}, got {value!r}")
+    out = []
+    for v in pair:
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+            raise ValueError(f"realism.{name} must be {accepted}, got {value!r}")
+        out.append(int(v))
+    lo, hi = out
+    if not (lo_ok <= lo <= hi <= hi_ok):
+        raise ValueError(f"realism.{name} must be {accepted} with low <= high, got {value!r}")
+    return (lo, hi)
+
+
+def _channels(name: str, value: Any) -> Channels:
+    accepted = f"{N_OBS} numbers >= 0 (SI units, OBS_FIELDS order) or a dict keyed by {list(OBS_FIELDS)}"
+    if isinstance(value, Mapping):
+        unknown = sorted(set(value) - set(OBS_FIELDS))
+        if unknown:
+            raise ValueError(f"realism.{name}: unknown channel(s) {unknown}; channels are {list(OBS_FIELDS)}")
+        value = tuple(value.get(c, 0.0) for c in OBS_FIELDS)
+    if not isinstance(value, (tuple, list, np.ndarray)) or len(value) != N_OBS:
+        raise ValueError(f"realism.{name} must be {accepted}, got {value!r}")
+    out = tuple(_number(f"realism.{name}[{OBS_FIELDS[j]}]", v) for j, v in enumerate(value))
+    for j, v in enumerate(out):
+        if v < 0.0:
+            raise ValueError(f"realism.{name}[{OBS_FIELDS[j]}] must be >= 0, got {v!r} (accepted: {accepted})")
+    return out
+
+
+def _pick(r: Range, u: float) -> float:
+    return float(r[0] + (r[1] - r[0]) * u)
+
+
+def _pick_int(r: IntRange, u: float) -> int:
+    return int(r[0] + min(int(u * (r[1] - r[0] + 1)), r[1] - r[0]))
+
+
+@dataclass(frozen=True)
+class RealismDraw:
+    """The realism of one episode, drawn at reset (privileged: for analysis, never observed)."""
+
+    noise_std: Channels
+    bias: Channels
+    sensor_delay_steps: int
+    accel_filter_tau_s: float
+    valve_tau_s: float
+    valve_full_stroke_time_s: float
+    valve_dead_steps: int
+    valve_min_opening_frac: float
+    leak_area_m2: float
+    fault: str
+    fault_time_s: float
+    fault_max_opening_frac: float
+    noise_key: int
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class RealismParams:
+    """Sensor, valve, fault and leakage realism (module table: fields, units, accepted values, profiles)."""
+
+    noise_std: Channels = ZERO_CHANNELS
+    noise_scale: Range = (1.0, 1.0)
+    bias: Channels = ZERO_CHANNELS
+    quantization: Channels = ZERO_CHANNELS
+    sensor_delay_steps: IntRange = (0, 0)
+    accel_filter_tau_s: Range = (0.0, 0.0)
+    valve_tau_s: Range = (0.0, 0.0)
+    valve_full_stroke_time_s: Range = (0.0, 0.0)
+    valve_dead_steps: IntRange = (0, 0)
+    valve_min_opening_frac: Range = (0.0, 0.0)
+    leak_area_m2: Range = (0.0, 0.0)
+    p_valve_stuck: float = 0.0
+    p_valve_reduced: float = 0.0
+    fault_time_s: Range = (0.0, 0.0)
+    fault_max_opening_frac: Range = (0.5, 0.5)
+
+    def __post_init__(self) -> None:
+        set_ = object.__setattr__
+        for name in _CHANNELS:
+            set_(self, name, _channels(name, getattr(self, name)))
+        for name in _RANGES:
+            set_(self, name, _range(name, getattr(self, name)))
+        for name in _INT_RANGES:
+            set_(self, name, _int_range(name, getattr(self, name)))
+        for name in _PROBABILITIES:
+            p = _number(f"realism.{name}", getattr(self, name))
+            if not 0.0 <= p <= 1.0:
+                raise ValueError(f"realism.{name} must be a probability in [0, 1], got {p!r}")
+            set_(self, name, p)
+        if self.p_valve_stuck + self.p_valve_reduced > 1.0:
+            raise ValueError(
+                "realism.p_valve_reduced must be in [0, 1 - p_valve_stuck] (one fault per episode at most), got "
+                f"p_valve_stuck={self.p_valve_stuck!r}, p_valve_reduced={self.p_valve_reduced!r}"
+            )
+
+    @classmethod
+    def from_any(cls, spec: Any) -> RealismParams:
+        """A profile name, a dict of fields (optional ``"profile"`` base), or a ``RealismParams``; None: ideal."""
+        if spec is None:
+            return REALISM_PROFILES["ideal"]
+        if isinstance(spec, cls):
+            return spec
+        if isinstance(spec, str):
+            if spec not in REALISM_PROFILES:
+                raise ValueError(f"unknown realism profile {spec!r}; profiles are {sorted(REALISM_PROFILES)}")
+            return REALISM_PROFILES[spec]
+        if not isinstance(spec, Mapping):
+            raise ValueError(
+                f"realism must be a profile name {sorted(REALISM_PROFILES)}, a dict or a RealismParams, "
+                f"got {type(spec).__name__}"
+            )
+        spec = dict(spec)
+        base = cls.from_any(spec.pop("profile", "ideal"))
+        names = [f.name for f in fields(cls)]
+        unknown = sorted(set(spec) - set(names))
+        if unknown:
+            raise ValueError(f"realism: unknown key(s) {unknown}; accepted keys are ['profile'] + {names}")
+        return replace(base, **spec)
+
+    @property
+    def is_ideal(self) -> bool:
+        """No effect at all: the env then runs the ideal code path (bit-identical to no realism option)."""
+        return (
+            (max(self.noise_std) == 0.0 or self.noise_scale[1] == 0.0)
+            and max(self.bias) == 0.0
+            and max(self.quantization) == 0.0
+            and self.sensor_delay_steps[1] == 0
+            and self.accel_filter_tau_s[1] == 0.0
+            and self.valve_tau_s[1] == 0.0
+            and self.valve_full_stroke_time_s[1] == 0.0
+            and self.valve_dead_steps[1] == 0
+            and self.valve_min_opening_frac[1] == 0.0
+            and self.leak_area_m2[1] == 0.0
+            and self.p_valve_stuck == 0.0
+            and self.p_valve_reduced == 0.0
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    def sample(self, rng: np.random.Generator) -> RealismDraw:
+        """One episode's realism. The same draws are made whatever the settings, so the stream stays aligned."""
+        u = rng.random(12)
+        b = rng.random(N_OBS)
+        key = int(rng.integers(0, 2**64, dtype=np.uint64))
+        scale = _pick(self.noise_scale, u[0])
+        fault = FAULT_NONE
+        if u[8] < self.p_valve_stuck:
+            fault = FAULT_STUCK
+        elif u[8] < self.p_valve_stuck + self.p_valve_reduced:
+            fault = FAULT_REDUCED
+        return RealismDraw(
+            noise_std=tuple(float(scale * s) for s in self.noise_std),
+            bias=tuple(float(bj * (2.0 * x - 1.0)) for bj, x in zip(self.bias, b, strict=True)),
+            sensor_delay_steps=_pick_int(self.sensor_delay_steps, u[1]),
+            accel_filter_tau_s=_pick(self.accel_filter_tau_s, u[2]),
+            valve_tau_s=_pick(self.valve_tau_s, u[3]),
+            valve_full_stroke_time_s=_pick(self.valve_full_stroke_time_s, u[4]),
+            valve_dead_steps=_pick_int(self.valve_dead_steps, u[5]),
+            valve_min_opening_frac=_pick(self.valve_min_opening_frac, u[6]),
+            leak_area_m2=_pick(self.leak_area_m2, u[7]),
+            fault=FAULT_NAMES[fault],
+            fault_time_s=_pick(self.fault_time_s, u[9]) if fault != FAULT_NONE else math.inf,
+            fault_max_opening_frac=_pick(self.fault_max_opening_frac, u[10]) if fault == FAULT_REDUCED else 1.0,
+            noise_key=key,
+        )
+
+
+def _ch(u, v, a, p, t, area) -> Channels:
+    return (u, v, a, p, p, t, t, area, 0.0)
+
+
+REALISM_PROFILES: dict[str, RealismParams] = {
+    "ideal": RealismParams(),
+    "lab": RealismParams(
+        noise_std=_ch(2e-5, 5e-3, 2.0, 1e3, 0.2, 1e-7),
+        noise_scale=(0.5, 1.5),
+        bias=_ch(5e-5, 0.01, 1.0, 1e3, 1.0, 2e-7),
+        quantization=_ch(1e-6, 1e-3, 0.05, 20.0, 0.01, 1e-9),
+        sensor_delay_steps=(1, 1),
+        accel_filter_tau_s=(0.05e-3, 0.1e-3),
+        valve_tau_s=(0.15e-3, 0.25e-3),
+        leak_area_m2=(0.05e-6, 0.2e-6),
+    ),
+    "harsh": RealismParams(
+        noise_std=_ch(2e-4, 0.03, 10.0, 5e3, 1.0, 5e-7),
+        noise_scale=(0.5, 1.5),
+        bias=_ch(5e-4, 0.05, 5.0, 5e3, 3.0, 1e-6),
+        quantization=_ch(2.5e-5, 5e-3, 0.5, 250.0, 0.1, 1e-8),
+        sensor_delay_steps=(2, 2),
+        accel_filter_tau_s=(0.2e-3, 0.4e-3),
+        valve_tau_s=(0.4e-3, 0.6e-3),
+        valve_full_stroke_time_s=(1.5e-3, 3e-3),
+        valve_dead_steps=(0, 1),
+        valve_min_opening_frac=(0.0, 0.02),
+        leak_area_m2=(0.3e-6, 1.5e-6),
+        p_valve_stuck=0.04,
+        p_valve_reduced=0.04,
+        fault_time_s=(0.0, 0.02),
+        fault_max_opening_frac=(0.3, 0.7),
+    ),
+}
+
+
+def derive_generator(parent: np.random.Generator) -> np.random.Generator:
+    """The realism generator of an env: a child of ``parent``'s seed sequence, without drawing from ``parent``."""
+    ss = getattr(parent.bit_generator, "seed_seq", None)
+    if not isinstance(ss, np.random.SeedSequence):  # not built from a seed sequence: take a seed from it instead
+        ss = np.random.SeedSequence(int(parent.integers(0, 2**63)))
+    child = np.random.SeedSequence(
+        ss.entropy, spawn_key=(*ss.spawn_key, REALISM_SPAWN_KEY), pool_size=ss.pool_size
+    )
+    return np.random.Generator(np.random.PCG64(child))
+
+
+class RealismBatch:
+    """Valves, sensors and leakage of ``n`` absorbers; used by ``AbsorberBatch`` only when not ideal."""
+
+    def __init__(self, n: int, params: RealismParams, valve_area_max_m2: float, control_period_s: float) -> None:
+        self.n = n
+        self.params = params
+        self.valve = ValveBatch(n, valve_area_max_m2, control_period_s, params.valve_dead_steps[1])
+        self.sensors = SensorBatch(n, control_period_s, np.array(params.quantization), params.sensor_delay_steps[1])
+        self.draws: list[RealismDraw | None] = [None] * n
+        self._parents: list[np.random.Generator | None] = [None] * n
+        self._rngs: list[np.random.Generator | None] = [None] * n
+
+    @classmethod
+    def create(cls, params: RealismParams | None, n: int, valve_area_max_m2: float,
+               control_period_s: float) -> RealismBatch | None:
+        """The batch for ``params``, or None when they have no effect (the ideal path)."""
+        if params is None or params.is_ideal:
+            return None
+        return cls(n, params, valve_area_max_m2, control_period_s)
+
+    def generator(self, i: int, parent: np.random.Generator | None) -> np.random.Generator:
+        """Env ``i``'s realism generator, derived anew whenever its ``np_random`` was replaced (reseeded)."""
+        if parent is not None and parent is not self._parents[i]:
+            self._parents[i] = parent
+            self._rngs[i] = derive_generator(parent)
+        if self._rngs[i] is None:
+            self._rngs[i] = np.random.default_rng()
+        return self._rngs[i]
+
+    def load(self, i: int, parent_rng: np.random.Generator | None, batch: Any) -> None:
+        """Draw env ``i``'s episode realism; set its leak, valve and sensors, and measure its reset observation."""
+        d = self.params.sample(self.generator(i, parent_rng))
+        self.draws[i] = d
+        batch.prm[i, P_LEAK_AREA] = d.leak_area_m2
+        fault = {v: k for k, v in FAULT_NAMES.items()}[d.fault]
+        batch.area[i] = self.valve.load(i, d.valve_tau_s, d.valve_full_stroke_time_s, d.valve_min_opening_frac,
+                                        d.valve_dead_steps, fault, d.fault_time_s, d.fault_max_opening_frac)
+        self.sensors.load(i, np.array(d.noise_std), np.array(d.bias), d.accel_filter_tau_s, d.sensor_delay_steps,
+                          d.noise_key)
+        self.sensors.measure(batch.state, batch.out, batch.area, batch.obs, row=i)
+
+    def actuate(self, command_m2: np.ndarray, time_s: np.ndarray) -> np.ndarray:
+        """Valve areas the kernel holds over the coming step [m^2] for the commanded ones."""
+        return self.valve.step(command_m2, time_s)
+
+    def sense(self, batch: Any) -> None:
+        """Replace every row of ``batch.obs`` by its measured observation after a step."""
+        self.sensors.measure(batch.state, batch.out, batch.area, batch.obs)

@@ -1,0 +1,210 @@
+"""The scripted baselines and the controller registry on the paper presets.
+
+Reference numbers: ``shared/reference/facts.md`` (nominal case 5 kg at 5 m/s: realisable optimum 809-810 N with
+the switch at about 40.5 mm and at most about 13.4 mm^2 of opening; best fixed orifice about 7.3 mm^2 and
+1740-1770 N, 2.15 times the optimum).
+"""
+
+from __future__ import annotations
+
+import math
+import pickle
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import impact_gym
+from baselines.controllers import SCRIPTED, make_controller
+from baselines.evaluate import evaluate, paper_suite, run_episode
+from baselines.hpc import HPC, HPCAnalog
+from baselines.oracle import Oracle
+from baselines.passive import DEFAULT_PASSIVE_AREA_M2, Passive, tuned_passive_result
+from impact_gym import PRESETS
+
+STROKE_END_M = 0.094 - 0.25e-3
+
+
+@pytest.fixture(scope="module")
+def env() -> gym.Env:
+    return gym.make(impact_gym.ENV_ID)
+
+
+def _play(env: gym.Env, controller, scenario: str) -> tuple[dict, list[dict]]:
+    controller.reset()
+    obs, info = env.reset(seed=0, options={"scenario": scenario})
+    memories = []
+    while True:
+        action, _ = controller.predict(obs)
+        memories.append(dict(getattr(controller, "_memory", {}).get(0, {})))
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            info["terminated"] = terminated
+            return info, memories
+
+
+def test_oracle_nominal_is_the_realisable_optimum(env: gym.Env) -> None:
+    info, mem = _play(env, Oracle.from_env(env), "single-nominal")
+    assert abs(info["peak_force"] - 809.5) / 809.5 < 0.01
+    assert info["terminated"] and not info["bottomed_out"]
+    assert info["max_displacement"] >= STROKE_END_M - 1e-6  # stops at the stroke end, as the optimum does
+    assert info["residual_energy"] < 0.01 * info["impact_energy"]
+    phases = [m["phase"] for m in mem]
+    k = phases.index("hold")
+    assert all(p == "build" for p in phases[:k]) and "build" not in phases[k:]
+    assert not any(m["saturated"] for m in mem)
+    assert 12.5e-6 < max(m["peak_area"] for m in mem) < 14.0e-6  # facts.md: at most about 13.4 mm^2
+
+
+def test_oracle_switch_point_nominal(env: gym.Env) -> None:
+    oracle = Oracle.from_env(env)
+    oracle.reset()
+    obs, info = env.reset(seed=0, options={"scenario": "single-nominal"})
+    while True:
+        action, _ = oracle.predict(obs)
+        if oracle._memory[0]["phase"] == "hold":
+            assert abs(info["displacement"] - 0.0405) < 1.0e-3  # facts.md: switch at about 40.5 mm
+            assert abs(info["force_abs"] - 809.5) < 10.0
+            break
+        obs, _, terminated, truncated, info = env.step(action)
+        assert not (terminated or truncated)
+
+
+@pytest.mark.parametrize("scenario", list(PRESETS))
+def test_oracle_stops_every_preset_without_bottoming_out(env: gym.Env, scenario: str) -> None:
+    info, mem = _play(env, Oracle.from_env(env), scenario)
+    assert info["terminated"] and not info["bottomed_out"]
+    assert not any(m.get("saturated") for m in mem)
+    assert max(m["peak_area"] for m in mem) < env.unwrapped.valve_area_max
+
+
+def test_oracle_needs_its_env() -> None:
+    with pytest.raises(ValueError, match="from_env"):
+        Oracle(30e-6, 1e-4)
+
+
+def test_oracle_ratio_to_itself_is_one() -> None:
+    suite = [e for e in paper_suite() if e.name in ("single-nominal", "double-10.4ms")]
+    run = evaluate(["oracle"], suite, progress=False, keep_traces=False)
+    assert [r["peak_force_ratio"] for r in run.records] == [1.0, 1.0]
+
+
+def test_passive_tuned_matches_facts() -> None:
+    area, peak, n_eval = tuned_passive_result()
+    assert 7.0e-6 <= area <= 7.5e-6  # facts.md: about 7.3 mm^2
+    assert 1720.0 <= peak <= 1775.0  # facts.md: about 1740-1770 N
+    assert abs(peak / 809.5 - 2.15) < 0.05
+    assert n_eval <= 40
+    assert tuned_passive_result() == (area, peak, n_eval)  # cached
+
+
+def test_passive_tuned_controller_stops_nominal(env: gym.Env) -> None:
+    ctrl = make_controller("passive-tuned", env)
+    area, peak, _ = tuned_passive_result()
+    assert ctrl.area_m2 == pytest.approx(area)
+    info, _ = _play(env, ctrl, "single-nominal")
+    assert not info["bottomed_out"]
+    assert info["residual_energy"] <= 1e-4 * info["impact_energy"]
+    assert info["peak_force"] == pytest.approx(peak, rel=1e-9)
+
+
+def test_passive_default_and_validation(env: gym.Env) -> None:
+    assert Passive.from_env(env).area_m2 == DEFAULT_PASSIVE_AREA_M2
+    assert Passive.from_env(env, area_m2=5e-6).decide({}, {}) == 5e-6
+    with pytest.raises(ValueError, match="largest opening"):
+        Passive.from_env(env, area_m2=1.0)
+    with pytest.raises(ValueError, match="area_m2"):
+        Passive.from_env(env, area_m2=-1e-6)
+
+
+@pytest.mark.parametrize("cls", [HPC, HPCAnalog])
+@pytest.mark.parametrize("scenario", list(PRESETS))
+def test_hpc_stops_within_the_stroke(env: gym.Env, cls: type, scenario: str) -> None:
+    info, mem = _play(env, cls.from_env(env), scenario)
+    assert info["terminated"] and not info["bottomed_out"]
+    assert info["max_displacement"] < 0.094  # within the stroke (the env ends at the first sub-step past d - 0.25 mm)
+    assert mem[0]["phase"] == "build"  # closed at first contact
+    assert "track" in {m["phase"] for m in mem}
+
+
+def test_hpc_identifies_the_mass_and_tracks(env: gym.Env) -> None:
+    info, mem = _play(env, HPCAnalog.from_env(env), "single-nominal")
+    masses = [m["equivalent_mass"] for m in mem if math.isfinite(m.get("equivalent_mass", math.nan))]
+    assert np.median(masses) == pytest.approx(5.0, rel=0.01)  # no disturbance: M_eq = M (Eq. 36)
+    assert info["peak_force"] < 1.02 * 809.5
+    info_d, _ = _play(env, HPC.from_env(env), "single-nominal")
+    assert info_d["peak_force"] < 2.0 * 809.5  # on/off is coarser, but bounded
+
+
+def test_hpc_validation(env: gym.Env) -> None:
+    with pytest.raises(ValueError, match="hysteresis"):
+        HPC.from_env(env, hysteresis=1.5)
+    with pytest.raises(ValueError, match="gain"):
+        HPCAnalog.from_env(env, gain=-1.0)
+
+
+@pytest.mark.parametrize("name", ["eppc", "eppc-optimal"])
+def test_eppc_through_the_registry(env: gym.Env, name: str) -> None:
+    ctrl = make_controller(name, env)
+    assert ctrl.name == name
+    info, mem = _play(env, ctrl, "single-nominal")
+    assert not info["bottomed_out"]
+    assert info["peak_force"] < 1.03 * 809.5
+    assert any(math.isfinite(m.get("equivalent_mass", math.nan)) for m in mem)
+
+
+def test_registry_builds_every_scripted_controller(env: gym.Env) -> None:
+    for name in SCRIPTED:
+        ctrl = make_controller(name, env)
+        assert ctrl.name == name
+        assert ctrl.privileged == (name == "oracle")
+
+
+def test_registry_errors(env: gym.Env, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="unknown controller 'nope'.*eppc"):
+        make_controller("nope", env)
+    with pytest.raises(ValueError, match="no SB3 model file"):
+        make_controller(str(tmp_path / "missing.zip"), env)
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(ValueError, match="not a loadable SB3 model"):
+        make_controller(str(bad), env)
+    from baselines.controllers import PRETRAINED_PATH
+
+    if not PRETRAINED_PATH.is_file():
+        with pytest.raises(ValueError, match="pretrained"):
+            make_controller("pretrained", env)
+
+
+def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: Path) -> None:
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, policy_kwargs={"net_arch": [8]}, seed=0, device="cpu")
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    model.save(run_dir / "model.zip")
+    ctrl = make_controller(str(run_dir / "model.zip"), env)
+    assert not ctrl.privileged
+    res = run_episode(env, ctrl, "single-nominal", controller_name="ppo")
+    assert res.record["n_steps"] > 0 and res.record["equivalent_mass_source"] == "env"
+    assert np.isfinite(res.trace["force_abs"]).all()
+    # A VecNormalize file beside the zip normalises the observations.
+    vn = VecNormalize(DummyVecEnv([lambda: gym.make(impact_gym.ENV_ID)]), norm_obs=True, norm_reward=False)
+    vn.obs_rms.mean = np.full(9, 0.5)
+    vn.obs_rms.var = np.full(9, 4.0)
+    vn.save(str(run_dir / "vecnormalize.pkl"))
+    ctrl = make_controller(str(run_dir / "model.zip"), env)
+    x = np.ones(9, dtype=np.float32)
+    assert np.allclose(ctrl.normalize(x), (1.0 - 0.5) / np.sqrt(4.0 + 1e-8), atol=1e-6)
+    # A model for another env is refused with both shapes in the message.
+    other = PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=64, batch_size=32, device="cpu")
+    other.save(tmp_path / "pendulum.zip")
+    with pytest.raises(ValueError, match="incompatible"):
+        make_controller(str(tmp_path / "pendulum.zip"), env)
+    # A corrupt VecNormalize file is a clear error.
+    (run_dir / "vecnormalize.pkl").write_bytes(pickle.dumps({"not": "vecnormalize"})[:5])
+    with pytest.raises(ValueError, match="VecNormalize"):
+        make_controller(str(run_dir / "model.zip"), env)

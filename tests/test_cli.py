@@ -1,0 +1,123 @@
+"""The ``impact-gym`` command line end to end: scenario file in, JSON / CSV / figures out, clear errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from baselines.cli import build_parser, main
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+@pytest.fixture()
+def scenarios(tmp_path: Path) -> Path:
+    p = tmp_path / "scenarios.json"
+    p.write_text(json.dumps([
+        {"name": "light-fast", "mass": 3.5, "velocity": 5.5},
+        {"name": "heavy-damped", "mass": 7.0, "velocity": 4.0, "damping": 30.0},
+    ]))
+    return p
+
+
+def test_compare_writes_json_csv_markdown_and_plots(tmp_path: Path, scenarios: Path, capsys) -> None:
+    out, csv_path, figs = tmp_path / "run.json", tmp_path / "run.csv", tmp_path / "figs"
+    md = tmp_path / "table.md"
+    status = main(["compare", "--controllers", "passive,oracle", "--scenarios", str(scenarios), "--out", str(out),
+                   "--csv", str(csv_path), "--plots", str(figs), "--markdown", str(md), "--no-progress"])
+    assert status == 0
+    printed = capsys.readouterr().out
+    assert "passive" in printed and "oracle" in printed and "peak / oracle" in printed
+    data = json.loads(out.read_text())
+    recs = data["records"]
+    assert len(recs) == 4
+    assert {(r["controller"], r["scenario_name"]) for r in recs} == {
+        (c, s) for c in ("passive", "oracle") for s in ("light-fast", "heavy-damped")}
+    assert all(r["peak_force_ratio"] == 1.0 for r in recs if r["controller"] == "oracle")
+    assert (tmp_path / "run.npz").is_file()
+    rows = list(csv.DictReader(csv_path.open()))
+    assert len(rows) == 4 and {"peak_force_ratio", "scenario.mass", "valve_travel"} <= set(rows[0])
+    assert sorted(p.name for p in figs.glob("*.png")) == ["heavy-damped.png", "light-fast.png"]
+    assert "| passive | file |" in md.read_text()
+    # plot: figures again from the saved run (JSON + companion npz).
+    figs2 = tmp_path / "figs2"
+    assert main(["plot", "--run", str(out), "--out", str(figs2), "--scenario", "light-fast"]) == 0
+    assert [p.name for p in figs2.glob("*.png")] == ["light-fast.png"]
+    (tmp_path / "run.npz").unlink()
+    assert main(["plot", "--run", str(out), "--out", str(figs2)]) == 2
+    assert "traces file" in capsys.readouterr().err
+
+
+def test_eval_random_suite(tmp_path: Path) -> None:
+    out = tmp_path / "eval.json"
+    assert main(["eval", "--controller", "hpc", "--suite", "random", "--episodes", "2", "--seed", "5",
+                 "--control-period", "2e-4", "--out", str(out), "--no-progress"]) == 0
+    recs = json.loads(out.read_text())["records"]
+    assert [r["scenario_name"] for r in recs] == ["random-s5", "random-s6"]
+    assert all(r["control_period_s"] == 2e-4 for r in recs)
+
+
+@pytest.mark.parametrize(
+    ("content", "needles"),
+    [
+        ('[{"mass": 5.0, "velocity": 5.0}, {"mass": 5.0, "velocity": -2.0}]', ["entry 1", "velocity"]),
+        ('[{"mass": 5.0, "velocity": 5.0, "stifness": 10}]', ["entry 0", "stifness"]),
+        ("[{oops", ["not valid JSON"]),
+    ],
+)
+def test_bad_scenario_file_exits_nonzero_naming_the_field(tmp_path: Path, content: str, needles: list[str],
+                                                          capsys) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(content)
+    status = main(["eval", "--controller", "passive", "--scenarios", str(bad), "--no-progress"])
+    assert status == 2
+    err = capsys.readouterr().err
+    assert err.startswith("impact-gym: error:")
+    for n in needles:
+        assert n in err
+
+
+def test_unknown_controller_exits_nonzero(capsys) -> None:
+    assert main(["eval", "--controller", "nope", "--no-progress"]) == 2
+    assert "unknown controller 'nope'" in capsys.readouterr().err
+
+
+def test_demo_small(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--episodes", "2", "--controllers", "passive,oracle",
+                 "--random-figures", "1", "--no-progress"]) == 0
+    for name in ("table.md", "table.txt", "run.json", "run.npz", "run.csv"):
+        assert (out / name).is_file(), name
+    md = (out / "table.md").read_text()
+    assert "| oracle | paper-single |" in md and "| passive | random-" in md
+    figs = sorted(p.name for p in (out / "figures").glob("*.png"))
+    assert "single-nominal.png" in figs and "random-s0.png" in figs and "random-s1.png" not in figs
+
+
+def test_parser_has_the_subcommands() -> None:
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    assert {"eval", "compare", "plot", "demo"} <= set(sub.choices)
+
+
+def test_python_dash_m_baselines(tmp_path: Path, scenarios: Path) -> None:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
+    out = tmp_path / "sub.json"
+    proc = subprocess.run(
+        [sys.executable, "-m", "baselines", "eval", "--controller", "passive-tuned", "--scenarios", str(scenarios),
+         "--out", str(out), "--no-progress"],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "passive-tuned" in proc.stdout and out.is_file()
+    bad = tmp_path / "bad.json"
+    bad.write_text('[{"mass": 0, "velocity": 5}]')
+    proc = subprocess.run([sys.executable, "-m", "baselines", "eval", "--controller", "passive", "--scenarios",
+                           str(bad)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "entry 0" in proc.stderr and "mass" in proc.stderr

@@ -1,0 +1,214 @@
+"""The evaluation harness: metrics on hand-checkable cases, suites, scenario files, run files."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import impact_gym
+from baselines.evaluate import (
+    TRACE_FIELDS,
+    build_suite,
+    evaluate,
+    file_suite,
+    hold_phase_metrics,
+    load_run,
+    oracle_peak_force,
+    paper_suite,
+    random_suite,
+    run_episode,
+    save_csv,
+    save_run,
+    summarize,
+    summary_markdown,
+)
+from baselines.passive import Passive
+from impact_gym import PRESETS
+
+
+@pytest.fixture(scope="module")
+def env() -> gym.Env:
+    return gym.make(impact_gym.ENV_ID)
+
+
+@pytest.fixture(scope="module")
+def passive_nominal(env: gym.Env):
+    return run_episode(env, Passive.from_env(env, area_m2=6e-6), "single-nominal", scenario_name="single-nominal")
+
+
+def test_fixed_opening_metrics_by_hand(passive_nominal) -> None:
+    rec, tr = passive_nominal.record, passive_nominal.trace
+    area = tr["valve_area"]
+    # Row 0 is the closed start; every step applies the same opening (up to the float32 action).
+    assert area[0] == 0.0
+    assert np.allclose(area[1:], 6e-6, rtol=1e-6)
+    # Total variation: the one jump from 0 to the opening.
+    assert rec["valve_travel"] == pytest.approx(6e-6, rel=1e-6)
+    assert rec["valve_travel"] == pytest.approx(np.abs(np.diff(area)).sum(), rel=1e-9)
+    # Peak force: the max over the trace, at sub-step resolution at least as large.
+    assert rec["peak_force"] >= tr["force_abs"].max()
+    assert rec["peak_force"] == pytest.approx(tr["force_abs"].max(), rel=2e-3)
+    assert rec["max_displacement"] == pytest.approx(tr["displacement"].max())
+    assert rec["n_steps"] == len(tr["t"]) - 1
+    assert rec["return"] == pytest.approx(tr["reward"].sum())
+    assert rec["peak_valve_area"] == pytest.approx(6e-6, rel=1e-6)
+    assert rec["decision_time_s"] > 0.0
+    # No disturbance: the absorbed energy is the impact energy less what is left.
+    assert rec["absorbed_energy"] == pytest.approx(rec["impact_energy"] - rec["residual_energy"], rel=5e-3)
+    # A fixed orifice keeps no identification: the env's true M_eq is traced (5 kg once the force is up).
+    assert rec["equivalent_mass_source"] == "env"
+    assert np.nanmedian(tr["equivalent_mass"]) == pytest.approx(5.0, rel=1e-3)
+    assert set(tr) == set(TRACE_FIELDS)
+    assert all(len(v) == len(tr["t"]) for v in tr.values())
+    assert not rec["bottomed_out"] and math.isnan(rec["peak_force_ratio"])
+
+
+def test_hold_phase_metrics_on_a_hand_made_trace() -> None:
+    t = np.arange(6) * 1e-3
+    base = {"t": t, "force_opt": np.full(6, 100.0), "kinetic_energy": np.full(6, 10.0)}
+    flat = {**base, "force_abs": np.array([0.0, 60.0, 100.0, 100.0, 100.0, 100.0])}
+    start, spread, err = hold_phase_metrics(flat, 10.0)
+    assert start == pytest.approx(2e-3) and spread == 0.0 and err == 0.0
+    ripple = {**base, "force_abs": np.array([0.0, 96.0, 104.0, 96.0, 104.0, 96.0])}
+    start, spread, err = hold_phase_metrics(ripple, 10.0)
+    assert start == pytest.approx(1e-3)
+    assert spread == pytest.approx(np.std([96, 104, 96, 104, 96]) / 99.2)
+    assert err == pytest.approx(math.sqrt(16.0) / 100.0)
+    # The hold ends once the object has stopped (kinetic energy <= 1e-4 of the impact energy).
+    stopped = {**ripple, "kinetic_energy": np.array([10.0, 10.0, 10.0, 1e-4, 0.0, 0.0])}
+    _, spread, _ = hold_phase_metrics(stopped, 10.0)
+    assert spread == pytest.approx(np.std([96, 104, 96]) / np.mean([96, 104, 96]))
+    never = {**base, "force_abs": np.full(6, 10.0)}
+    assert all(math.isnan(x) for x in hold_phase_metrics(never, 10.0))
+
+
+def test_oracle_ratio_is_one_and_others_are_scored_against_it() -> None:
+    suite = [e for e in paper_suite() if e.name in ("single-nominal", "single-viscous")]
+    run = evaluate(["passive", "oracle"], suite, progress=False)
+    by = {(r["controller"], r["scenario_name"]): r for r in run.records}
+    for name in ("single-nominal", "single-viscous"):
+        o, p = by[("oracle", name)], by[("passive", name)]
+        assert o["peak_force_ratio"] == 1.0 and o["privileged"]
+        assert p["oracle_peak_force"] == o["peak_force"]
+        assert p["peak_force_ratio"] == pytest.approx(p["peak_force"] / o["peak_force"])
+        assert p["peak_force_ratio"] > 1.5
+    assert by[("oracle", "single-nominal")]["equivalent_mass_source"] == "controller"
+    assert len(run.traces) == len(run.records) == 4
+    # Cached: the same reference without running the oracle again.
+    assert oracle_peak_force(PRESETS["single-nominal"]) == by[("oracle", "single-nominal")]["peak_force"]
+
+
+def test_evaluate_without_the_oracle_still_gives_ratios() -> None:
+    suite = [e for e in paper_suite() if e.name == "single-elastic"]
+    run = evaluate(["passive"], suite, progress=False, keep_traces=False)
+    assert run.traces == [None]
+    assert 1.5 < run.records[0]["peak_force_ratio"] < 3.0
+
+
+def test_random_suite_is_what_reset_draws(env: gym.Env) -> None:
+    suite = random_suite(3, seed=11)
+    assert [e.name for e in suite] == ["random-s11", "random-s12", "random-s13"]
+    for i, e in enumerate(suite):
+        _, info = env.reset(seed=11 + i)
+        assert info["scenario"] == e.scenario.to_dict()
+        assert e.group == ("random-double" if e.scenario.has_second_impact else "random-single")
+    assert [e.scenario for e in random_suite(3, seed=11)] == [e.scenario for e in suite]
+    with pytest.raises(ValueError, match="episodes"):
+        random_suite(0)
+
+
+def test_paper_suite_and_build_suite() -> None:
+    assert [e.name for e in paper_suite()] == list(PRESETS)
+    assert len(build_suite("paper+random", episodes=2)) == len(PRESETS) + 2
+    with pytest.raises(ValueError, match="unknown suite"):
+        build_suite("bogus")
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "scenarios.json"
+    p.write_text(text)
+    return p
+
+
+def test_scenario_file_ok(tmp_path: Path) -> None:
+    p = _write(tmp_path, json.dumps([{"name": "light", "mass": 3.0, "velocity": 4.0}, "double-6.8ms",
+                                     {"mass": 6.0, "velocity": 5.0, "damping": 20.0}]))
+    suite = file_suite(p)
+    assert [e.name for e in suite] == ["light", "double-6.8ms", "scenarios-2"]
+    assert suite[0].scenario.mass == 3.0 and suite[2].scenario.damping == 20.0
+    assert {e.group for e in suite} == {"file"}
+
+
+@pytest.mark.parametrize(
+    ("text", "pattern"),
+    [
+        ('[{"mass": 5.0, "velocity": 5.0},', "not valid JSON.*line 1"),
+        ('{"mass": 5.0}', "expected a non-empty JSON list"),
+        ("[]", "expected a non-empty JSON list"),
+        ('[{"mass": 5.0, "velocity": 5.0}, {"mass": -1.0, "velocity": 5.0}]', r"entry 1: scenario\.mass must be > 0"),
+        ('[{"mass": 5.0, "velocity": 5.0, "colour": 1}]', r"entry 0: .*unknown key.*colour"),
+        ('[{"mass": 5.0}]', "entry 0: .*velocity"),
+        ('[{"mass": 5.0, "velocity": "fast"}]', r"entry 0: scenario\.velocity must be a number"),
+        ('[{"mass": 4.0, "velocity": 4.5, "second_mass": 2.0}]', "entry 0: .*second_time"),
+        ('["no-such-preset"]', "entry 0: unknown scenario preset"),
+        ("[3]", "entry 0: expected a scenario dict"),
+        ('[{"name": "a", "mass": 5, "velocity": 5}, {"name": "a", "mass": 4, "velocity": 5}]', "duplicate"),
+    ],
+)
+def test_scenario_file_errors_name_the_entry_and_field(tmp_path: Path, text: str, pattern: str) -> None:
+    p = _write(tmp_path, text)
+    with pytest.raises(ValueError, match=pattern) as exc:
+        file_suite(p)
+    assert str(p) in str(exc.value)
+
+
+def test_scenario_file_missing(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="no such file"):
+        file_suite(tmp_path / "nothing.json")
+
+
+def test_run_files_round_trip(tmp_path: Path, passive_nominal) -> None:
+    from baselines.evaluate import RunResult
+
+    rec = dict(passive_nominal.record)
+    run = RunResult([rec, dict(rec, controller="other")], [passive_nominal.trace, None], {"note": "x"})
+    npz = save_run(run, tmp_path / "run.json")
+    assert npz == tmp_path / "run.npz" and npz.is_file()
+    back = load_run(tmp_path / "run.json")
+    assert back.meta["note"] == "x" and back.meta["traces"] == "run.npz"
+    assert back.records[0]["peak_force"] == rec["peak_force"]
+    assert back.records[0]["peak_force_ratio"] is None  # nan -> null in JSON
+    for k in TRACE_FIELDS:
+        np.testing.assert_array_equal(back.traces[0][k], passive_nominal.trace[k])
+    assert back.traces[1] is None
+    save_csv(back.records, tmp_path / "run.csv")
+    rows = list(csv.DictReader((tmp_path / "run.csv").open()))
+    assert len(rows) == 2 and float(rows[0]["scenario.mass"]) == 5.0 and rows[1]["controller"] == "other"
+    npz.unlink()
+    with pytest.raises(ValueError, match="traces file"):
+        load_run(tmp_path / "run.json")
+    assert load_run(tmp_path / "run.json", traces=False).traces == [None, None]
+
+
+def test_summary_counts() -> None:
+    recs = [
+        {"controller": "a", "group": "g1", "peak_force_ratio": 1.0, "peak_force": 800.0, "bottomed_out": False,
+         "return": -1.0, "hold_force_spread": 0.1, "residual_energy": 0.2, "decision_time_s": 1e-5},
+        {"controller": "a", "group": "g2", "peak_force_ratio": 2.0, "peak_force": 1600.0, "bottomed_out": True,
+         "return": -3.0, "hold_force_spread": float("nan"), "residual_energy": 0.4, "decision_time_s": 3e-5},
+    ]
+    rows = summarize(recs)
+    assert [r["group"] for r in rows] == ["g1", "g2", "all"]
+    total = rows[-1]
+    assert total["n"] == 2 and total["bottom_outs"] == 1
+    assert total["peak_ratio_mean"] == 1.5 and total["peak_ratio_max"] == 2.0
+    assert total["hold_spread_mean"] == pytest.approx(0.1)  # nan ignored
+    assert total["decision_time_us"] == pytest.approx(20.0)
+    md = summary_markdown(rows)
+    assert md.count("\n") == 5 and "| a | all | 2 | 1.500 | 2.000 |" in md
