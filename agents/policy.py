@@ -16,9 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from .cli import ALGOS
 from .features import absorber_features
-
-ALGOS = ("ppo", "sac", "td3", "tqc")
 
 
 def algo_class(name: str):

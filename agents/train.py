@@ -208,23 +208,6 @@ def _previous_wall_time(resume: str | Path | None) -> float:
     return json.loads(meta.read_text()).get("train_wall_time_s", 0.0) if meta.is_file() else 0.0
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--algo", choices=ALGOS, default="ppo")
-    p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the YAML's n_timesteps)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="run directory (model.zip, vecnormalize.pkl, agent.json, tb/)")
-    p.add_argument("--conf-file", default=None, help="rl-zoo3 YAML (default agents/hyperparams/<algo>.yml)")
-    p.add_argument("--resume", default=None, help="continue the run saved in this directory")
-    p.add_argument("--n-envs", type=int, default=None)
-    p.add_argument("--eval-freq", type=int, default=50_000, help="env steps between suite evaluations (0: none)")
-    p.add_argument("--eval-episodes", type=int, default=20)
-    p.add_argument("--checkpoint-freq", type=int, default=100_000)
-    p.add_argument("--vec", choices=("native", "dummy"), default="native")
-    p.add_argument("--keep-checkpoints", action="store_true", help="keep every checkpoint in DIR/checkpoints/")
-    p.add_argument("--no-progress", action="store_true")
-    p.add_argument("--no-tensorboard", action="store_true")
-
-
 def run_from_args(args: argparse.Namespace) -> int:
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     out = train(args.algo, args.timesteps, args.seed, args.out, conf_file=args.conf_file, resume=args.resume,
@@ -238,6 +221,8 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    from .cli import add_arguments
+
     parser = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.splitlines()[0])
     add_arguments(parser)
     return run_from_args(parser.parse_args(argv))

@@ -55,6 +55,10 @@ class Controller(ABC):
         """Forget everything about the current episode(s)."""
         self._memory.clear()
 
+    def memory(self, index: int = 0) -> dict[str, Any]:
+        """What the controller keeps about sub-env ``index``'s episode (read-only view for the harness)."""
+        return self._memory.get(index, {})
+
     def area_to_action(self, area_m2: float) -> float:
         """Valve area [m^2] to the action in [-1, 1] (the inverse of the env's linear map), clipped to range."""
         frac = min(max(area_m2 / self.valve_area_max_m2, 0.0), 1.0)

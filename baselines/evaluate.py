@@ -234,13 +234,9 @@ def make_env(control_period_s: float | None = None, **env_kwargs: Any) -> gym.En
 
 def _controller_memory(controller: Any) -> dict[str, Any]:
     # Scripted controllers (``baselines.base.Controller``) keep one memory dict per sub-env; the harness reads
-    # sub-env 0's (read-only) for the identified equivalent mass.
-    mem = getattr(controller, "_memory", None)
-    if isinstance(mem, dict):
-        m0 = mem.get(0)
-        if isinstance(m0, dict):
-            return m0
-    return {}
+    # sub-env 0's (read-only) for the identified equivalent mass. SB3 models have none.
+    memory = getattr(controller, "memory", None)
+    return memory(0) if callable(memory) else {}
 
 
 def hold_phase_metrics(trace: dict[str, np.ndarray], impact_energy_j: float) -> tuple[float, float, float]:

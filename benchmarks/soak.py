@@ -13,9 +13,9 @@ flow through the valve and the leak moves energy between the chambers but keeps 
 the integrator's error only; ``ENERGY_TOLERANCE`` bounds it relative to the impact energy.
 
 Random realism: ``CHAOS`` has every option of ``impact_gym.realism`` on with wide ranges (drawn per episode),
-including 20 % stuck and 20 % reduced-maximum valve faults; a quarter of the envs of each run use each of
-``ideal``, ``lab``, ``harsh`` and ``CHAOS`` in the vector soak. ``tests/test_soak.py`` runs a smaller count
-of the same checks in the suite.
+including 20 % stuck and 20 % reduced-maximum valve faults, and a 30 ms time limit (truncations); a quarter of
+the envs use each of ``ideal``, ``lab``, ``harsh`` and ``CHAOS`` (the single-env soak takes them in turn).
+``tests/test_soak.py`` runs a smaller count of the same checks in the suite.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 #: Bound on |residual| / E_imp at every episode end (measured worst case is far below; see the test's report).
-ENERGY_TOLERANCE = 1e-3
+ENERGY_TOLERANCE = 1e-4
 
 CHAOS = {
     "noise_std": (1e-4, 0.02, 10.0, 5e3, 5e3, 1.0, 1.0, 5e-7, 1e-6),
@@ -51,6 +51,13 @@ CHAOS = {
     "fault_max_opening_frac": (0.0, 1.0),
 }
 PROFILES = ("ideal", "lab", "harsh", CHAOS)
+
+
+def _time_limit(spec) -> float:
+    """The CHAOS envs get a short time limit (30 ms) so truncations are soaked too; the others the default."""
+    from impact_gym.config import DEFAULT_MAX_EPISODE_TIME_S
+
+    return 0.03 if spec is CHAOS else DEFAULT_MAX_EPISODE_TIME_S
 
 
 def _energy_residual(sim, rows: np.ndarray, gas_energy0: float) -> np.ndarray:
@@ -97,7 +104,8 @@ def soak_vector(n_episodes: int, width: int, seed: int = 0, realism=None) -> dic
 
     specs = PROFILES if realism is None else (realism,)
     widths = [width // len(specs) + (1 if k < width % len(specs) else 0) for k in range(len(specs))]
-    envs = [PneumaticAbsorberVectorEnv(num_envs=w, realism=spec) for w, spec in zip(widths, specs, strict=True)]
+    envs = [PneumaticAbsorberVectorEnv(num_envs=w, realism=spec, max_episode_time_s=_time_limit(spec))
+            for w, spec in zip(widths, specs, strict=True)]
     u0 = _gas_energy0(envs[0].absorber)
     rng = np.random.default_rng(seed)
     levels = [rng.uniform(-1.0, 0.5, size=(env.num_envs, 1)) for env in envs]
@@ -132,11 +140,11 @@ def soak_single(n_episodes: int, seed: int = 0) -> dict:
 
     import impact_gym
 
-    envs = [gym.make(impact_gym.ENV_ID, realism=spec) for spec in PROFILES]
+    envs = [gym.make(impact_gym.ENV_ID, realism=spec, max_episode_time_s=_time_limit(spec)) for spec in PROFILES]
     u0 = _gas_energy0(envs[0].unwrapped.absorber)
     rng = np.random.default_rng(seed)
     t0 = time.perf_counter()
-    steps = bottomed = 0
+    steps = bottomed = truncated = 0
     worst = 0.0
     for ep in range(n_episodes):
         env = envs[ep % len(envs)]
@@ -149,10 +157,12 @@ def soak_single(n_episodes: int, seed: int = 0) -> dict:
             if term or trunc:
                 break
         bottomed += int(info["bottomed_out"])
+        truncated += int(trunc)
         worst = max(worst, float(_energy_residual(env.unwrapped.simulator, np.array([0]), u0)[0]))
     elapsed = time.perf_counter() - t0
     return {"mode": "single", "episodes": n_episodes, "env_steps": steps, "seconds": elapsed,
-            "bottomed_out": bottomed, "worst_energy_residual": worst, "energy_tolerance": ENERGY_TOLERANCE}
+            "bottomed_out": bottomed, "truncated": truncated, "worst_energy_residual": worst,
+            "energy_tolerance": ENERGY_TOLERANCE}
 
 
 def main() -> None:
@@ -170,7 +180,8 @@ def main() -> None:
                 soak_single(args.single_episodes if args.single_episodes is not None else args.episodes, args.seed)):
         rate = res["env_steps"] / res["seconds"]
         print(f"{res['mode']:>6}: {res['episodes']} episodes, {res['env_steps']} env steps in {res['seconds']:.1f} s "
-              f"({rate:,.0f} steps/s); bottomed out {res['bottomed_out']}; worst energy residual "
+              f"({rate:,.0f} steps/s); bottomed out {res['bottomed_out']}, truncated {res['truncated']}; "
+              f"worst energy residual "
               f"{res['worst_energy_residual']:.2e} E_imp (tolerance {ENERGY_TOLERANCE:g}); no exception, all finite")
         if res["worst_energy_residual"] > ENERGY_TOLERANCE:
             raise SystemExit(f"energy residual above tolerance in the {res['mode']} soak")

@@ -202,7 +202,7 @@ class PneumaticAbsorberEnv(gym.Env[np.ndarray, np.ndarray]):
                 return resolve_scenario(options["scenario"])
         if self.config.scenario is not None:
             return self.config.scenario
-        return self.config.randomization.sample(self.np_random)
+        return self.config.randomization.sample(self.np_random, self.config.absorber.stroke_m)
 
     def step(self, action: np.ndarray):
         if self._done:

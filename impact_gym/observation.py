@@ -18,6 +18,10 @@ the opening applied during the last control step; time runs from the first conta
 (not tied to one absorber) so ``decode_observation`` needs nothing but the observation. Values beyond the
 space bounds (far outside any physical state of the absorber) saturate at them. The impacting masses and
 the disturbance forces are never observed: controllers must infer them.
+
+These are ideal sensors. With the env's ``realism`` option the observation is degraded by ``sensors.py``
+(noise, bias, quantisation, sampling delay, accelerometer low-pass) and entry 7 is the valve's actual
+(mean) opening over the last step as the valve model (``valve.py``) applied it; the scales are unchanged.
 """
 
 from __future__ import annotations

@@ -165,23 +165,29 @@ Range = tuple[float, float]
 
 @dataclass(frozen=True)
 class RandomizationSpec:
-    """How ``reset`` draws a scenario when none is given (uniform ranges, SI units, probabilities in [0, 1]).
+    """How ``reset`` draws a scenario when none is given (uniform ranges, probabilities in [0, 1]).
 
-    Each disturbance kind is present with its probability and then uniform in its range; a second impact
-    happens with ``p_second_impact``. Draws use the env's ``np_random``, in a fixed order, so a seed gives the
-    same scenario in the single and the vector env.
+    Masses, velocities and the second impact in SI units. The disturbances are drawn relative to the ideal
+    constant force of object I, ``F_ref = M_I v_I0^2 / (2 d)``, so that every draw stays physically trackable
+    (an absolute spring of the paper's 2000 N/m would carry more than the whole optimal force of a light, slow
+    object, and no valve could then hold the force): ``stiffness = s F_ref / d`` (the spring's force at full
+    stroke is ``s F_ref``), ``damping = s F_ref / v_I0``, ``friction = s F_ref``, ``external_force = s F_ref``.
+    The paper's 5 kg at 5 m/s case has ``F_ref`` = 665 N: k = 2000 N/m is s = 0.28, c = 40 N s/m is s = 0.30.
+    Each disturbance kind is present with its probability; a second impact happens with ``p_second_impact``.
+    Draws use the env's ``np_random``, 16 numbers per reset in a fixed order (every draw is made whether or
+    not it is used), so a seed gives the same scenario in the single and the vector env.
     """
 
     mass_kg: Range = (3.0, 8.0)
     velocity_m_s: Range = (3.0, 6.0)
     p_elastic: float = 0.5
-    stiffness_n_m: Range = (0.0, 4000.0)
+    stiffness_rel: Range = (0.0, 0.5)
     p_viscous: float = 0.5
-    damping_n_s_m: Range = (0.0, 80.0)
+    damping_rel: Range = (0.0, 0.5)
     p_friction: float = 0.25
-    friction_n: Range = (0.0, 30.0)
+    friction_rel: Range = (0.0, 0.1)
     p_external: float = 0.25
-    external_force_n: Range = (0.0, 60.0)
+    external_force_rel: Range = (0.0, 0.2)
     p_second_impact: float = 0.3
     second_mass_kg: Range = (1.0, 3.0)
     second_velocity_m_s: Range = (4.0, 6.0)
@@ -193,9 +199,9 @@ class RandomizationSpec:
         own = "randomization"
         lows = {"mass_kg": (0.0, True), "velocity_m_s": (0.0, True), "second_mass_kg": (0.0, True),
                 "second_velocity_m_s": (0.0, True), "second_time_s": (0.0, True),
-                "contact_stiffness_n_m": (0.0, True), "stiffness_n_m": (0.0, False),
-                "damping_n_s_m": (0.0, False), "friction_n": (0.0, False),
-                "contact_damping_n_s_m": (0.0, False), "external_force_n": (None, False)}
+                "contact_stiffness_n_m": (0.0, True), "stiffness_rel": (0.0, False),
+                "damping_rel": (0.0, False), "friction_rel": (0.0, False),
+                "contact_damping_n_s_m": (0.0, False), "external_force_rel": (None, False)}
         for f in fields(self):
             value = getattr(self, f.name)
             if f.name.startswith("p_"):
@@ -227,21 +233,27 @@ class RandomizationSpec:
             )
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
 
-    def sample(self, rng: np.random.Generator) -> Scenario:
-        """Draw one scenario. Every draw is made whether or not it is used, so the stream stays aligned."""
+    def sample(self, rng: np.random.Generator, stroke_m: float = 0.094) -> Scenario:
+        """Draw one scenario for an absorber of stroke ``stroke_m`` [m] (default Table 2's 94 mm).
+
+        16 uniform numbers per draw, always all of them, so the stream stays aligned.
+        """
         u = rng.random(16)
 
         def pick(r: Range, x: float) -> float:
             return r[0] + (r[1] - r[0]) * x
 
+        mass = pick(self.mass_kg, u[0])
+        velocity = pick(self.velocity_m_s, u[1])
+        f_ref = 0.5 * mass * velocity**2 / stroke_m
         second = u[10] < self.p_second_impact
         return Scenario(
-            mass=pick(self.mass_kg, u[0]),
-            velocity=pick(self.velocity_m_s, u[1]),
-            stiffness=pick(self.stiffness_n_m, u[3]) if u[2] < self.p_elastic else 0.0,
-            damping=pick(self.damping_n_s_m, u[5]) if u[4] < self.p_viscous else 0.0,
-            friction=pick(self.friction_n, u[7]) if u[6] < self.p_friction else 0.0,
-            external_force=pick(self.external_force_n, u[9]) if u[8] < self.p_external else 0.0,
+            mass=mass,
+            velocity=velocity,
+            stiffness=pick(self.stiffness_rel, u[3]) * f_ref / stroke_m if u[2] < self.p_elastic else 0.0,
+            damping=pick(self.damping_rel, u[5]) * f_ref / velocity if u[4] < self.p_viscous else 0.0,
+            friction=pick(self.friction_rel, u[7]) * f_ref if u[6] < self.p_friction else 0.0,
+            external_force=pick(self.external_force_rel, u[9]) * f_ref if u[8] < self.p_external else 0.0,
             second_mass=pick(self.second_mass_kg, u[11]) if second else None,
             second_velocity=pick(self.second_velocity_m_s, u[12]) if second else None,
             second_time=pick(self.second_time_s, u[13]) if second else None,

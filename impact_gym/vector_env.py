@@ -122,7 +122,7 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
 
     def _load(self, i: int, scenario: Scenario | None) -> None:
         if scenario is None:
-            scenario = self.config.scenario or self.config.randomization.sample(self._rngs[i])
+            scenario = self.config.scenario or self.config.randomization.sample(self._rngs[i], self.config.absorber.stroke_m)
         self._sim.load(i, scenario, self._rngs[i])
 
     def step(self, actions: np.ndarray):

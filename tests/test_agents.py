@@ -167,3 +167,25 @@ def test_suite_eval_callback_logs_agent_and_eppc_scores(tmp_path: Path) -> None:
     assert last["eppc_bottomed_out"] == 0.0
     assert np.isfinite(last["mean_return"]) and last["mean_peak_force_ratio"] > 0.5
     assert (out / "best" / "model.zip").is_file()
+
+
+def test_impact_gym_train_subcommand_end_to_end(tmp_path: Path) -> None:
+    from baselines.cli import main
+
+    conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"])
+    status = main(["train", "--algo", "ppo", "--timesteps", "512", "--seed", "5", "--out", str(tmp_path / "run"),
+                   "--conf-file", str(conf), "--eval-freq", "0", "--no-progress", "--no-tensorboard"])
+    assert status == 0
+    assert AgentController.load(tmp_path / "run").model.num_timesteps >= 512
+    # and the harness' eval subcommand scores it like any controller
+    status = main(["eval", "--controller", str(tmp_path / "run" / "model.zip"), "--scenarios",
+                   str(_scenario_file(tmp_path)), "--out", str(tmp_path / "eval.json")])
+    assert status == 0
+    records = json.loads((tmp_path / "eval.json").read_text())["records"]
+    assert len(records) == 1 and records[0]["peak_force"] > 0.0
+
+
+def _scenario_file(tmp_path: Path) -> Path:
+    path = tmp_path / "scenarios.json"
+    path.write_text(json.dumps([{"mass": 5.0, "velocity": 5.0, "damping": 40.0}]))
+    return path

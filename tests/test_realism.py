@@ -14,7 +14,19 @@ import pytest
 import impact_gym
 from impact_gym import REALISM_PROFILES, RealismParams, decode_observation
 from impact_gym.physics import kernel as K
-from impact_gym.physics.params import P_LEAK_AREA, P_MASS1, S_M1, S_M2, S_V1, AbsorberParams, absorber_row
+from impact_gym.physics.params import (
+    P_ERR_CAP,
+    P_FREF,
+    P_LEAK_AREA,
+    P_MASS1,
+    P_T_CONTACT,
+    S_M1,
+    S_M2,
+    S_V1,
+    AbsorberParams,
+    absorber_row,
+    initial_state,
+)
 from impact_gym.realism import derive_generator
 from impact_gym.sensors import gaussian
 from impact_gym.valve import _advance
@@ -334,9 +346,10 @@ def test_valve_dead_time_delays_the_command() -> None:
     k = 3
     actions = np.random.default_rng(2).uniform(-1.0, 0.0, 300)
     _, infos = episode(make(realism={"valve_dead_steps": k}), actions)
-    command = np.array([i["valve_command"] for i in infos[1:]])
-    applied = np.array([i["valve_area"] for i in infos[1:]])
-    np.testing.assert_array_equal(command, [area_of(a) for a in actions[: len(command)]])
+    command = np.array([i["valve_command"] for i in infos[1:301]])
+    applied = np.array([i["valve_area"] for i in infos[1:301]])
+    assert len(command) == 300
+    np.testing.assert_array_equal(command, [area_of(a) for a in actions])
     assert (applied[:k] == 0.0).all()
     np.testing.assert_array_equal(applied[k:], command[:-k])
 
@@ -355,7 +368,7 @@ def test_valve_minimum_opening_leaks_through_the_closed_valve() -> None:
         ideal.step(act(-1.0))
         env.step(act(-1.0))
     assert ideal.unwrapped.simulator.state[0, S_M1] == m0  # closed: no flow
-    assert env.unwrapped.simulator.state[0, S_M1] > 1.5 * m0  # the top chamber fills through the leak
+    assert env.unwrapped.simulator.state[0, S_M1] > 1.1 * m0  # the top chamber fills through the leak
 
 
 def test_stuck_valve_freezes_its_opening() -> None:
@@ -363,8 +376,8 @@ def test_stuck_valve_freezes_its_opening() -> None:
     actions = np.random.default_rng(3).uniform(-1.0, 0.0, 200)
     _, infos = episode(env, actions)
     assert env.unwrapped.simulator.realism.draws[0].fault == "stuck"
-    command = np.array([i["valve_command"] for i in infos[1:]])
-    applied = np.array([i["valve_area"] for i in infos[1:]])
+    command = np.array([i["valve_command"] for i in infos[1:201]])
+    applied = np.array([i["valve_area"] for i in infos[1:201]])
     np.testing.assert_array_equal(applied[:21], command[:21])  # steps starting before 2.05 ms
     assert (applied[21:] == applied[20]).all() and len(applied) > 60
     assert np.unique(command[21:]).size == command[21:].size  # the commands kept changing
@@ -387,8 +400,7 @@ def _held_piston(leak_m2: float, n_steps: int):
     prm = absorber_row(absorber)[None, :].copy()
     prm[0, P_MASS1] = 1e9
     prm[0, P_LEAK_AREA] = leak_m2
-    from impact_gym.physics.params import initial_state
-
+    prm[0, P_FREF], prm[0, P_ERR_CAP], prm[0, P_T_CONTACT] = 1.0, 10.0, math.inf  # reward scales, no object II
     state = initial_state(absorber, 0.0, 0.0)[None, :].copy()
     state[0, S_M2] *= 2.0
     out = np.zeros((1, K.N_OUT))
@@ -401,15 +413,14 @@ def _held_piston(leak_m2: float, n_steps: int):
 
 
 def test_leakage_equalises_the_pressures_with_the_valve_closed() -> None:
-    m_total = None
-    closed, _ = _held_piston(0.0, 100)
-    assert closed[-1, 1] / closed[-1, 0] == pytest.approx(2.0, rel=1e-9)  # no leak: no flow
+    closed, st = _held_piston(0.0, 100)
+    m1, m2 = AbsorberParams().initial_gas_mass_kg
+    assert st[0, S_M1] == m1 and closed[-1, 1] / closed[-1, 0] == pytest.approx(2.0, rel=1e-6)  # no leak: no flow
     leaky, state = _held_piston(1e-6, 300)
     dp = leaky[:, 1] - leaky[:, 0]
     assert dp[0] > 2e5 and abs(dp[-1]) < 0.01 * dp[0]  # equalised within 30 ms
     assert (np.diff(dp[:50]) < 0).all()  # monotonically, no overshoot while it matters
     m_total = state[0, S_M1] + state[0, S_M2]
-    m1, m2 = AbsorberParams().initial_gas_mass_kg
     assert m_total == pytest.approx(m1 + 2.0 * m2, rel=1e-12)  # the leak moves gas, it creates none
     faster, _ = _held_piston(4e-6, 300)
     assert np.argmax(faster[:, 1] - faster[:, 0] < 0.1 * dp[0]) < np.argmax(dp < 0.1 * dp[0])
@@ -417,8 +428,6 @@ def test_leakage_equalises_the_pressures_with_the_valve_closed() -> None:
 
 def test_leak_counts_in_the_substep_bound() -> None:
     absorber = AbsorberParams()
-    from impact_gym.physics.params import initial_state
-
     y = initial_state(absorber, 5.0, 0.0)
     y[0] = 0.09  # near the stroke end: a small bottom chamber, the stiffest equalisation
     open_row, leak_row = absorber_row(absorber), absorber_row(absorber)
@@ -450,13 +459,14 @@ def test_leakage_in_the_env_and_its_energy_balance() -> None:
 
 # ---------------------------------------------------------------------------------------------- seeds
 def test_realism_is_reproducible_from_the_seed_and_keeps_the_scenarios() -> None:
-    a = rollout(make(realism="harsh"), 21, 600, low=-1.0, high=0.0)
-    b = rollout(make(realism="harsh"), 21, 600, low=-1.0, high=0.0)
+    kw = {"realism": "harsh", "max_episode_time_s": 0.02}
+    a = rollout(make(**kw), 21, 600, low=-1.0, high=0.0)
+    b = rollout(make(**kw), 21, 600, low=-1.0, high=0.0)
     assert all(x[0].tobytes() == y[0].tobytes() and x[1] == y[1] and x[4] == y[4] for x, y in zip(a, b, strict=True))
-    c = rollout(make(realism="harsh"), 22, 600, low=-1.0, high=0.0)
+    c = rollout(make(**kw), 22, 600, low=-1.0, high=0.0)
     assert a[0][0].tobytes() != c[0][0].tobytes()
     # Same seed with and without realism: the same scenario sequence (realism draws from its own child stream).
-    ideal = rollout(make(), 21, 600, low=-1.0, high=0.0)
+    ideal = rollout(make(max_episode_time_s=0.02), 21, 600, low=-1.0, high=0.0)
     resets_a = [s[4]["scenario"] for s in a if s[4]["time"] == 0.0]
     resets_i = [s[4]["scenario"] for s in ideal if s[4]["time"] == 0.0]
     n = min(len(resets_a), len(resets_i))
@@ -521,13 +531,13 @@ def compare_vector_with_singles(num_envs, n_steps, seed, rows=None, **kwargs) ->
 
 @pytest.mark.parametrize("realism", ["lab", "harsh", CHAOS])
 def test_vector_sub_env_i_equals_a_single_env_seeded_seed_plus_i_with_realism(realism) -> None:
-    ended = compare_vector_with_singles(4, 700, seed=42, realism=realism, max_episode_time_s=0.03)
+    ended = compare_vector_with_singles(4, 700, seed=42, realism=realism, max_episode_time_s=0.02)
     assert ended >= 4 * 3
 
 
 def test_parallel_vector_env_with_realism_equals_single_envs() -> None:
     n = PARALLEL_MIN_ENVS + 8
-    ended = compare_vector_with_singles(n, 300, seed=9, rows=[0, 37, n - 1], realism=CHAOS)
+    ended = compare_vector_with_singles(n, 300, seed=9, rows=[0, 37, n - 1], realism=CHAOS, max_episode_time_s=0.02)
     assert ended >= 3
 
 

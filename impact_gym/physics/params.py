@@ -15,16 +15,18 @@ integration bounds) are ours and say why.
 | kappa                      | 1.4        | -      | air, ideal gas (Table 2: compressed air)              |
 | gas_constant_j_kgk         | 287.0      | J/kg K | air                                                   |
 | discharge_coefficient      | 1.0        | -      | not in the paper; 1.0 makes A_v the effective area    |
-| valve_area_max_m2          | 30e-6      | m^3    | ours, see below                                       |
+| valve_area_max_m2          | 30e-6      | m^2    | ours, see below                                       |
 | laminar_pressure_ratio     | 0.99       | -      | ours, flow regularisation (see ``flow.py``)          |
 | end_margin_m               | 0.25e-3    | m      | ours, stroke end = stroke_m - end_margin_m            |
 
 ``valve_area_max_m2``: the held-constant phase of the nominal case (5 kg at 5 m/s) needs at most about
 13.4 mm^2 of effective area in mid-stroke (``shared/reference/facts.md``). The required opening scales
 roughly as ``v sqrt(rho / (2 dp))`` with ``dp`` proportional to ``M v^2``, i.e. as ``1 / sqrt(M)``: the lightest
-default impact (3 kg) needs about 13.4 * sqrt(5 / 3) = 17.3 mm^2, and a light object on a warm, expanded gas
-somewhat more. 30 mm^2 leaves that margin and lets the final full opening equalise the chambers quickly,
-while staying small enough that the valve's authority per unit of action stays fine-grained.
+default impact (3 kg) needs about 13.4 * sqrt(5 / 3) = 17.3 mm^2, more where a disturbance carries part of the
+force (a smaller pressure difference must pass the same flow). Measured: the oracle on 200 draws of the default
+randomization (``RandomizationSpec``) opens at most 19.1 mm^2 (median 13.0, 95th percentile 15.8). 30 mm^2
+leaves that margin and lets the final full opening equalise the chambers quickly, while keeping the valve's
+authority per unit of action fine-grained.
 """
 
 from __future__ import annotations
