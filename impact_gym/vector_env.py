@@ -122,7 +122,8 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
 
     def _load(self, i: int, scenario: Scenario | None) -> None:
         if scenario is None:
-            scenario = self.config.scenario or self.config.randomization.sample(self._rngs[i], self.config.absorber.stroke_m)
+            stroke_m = self.config.absorber.stroke_m
+            scenario = self.config.scenario or self.config.randomization.sample(self._rngs[i], stroke_m)
         self._sim.load(i, scenario, self._rngs[i])
 
     def step(self, actions: np.ndarray):
