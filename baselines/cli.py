@@ -56,6 +56,32 @@ def _console():
     return Console(width=max(160, int(os.environ.get("COLUMNS", "0") or 0)))
 
 
+def _add_realism_arg(p: Any) -> None:
+    p.add_argument("--realism", default=None, metavar="PROFILE|JSON",
+                   help="sensors/valve/faults/leakage: ideal (default), lab, harsh, or a JSON dict of RealismParams "
+                        "fields (optionally with \"profile\"); the oracle reference stays ideal")
+
+
+def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    spec = getattr(args, "realism", None)
+    if spec is None:
+        return {}
+    if spec.lstrip().startswith("{"):
+        import json
+
+        try:
+            spec = json.loads(spec)
+        except json.JSONDecodeError as exc:
+            raise CLIError(f"--realism: not valid JSON ({exc})") from exc
+    from impact_gym.realism import RealismParams
+
+    try:
+        RealismParams.from_any(spec)
+    except ValueError as exc:
+        raise CLIError(f"--realism: {exc}") from exc
+    return {"realism": spec}
+
+
 def _add_suite_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scenarios")
     g.add_argument("--suite", default="paper", choices=["paper", "random", "paper+random"],
@@ -66,6 +92,7 @@ def _add_suite_args(p: argparse.ArgumentParser) -> None:
                    help="JSON list of scenario dicts (keys of impact_gym.scenario, optional 'name'); overrides --suite")
     g.add_argument("--control-period", type=float, default=None, metavar="S",
                    help="control period [s] (default: the env's, 1e-4)")
+    _add_realism_arg(g)
     o = p.add_argument_group("outputs")
     o.add_argument("--out", metavar="FILE.json", default=None,
                    help="write the records (JSON) and the traces (companion FILE.npz)")
@@ -108,6 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--random-figures", type=int, default=DEMO_RANDOM_FIGURES,
                    help=f"figures for the first N random scenarios (default {DEMO_RANDOM_FIGURES})")
     p.add_argument("--control-period", type=float, default=None, metavar="S", help="control period [s]")
+    _add_realism_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demo)
 
@@ -153,7 +181,7 @@ def _run_and_report(controllers: list[str], args: argparse.Namespace, title: str
     console = _console()
     suite = _suite(args)
     run = evaluate(controllers, suite, control_period_s=args.control_period, progress=not args.no_progress,
-                   keep_traces=bool(args.out or args.plots))
+                   keep_traces=bool(args.out or args.plots), env_kwargs=_env_kwargs(args))
     rows = summarize(run.records)
     console.print(summary_table(rows, title=title))
     _write_outputs(run, args, console)
@@ -207,7 +235,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     suite = build_suite("paper+random", episodes=args.episodes, seed=args.seed)
     t0 = time.perf_counter()
-    run = evaluate(names, suite, control_period_s=args.control_period, progress=not args.no_progress)
+    run = evaluate(names, suite, control_period_s=args.control_period, progress=not args.no_progress,
+                   env_kwargs=_env_kwargs(args))
     run.meta["suite"] = f"paper (all {sum(e.group.startswith('paper') for e in suite)} presets) + random " \
                         f"({args.episodes} scenarios, seed {args.seed})"
     rows = summarize(run.records)

@@ -419,8 +419,10 @@ def evaluate(
 ) -> RunResult:
     """Every controller on every scenario; records with the oracle's peak ratio (oracle run once per scenario).
 
-    ``suites_for`` optionally restricts a controller to some scenario groups (``{"eppc-optimal": {"paper-single",
-    ...}}``); controllers are built with ``baselines.controllers.make_controller`` (names or model paths).
+    ``env_kwargs`` go to ``gym.make`` (e.g. ``{"realism": "harsh"}``); the oracle is always evaluated on the
+    ideal absorber (it is the reference). ``suites_for`` optionally restricts a controller to some scenario
+    groups (``{"eppc-optimal": {"paper-single", ...}}``); controllers are built with
+    ``baselines.controllers.make_controller`` (names or model paths).
     """
     from .controllers import make_controller
 
@@ -431,7 +433,9 @@ def evaluate(
     if not names:
         raise ValueError("evaluate: no controllers")
     env_kwargs = dict(env_kwargs or {})
-    ref_env = make_env(control_period_s, **env_kwargs)
+    # The reference is the realisable optimum of the scenario itself: the oracle always runs on the ideal
+    # absorber (no realism), so under realism the ratios show what the sensors, valve and faults cost.
+    ref_env = make_env(control_period_s, **{k: v for k, v in env_kwargs.items() if k != "realism"})
     plan = [(n, e) for n in names for e in entries if suites_for is None or n not in suites_for
             or e.group in suites_for[n]]
     missing_oracle = [e for e in entries if _oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS]
@@ -485,6 +489,7 @@ def evaluate(
         "controllers": names,
         "scenarios": [e.name for e in entries],
         "control_period_s": float(ref_env.unwrapped.control_period_s),
+        "realism": _json_safe(env_kwargs.get("realism")),
         "wall_time_s": time.perf_counter() - t_start,
         "impact_gym_version": getattr(impact_gym, "__version__", "0.1.0"),
     }

@@ -62,7 +62,9 @@ with 12-bit acquisition, a slower valve and worn seals. All three keep the accur
 Reproducibility: each env derives a realism generator from its ``np_random`` without drawing from it (a child
 of its seed sequence), so the scenarios of a seed are the same with and without realism, and sub-env ``i``
 of the vector env equals a single env seeded ``seed + i``. At every reset that generator draws, in a fixed
-order, the episode's ranges, the fault, the biases and a 64-bit noise key (``sensors.py``).
+order, the episode's ranges, the fault, the biases and a 64-bit noise key (``sensors.py``). The values drawn
+for the current episode of env ``i`` are ``env.unwrapped.simulator.realism.draws[i]`` (a ``RealismDraw``;
+privileged, for analysis: a controller must not read them).
 """
 
 from __future__ import annotations

@@ -121,3 +121,30 @@ def test_python_dash_m_baselines(tmp_path: Path, scenarios: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "baselines", "eval", "--controller", "passive", "--scenarios",
                            str(bad)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and "entry 0" in proc.stderr and "mass" in proc.stderr
+
+
+def test_eval_realism_profile_degrades_against_the_ideal_oracle(tmp_path) -> None:
+    """--realism harsh runs the controller on the degraded absorber; the oracle reference stays ideal."""
+    from baselines.cli import main
+
+    out_ideal, out_harsh = tmp_path / "ideal.json", tmp_path / "harsh.json"
+    args = ["eval", "--controller", "eppc", "--suite", "random", "--episodes", "4", "--seed", "3", "--no-progress"]
+    assert main([*args, "--out", str(out_ideal)]) == 0
+    assert main([*args, "--realism", "harsh", "--out", str(out_harsh)]) == 0
+    ideal = json.loads(out_ideal.read_text())
+    harsh = json.loads(out_harsh.read_text())
+    assert harsh["meta"]["realism"] == "harsh" and ideal["meta"]["realism"] is None
+    ref_i = [r["oracle_peak_force"] for r in ideal["records"]]
+    ref_h = [r["oracle_peak_force"] for r in harsh["records"]]
+    assert ref_i == ref_h  # same ideal reference
+    peaks_i = [r["peak_force"] for r in ideal["records"]]
+    peaks_h = [r["peak_force"] for r in harsh["records"]]
+    assert peaks_i != peaks_h
+
+
+def test_eval_realism_bad_value_is_a_clear_error(tmp_path, capsys) -> None:
+    from baselines.cli import main
+
+    status = main(["eval", "--controller", "eppc", "--suite", "paper", "--realism", "martian", "--no-progress"])
+    assert status == 2
+    assert "realism" in capsys.readouterr().err
