@@ -35,6 +35,13 @@ def algo_class(name: str):
     return classes[name]
 
 
+def _absorber_of(meta: dict[str, Any]):
+    """The absorber the agent was trained on (its features use the piston area and the stroke)."""
+    from impact_gym.config import EnvConfig
+
+    return EnvConfig.build(absorber=(meta.get("env_kwargs") or {}).get("absorber")).absorber
+
+
 class AgentController:
     """SB3 policy + preprocessing, with the controllers' ``predict``/``reset`` interface."""
 
@@ -46,7 +53,9 @@ class AgentController:
         self.meta = meta
         self.name = meta.get("name", f"agent-{meta.get('algo', '?')}")
         self.frame_stack = int(meta.get("frame_stack", 1))
-        self.features = bool(meta.get("features", True))
+        # A bare SB3 zip (no agent.json) was trained on the raw observation.
+        self.features = bool(meta.get("features", False))
+        self.absorber = _absorber_of(meta)
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
         self.epsilon = epsilon
@@ -97,7 +106,7 @@ class AgentController:
 
     def preprocess(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
         """Raw observations ``(n, 9)`` to the policy's input, updating the frame stack (VecFrameStack's rule)."""
-        x = absorber_features(obs) if self.features else np.asarray(obs, dtype=np.float32)
+        x = absorber_features(obs, self.absorber) if self.features else np.asarray(obs, dtype=np.float32)
         n, width = x.shape
         if self._stack is None or self._stack.shape[0] != n:
             self._stack = np.zeros((n, width * self.frame_stack), dtype=np.float32)

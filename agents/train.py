@@ -66,8 +66,8 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
     from .vec_adapter import NativeVecEnv
 
     if vec == "native":
-        venv = VecMonitor(NativeVecEnv(n_envs, seed=seed, **env_kwargs))
-        venv = VecAbsorberFeatures(venv)
+        native = NativeVecEnv(n_envs, seed=seed, **env_kwargs)
+        venv = VecAbsorberFeatures(VecMonitor(native), absorber=native.venv.unwrapped.absorber)
     elif vec == "dummy":
         import gymnasium as gym
         from stable_baselines3.common.monitor import Monitor
@@ -141,7 +141,8 @@ def train(
     frame_stack = int(hp.get("frame_stack", 1))
     env_kwargs = dict(hp.get("env_kwargs", {}) or {})
     normalize = hp.get("normalize", True)
-    norm_kwargs = {"norm_obs": True, "norm_reward": False}
+    # rl-zoo3: a bool, or a dict expression of VecNormalize arguments; ours default to observations only.
+    norm_kwargs = {"norm_obs": bool(normalize), "norm_reward": False}
     if isinstance(normalize, str):
         norm_kwargs.update(_policy_kwargs(normalize))
     venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, **env_kwargs)

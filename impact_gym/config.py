@@ -47,6 +47,16 @@ class EnvConfig:
     scenario: Scenario | None
     realism: RealismParams = RealismParams()  # sensors, valve, faults, leakage (realism.py); ideal
 
+    def check_scenario(self, spec: str | Mapping[str, Any] | Scenario) -> Scenario:
+        """A scenario given by the user (reset options, ``scenario=``), validated against this config too."""
+        sc = resolve_scenario(spec)
+        if sc.has_second_impact and not sc.second_time < self.max_episode_time_s:  # type: ignore[operator]
+            raise ValueError(
+                f"scenario.second_time must be < max_episode_time_s = {self.max_episode_time_s:g} s (the second "
+                f"object would never arrive), got {sc.second_time!r}"
+            )
+        return sc
+
     @classmethod
     def build(
         cls,
@@ -68,7 +78,7 @@ class EnvConfig:
                 f"max_episode_time_s must be in [control_period_s, 10] s = [{control_period_s:g}, 10], "
                 f"got {max_episode_time_s!r}"
             )
-        return cls(
+        config = cls(
             absorber=_as(AbsorberParams, absorber, "absorber"),
             control_period_s=float(control_period_s),
             max_episode_time_s=float(max_episode_time_s),
@@ -77,3 +87,6 @@ class EnvConfig:
             scenario=None if scenario is None else resolve_scenario(scenario),
             realism=RealismParams.from_any(realism),
         )
+        if config.scenario is not None:
+            config.check_scenario(config.scenario)
+        return config

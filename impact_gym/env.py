@@ -10,7 +10,7 @@ from gymnasium import spaces
 
 from .config import DEFAULT_CONTROL_PERIOD_S, DEFAULT_MAX_EPISODE_TIME_S, EnvConfig
 from .observation import observation_space
-from .scenario import Scenario, resolve_scenario
+from .scenario import Scenario
 from .simulator import AbsorberBatch
 
 
@@ -199,7 +199,7 @@ class PneumaticAbsorberEnv(gym.Env[np.ndarray, np.ndarray]):
             if unknown:
                 raise ValueError(f"reset options: unknown key(s) {unknown}; accepted keys are ['scenario']")
             if options.get("scenario") is not None:
-                return resolve_scenario(options["scenario"])
+                return self.config.check_scenario(options["scenario"])
         if self.config.scenario is not None:
             return self.config.scenario
         return self.config.randomization.sample(self.np_random, self.config.absorber.stroke_m)

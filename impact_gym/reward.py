@@ -24,9 +24,10 @@ so no policy wins by opening the valve wide (the force would be low, and the obj
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
-import numpy as np
+from numba import njit
 
 BOTTOM_OUT_ENERGY_FRACTION = 0.02
 
@@ -40,11 +41,11 @@ class RewardParams:
     residual_energy_weight: float = 5.0
 
     def __post_init__(self) -> None:
-        if not self.error_cap > 0.0:
-            raise ValueError(f"reward.error_cap must be > 0, got {self.error_cap!r}")
+        if not 0.0 < self.error_cap < math.inf:
+            raise ValueError(f"reward.error_cap must be finite and > 0, got {self.error_cap!r}")
         for name in ("bottom_out_penalty", "residual_energy_weight"):
-            if not getattr(self, name) >= 0.0:
-                raise ValueError(f"reward.{name} must be >= 0, got {getattr(self, name)!r}")
+            if not 0.0 <= getattr(self, name) < math.inf:
+                raise ValueError(f"reward.{name} must be finite and >= 0, got {getattr(self, name)!r}")
 
 
 def reference_force_n(impact_energy_j: float, stroke_m: float) -> float:
@@ -57,21 +58,34 @@ def reference_time_s(stroke_m: float, velocity_m_s: float) -> float:
     return stroke_m / velocity_m_s
 
 
-def tracking_reward(mean_sq_error, dt_s, t_ref_s):
-    """r_track from the step's mean clipped squared normalised error (floats or arrays)."""
-    return -np.asarray(mean_sq_error) * (dt_s / np.asarray(t_ref_s))
+# The reward's pure functions, compiled so that the simulator's batch loop (``simulator._post_step``) calls
+# them per row; they are as callable from Python, e.g. by a harness re-scoring a trace. The squared tracking
+# error itself, clipped at ``error_cap`` and averaged over the sub-steps, comes from the kernel (``O_ERR2_MEAN``).
 
 
-def terminal_reward(bottomed_out, residual_energy_j, impact_energy_j, params: RewardParams = RewardParams()):
-    """(r_bottom, r_residual) at the end of an episode (floats or arrays)."""
-    r_bottom = -params.bottom_out_penalty * np.asarray(bottomed_out, dtype=np.float64)
-    r_residual = -params.residual_energy_weight * np.asarray(residual_energy_j) / np.asarray(impact_energy_j)
-    return r_bottom, r_residual
+@njit(cache=True, inline="always")
+def tracking_reward(mean_sq_error: float, dt_s: float, t_ref_s: float) -> float:
+    """r_track = -(dt / T_ref) * the step's mean clipped squared normalised error."""
+    return -mean_sq_error * dt_s / t_ref_s
 
 
-def is_bottomed_out(reached_end, kinetic_energy_j, impact_energy_j):
+@njit(cache=True, inline="always")
+def is_bottomed_out(reached_end: bool, kinetic_energy_j: float, impact_energy_j: float) -> bool:
     """The piston reached the stroke end with more than 2 % of the impact energy left."""
-    return np.logical_and(
-        np.asarray(reached_end, dtype=bool),
-        np.asarray(kinetic_energy_j) > BOTTOM_OUT_ENERGY_FRACTION * np.asarray(impact_energy_j),
-    )
+    return reached_end and kinetic_energy_j > BOTTOM_OUT_ENERGY_FRACTION * impact_energy_j
+
+
+@njit(cache=True, inline="always")
+def end_rewards(
+    done: bool,
+    bottomed_out: bool,
+    kinetic_energy_j: float,
+    impact_energy_j: float,
+    bottom_out_penalty: float,
+    residual_energy_weight: float,
+) -> tuple[float, float]:
+    """(r_bottom, r_residual) of a step: both 0 unless the episode ends with it."""
+    if not done:
+        return 0.0, 0.0
+    r_bottom = -bottom_out_penalty if bottomed_out else 0.0
+    return r_bottom, -residual_energy_weight * kinetic_energy_j / impact_energy_j

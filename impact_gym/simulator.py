@@ -30,7 +30,7 @@ from .physics.params import (
     P_STIFF,
     P_T_CONTACT,
     P_TREF,
-    P_V2_0,
+    P_VEL2_0,
     S_SECOND_ACTIVE,
     S_T1,
     S_T2,
@@ -43,7 +43,14 @@ from .physics.params import (
     initial_state,
 )
 from .realism import RealismBatch, RealismParams
-from .reward import BOTTOM_OUT_ENERGY_FRACTION, RewardParams, reference_force_n, reference_time_s
+from .reward import (
+    RewardParams,
+    end_rewards,
+    is_bottomed_out,
+    reference_force_n,
+    reference_time_s,
+    tracking_reward,
+)
 from .scenario import Scenario
 
 _SCALES = OBS_SCALES.copy()
@@ -89,15 +96,15 @@ def _post_step(
         e_imp = prm[i, P_EIMP]
         kinetic = out[i, K.O_KINETIC]
         reached_end = out[i, K.O_REACHED_END] > 0.5
-        bottomed = reached_end and kinetic > BOTTOM_OUT_ENERGY_FRACTION * e_imp
+        bottomed = is_bottomed_out(reached_end, kinetic, e_imp)
         second_pending = prm[i, P_MASS2] > 0.0 and state[i, S_SECOND_ACTIVE] < 0.5
         second_moving = state[i, S_SECOND_ACTIVE] > 0.5 and state[i, S_V2] > 0.0
         stopped = state[i, S_V1] <= 0.0 and not second_pending and not second_moving
         terminated = reached_end or stopped
         truncated = (not terminated) and state[i, S_TIME] >= max_time - 1e-12
-        r_track = -out[i, K.O_ERR2_MEAN] * dt / prm[i, P_TREF]
-        r_bottom = -bottom_penalty if bottomed else 0.0
-        r_res = -residual_weight * kinetic / e_imp if (terminated or truncated) else 0.0
+        r_track = tracking_reward(out[i, K.O_ERR2_MEAN], dt, prm[i, P_TREF])
+        r_bottom, r_res = end_rewards(terminated or truncated, bottomed, kinetic, e_imp, bottom_penalty,
+                                      residual_weight)
         flags[i, 0] = terminated
         flags[i, 1] = truncated
         flags[i, 2] = bottomed
@@ -156,11 +163,11 @@ class AbsorberBatch:
         row[P_C_CONTACT] = scenario.contact_damping
         if scenario.has_second_impact:
             row[P_MASS2] = scenario.second_mass
-            row[P_V2_0] = scenario.second_velocity
+            row[P_VEL2_0] = scenario.second_velocity
             row[P_T_CONTACT] = scenario.second_time
         else:
             row[P_MASS2] = 0.0
-            row[P_V2_0] = 0.0
+            row[P_VEL2_0] = 0.0
             row[P_T_CONTACT] = math.inf
         e_imp = scenario.impact_energy_j
         row[P_EIMP] = e_imp
@@ -168,7 +175,7 @@ class AbsorberBatch:
         row[P_TREF] = reference_time_s(self.absorber.stroke_m, scenario.velocity)
         row[P_ERR_CAP] = self.reward_params.error_cap
         self.prm[i] = row
-        self.state[i] = initial_state(self.absorber, scenario.velocity, row[P_V2_0])
+        self.state[i] = initial_state(self.absorber, scenario.velocity, row[P_VEL2_0])
         self.area[i] = 0.0
         self.scenarios[i] = scenario
         self.peak_force[i] = 0.0

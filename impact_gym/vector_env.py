@@ -8,8 +8,10 @@ Autoreset is Gymnasium's ``NEXT_STEP`` mode: the step after an episode ends rese
 is ignored, reward 0).
 
 ``reset(options={"scenario": s})`` gives every sub-env scenario ``s``; ``{"scenarios": [s_0, ..., s_n-1]}`` one
-each; ``{"reset_mask": mask}`` resets only the masked sub-envs. ``info`` holds the single env's quantities as
-arrays; the end-of-episode ones (``peak_force`` ...) come with a boolean mask ``_peak_force`` etc.
+each; ``{"reset_mask": mask}`` resets only the masked sub-envs. ``info`` holds the single env's physical
+quantities and reward components as arrays of ``num_envs`` (not the scenario dicts: they are the
+``scenarios`` option, or ``env.simulator.scenarios``); the end-of-episode ones (``peak_force`` ...) come with a
+boolean mask ``_peak_force`` etc.
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from gymnasium.vector.utils import batch_space
 from .config import DEFAULT_CONTROL_PERIOD_S, DEFAULT_MAX_EPISODE_TIME_S, EnvConfig
 from .env import action_to_area, validate_actions
 from .observation import observation_space
-from .scenario import Scenario, resolve_scenario
+from .scenario import Scenario
 from .simulator import AbsorberBatch
 
 PARALLEL_MIN_ENVS = 64  # below this, threading overhead outweighs the gain of the parallel kernel
@@ -115,9 +117,9 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
             specs = list(options["scenarios"])
             if len(specs) != self.num_envs:
                 raise ValueError(f"options['scenarios'] must list {self.num_envs} scenarios, got {len(specs)}")
-            return [resolve_scenario(s) for s in specs]
+            return [self.config.check_scenario(s) for s in specs]
         if options.get("scenario") is not None:
-            return [resolve_scenario(options["scenario"])] * self.num_envs
+            return [self.config.check_scenario(options["scenario"])] * self.num_envs
         return None
 
     def _load(self, i: int, scenario: Scenario | None) -> None:

@@ -404,3 +404,22 @@ def test_render_rgb_array_returns_an_image() -> None:
     plain = make()
     plain.reset(seed=0)
     assert plain.unwrapped.render() is None
+
+
+def test_second_impact_after_the_time_limit_is_a_clear_error() -> None:
+    env = gym.make(impact_gym.ENV_ID, max_episode_time_s=0.01)
+    with pytest.raises(ValueError, match="second_time"):
+        env.reset(options={"scenario": {"mass": 4.0, "velocity": 4.5, "second_mass": 2.0,
+                                         "second_velocity": 5.0, "second_time": 0.02}})
+    with pytest.raises(ValueError, match="second_time"):
+        gym.make(impact_gym.ENV_ID, max_episode_time_s=0.01, scenario="double-13.4ms")
+
+
+def test_reward_weights_must_be_finite() -> None:
+    with pytest.raises(ValueError, match="bottom_out_penalty"):
+        gym.make(impact_gym.ENV_ID, reward={"bottom_out_penalty": float("inf")})
+
+
+def test_absorber_whose_bottom_chamber_vanishes_before_the_stroke_end_is_rejected() -> None:
+    with pytest.raises(ValueError, match="bottom_volume0_m3"):
+        gym.make(impact_gym.ENV_ID, absorber={"bottom_volume0_m3": 100e-6})

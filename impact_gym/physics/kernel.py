@@ -64,8 +64,8 @@ from .params import (
     P_STIFF,
     P_STROKE,
     P_T_CONTACT,
-    P_V1_0,
-    P_V2V_0,
+    P_VOL1_0,
+    P_VOL2_0,
     S_M1,
     S_M2,
     S_SECOND_ACTIVE,
@@ -83,9 +83,8 @@ from .params import (
 STABILITY_NUMBER = 1.0  # largest rate * sub-step kept (RK4 is stable below ~2.8)
 MAX_SUBSTEP_S = 2.5e-5  # accuracy bound on the sub-step [s]
 MAX_SUBSTEPS = 2000  # per control step; the rate bound needs far fewer in any state the env can reach
-# Test-engineer fix: the cap also scales with the control period, at most dt / MIN_SUBSTEP_S sub-steps (the fixed
-# 2000 let RK4 diverge for control periods above ~1 ms, which EnvConfig accepts up to 10 ms). Unchanged
-# (2000) for dt <= 0.1 ms.
+# The cap scales with the control period, up to dt / MIN_SUBSTEP_S sub-steps: a fixed 2000 would let RK4
+# diverge for control periods above ~1 ms, which EnvConfig accepts up to 10 ms (2000 for dt <= 0.1 ms).
 MIN_SUBSTEP_S = 5e-8
 FRICTION_VELOCITY_M_S = 1e-3  # Coulomb friction smoothing velocity [m/s]
 VOLUME_FLOOR_M3 = 1e-12  # floors keep every division finite
@@ -103,7 +102,7 @@ N_OUT = 14
 @njit(cache=True, inline="always")
 def _volumes(u1: float, prm: np.ndarray) -> tuple[float, float]:
     a = prm[P_AREA]
-    return max(prm[P_V1_0] + a * u1, VOLUME_FLOOR_M3), max(prm[P_V2V_0] - a * u1, VOLUME_FLOOR_M3)
+    return max(prm[P_VOL1_0] + a * u1, VOLUME_FLOOR_M3), max(prm[P_VOL2_0] - a * u1, VOLUME_FLOOR_M3)
 
 
 @njit(cache=True, inline="always")
@@ -130,10 +129,9 @@ def contact_force(y: np.ndarray, prm: np.ndarray, active: float) -> float:
     if active < 0.5:
         return 0.0
     overlap = y[S_U2] - y[S_U1]
-    # Test-engineer fix: ``< 0`` (was ``<= 0``). At the arrival of object II the overlap is exactly 0 while the
-    # objects close at v2 - v1 > 0; the force's right limit there is c_c (v2 - v1), and returning 0 made the
-    # first RK4 stage after a mid-step arrival wrong (an O(h) error: 4.5 mm/s in v1 for double impacts whose
-    # t_c is not a multiple of the control period). At zero overlap and opening speed max(0, .) gives 0.
+    # ``< 0``, not ``<= 0``: at the arrival of object II the overlap is exactly 0 while the objects close at
+    # v2 - v1 > 0, and the force's right limit there is c_c (v2 - v1); dropping it would make the first RK4
+    # stage after a mid-step arrival wrong (an O(h) error in v1). At zero overlap and opening speed it is 0.
     if overlap < 0.0:
         return 0.0
     return max(0.0, prm[P_K_CONTACT] * overlap + prm[P_C_CONTACT] * (y[S_V2] - y[S_V1]))
@@ -212,14 +210,13 @@ def _rk4(y: np.ndarray, prm: np.ndarray, area_m2: float, active: float, h: float
 
 @njit(cache=True, inline="always")
 def top_position(prm: np.ndarray) -> float:
-    """Test-engineer fix: the top end of the cylinder, where the top chamber is down to ``end_margin`` [m] (< 0).
+    """The top end of the cylinder [m] (< 0), where the top chamber is down to ``end_margin`` of cylinder.
 
-    A rebounding object I (while object II is still to come or still moving) or a pulling external force
-    could drive the piston back past the top (u = -V1_0 / A, -6 mm): with the valve open V1 went to the
-    1e-12 m^3 floor and the kernel returned T1 ~ -1.6e12 K and an energy error of 1e190 J. The integration
-    now stops there as it does at the stroke end (``O_REACHED_END``), which ends the episode.
+    A rebounding object I (while object II is still to come or still moving) or a pulling external force can
+    drive the piston back towards the top (u = -V1_0 / A, -6 mm); with the valve open the top chamber would
+    vanish. The integration stops there as it does at the stroke end (``O_REACHED_END``): the episode ends.
     """
-    return prm[P_END] - prm[P_V1_0] / prm[P_AREA]
+    return prm[P_END] - prm[P_VOL1_0] / prm[P_AREA]
 
 
 @njit(cache=True)
@@ -242,17 +239,15 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
     if contact:
         inv_mu = 1.0 / prm[P_MASS1] + 1.0 / prm[P_MASS2]
         rate = max(rate, math.sqrt(prm[P_K_CONTACT] * inv_mu), prm[P_C_CONTACT] * inv_mu)
-    # Test-engineer fix: the disturbance's own rates. The smoothed Coulomb friction is a damper of F_fric / v_eps
-    # near v = 0, plus the viscous c and the spring k; light objects with strong friction made RK4 unstable
-    # at the stop. In the default ranges this rate is <= 1e4 /s, so the count does not change there.
+    # The disturbance's own rates: the smoothed Coulomb friction is a damper of F_fric / v_eps near v = 0, plus
+    # the viscous c and the spring k; light objects with strong friction would make RK4 unstable at the stop.
     m1 = prm[P_MASS1]
     rate = max(rate, (prm[P_DAMP] + prm[P_FRICTION] / FRICTION_VELOCITY_M_S) / m1, math.sqrt(prm[P_STIFF] / m1))
     n_rate = int(math.ceil(rate * dt / STABILITY_NUMBER))
     n_acc = int(math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
-    # Test-engineer fix: if the piston can reach the stroke end within this step, no sub-step may carry it more
-    # than half the end margin, so no RK4 stage lands beyond u = d (there V2 was floored to 1e-12 m^3 and a
-    # fast bottom-out returned p2 ~ 1e19 Pa, v1 ~ -2e5 m/s and a reward of -3e8, e.g. 35 kg at 27 m/s).
-    # The same at the top end of the cylinder (see ``top_position``), reached on a rebound.
+    # If the piston can reach the stroke end within this step, no sub-step may carry it more than half the end
+    # margin, so no RK4 stage lands beyond u = d where the bottom chamber would vanish (a fast bottom-out, e.g.
+    # 35 kg at 27 m/s). The same at the top end of the cylinder (``top_position``), reached on a rebound.
     v_fwd = max(y[S_V1], 0.0) + max(prm[P_F_EXT], 0.0) / m1 * dt
     if contact:
         v_fwd = max(v_fwd, y[S_V2])
@@ -267,7 +262,7 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
 
 
 @njit(cache=True)
-def _observe(y: np.ndarray, prm: np.ndarray, area_m2: float, out: np.ndarray) -> float:
+def _observe(y: np.ndarray, prm: np.ndarray, out: np.ndarray) -> float:
     """Forces at the current state into ``out``; returns the clipped normalised squared tracking error."""
     p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
     active = y[S_SECOND_ACTIVE]
@@ -304,11 +299,11 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     end_pos = prm[P_STROKE] - prm[P_END]
     arrives = y[S_SECOND_ACTIVE] < 0.5 and t_contact < t_end and prm[P_MASS2] > 0.0
     n = substep_count(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
-    err_prev = _observe(y, prm, area_m2, out)
+    err_prev = _observe(y, prm, out)
     peak = out[O_FORCE_ABS]
     err_sum = 0.0
     elapsed = 0.0
-    top_pos = top_position(prm)  # test-engineer fix: either end of the cylinder stops the integration
+    top_pos = top_position(prm)  # either end of the cylinder stops the integration
     reached_end = y[S_U1] >= end_pos or y[S_U1] <= top_pos
     # Two segments: up to the arrival of object II (if it arrives in this step), then the rest.
     seg_edges = (t0, t_end)
@@ -331,7 +326,7 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
         for _ in range(n_seg):
             _rk4(y, prm, area_m2, y[S_SECOND_ACTIVE], h, k, tmp)
             y[S_TIME] += h
-            err = _observe(y, prm, area_m2, out)
+            err = _observe(y, prm, out)
             err_sum += 0.5 * (err + err_prev) * h
             elapsed += h
             err_prev = err
@@ -371,7 +366,7 @@ def observe_batch(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, out: 
     """Forces and pressures at the current state (reset), layout ``O_*``; the per-step fields are neutral."""
     for i in range(state.shape[0]):
         y = state[i]
-        _observe(y, prm[i], area_m2[i], out[i])
+        _observe(y, prm[i], out[i])
         out[i, O_ERR2_MEAN] = 0.0
         out[i, O_PEAK_FORCE] = out[i, O_FORCE_ABS]
         out[i, O_KINETIC] = 0.5 * prm[i, P_MASS1] * y[S_V1] ** 2 + 0.5 * prm[i, P_MASS2] * y[S_V2] ** 2

@@ -83,10 +83,14 @@ class AbsorberParams:
             raise ValueError(
                 f"AbsorberParams.end_margin_m must be in (0, {0.1 * self.stroke_m:g}) m, got {self.end_margin_m!r}"
             )
-        if self.bottom_volume0_m3 < self.piston_area_m2 * self.stroke_m * (1.0 - 1e-3):
+        # The episode ends at u = stroke - end_margin: the bottom chamber must keep at least half the margin's
+        # volume there (Table 2's 118.12 cm^3 is the whole 94 mm stroke, so it keeps the whole margin's).
+        vol_end = self.bottom_volume0_m3 - self.piston_area_m2 * (self.stroke_m - self.end_margin_m)
+        if vol_end < 0.5 * self.piston_area_m2 * self.end_margin_m:
             raise ValueError(
-                "AbsorberParams.bottom_volume0_m3 must hold the whole stroke "
-                f"(>= piston area * stroke = {self.piston_area_m2 * self.stroke_m:.6g} m^3), "
+                "AbsorberParams.bottom_volume0_m3 must hold the stroke up to the end margin "
+                f"(>= piston area * (stroke - end_margin / 2) = "
+                f"{self.piston_area_m2 * (self.stroke_m - 0.5 * self.end_margin_m):.6g} m^3), "
                 f"got {self.bottom_volume0_m3!r}"
             )
 
@@ -108,14 +112,17 @@ class AbsorberParams:
 
 
 # Column layout of the per-environment parameter row the compiled kernel reads (one row per env).
-P_MASS1, P_MASS2, P_T_CONTACT, P_V2_0 = 0, 1, 2, 3
+# Scenario: masses [kg], arrival time of object II [s] (inf: none), its velocity [m/s], disturbances, contact.
+P_MASS1, P_MASS2, P_T_CONTACT, P_VEL2_0 = 0, 1, 2, 3
 P_STIFF, P_DAMP, P_FRICTION, P_F_EXT = 4, 5, 6, 7
 P_K_CONTACT, P_C_CONTACT = 8, 9
-P_AREA, P_V1_0, P_V2V_0, P_STROKE, P_END = 10, 11, 12, 13, 14
-P_KAPPA, P_R, P_CD, P_RLAM, P_AMAX = 15, 16, 17, 18, 19
+# Absorber: piston area [m^2], initial chamber volumes [m^3], stroke and its end margin [m], gas, flow law.
+P_AREA, P_VOL1_0, P_VOL2_0, P_STROKE, P_END = 10, 11, 12, 13, 14
+P_KAPPA, P_R, P_CD, P_RLAM = 15, 16, 17, 18
+P_LEAK_AREA = 19  # parasitic orifice between the chambers [m^2], added to the valve area in the flow (0: none)
+# Reward normalisation: F_ref [N], T_ref [s], impact energy [J], clip of the normalised error.
 P_FREF, P_TREF, P_EIMP, P_ERR_CAP = 20, 21, 22, 23
-P_LEAK_AREA = 24  # parasitic orifice between the chambers [m^2], added to the valve area in the flow (0: none)
-N_PARAMS = 25
+N_PARAMS = 24
 
 # Column layout of the kernel state row (float64).
 S_U1, S_V1, S_U2, S_V2, S_M1, S_M2, S_T1, S_T2 = 0, 1, 2, 3, 4, 5, 6, 7
@@ -129,15 +136,14 @@ def absorber_row(params: AbsorberParams) -> np.ndarray:
     """The absorber part of a kernel parameter row (scenario columns left at zero)."""
     row = np.zeros(N_PARAMS)
     row[P_AREA] = params.piston_area_m2
-    row[P_V1_0] = params.top_volume0_m3
-    row[P_V2V_0] = params.bottom_volume0_m3
+    row[P_VOL1_0] = params.top_volume0_m3
+    row[P_VOL2_0] = params.bottom_volume0_m3
     row[P_STROKE] = params.stroke_m
     row[P_END] = params.end_margin_m
     row[P_KAPPA] = params.kappa
     row[P_R] = params.gas_constant_j_kgk
     row[P_CD] = params.discharge_coefficient
     row[P_RLAM] = params.laminar_pressure_ratio
-    row[P_AMAX] = params.valve_area_max_m2
     return row
 
 
