@@ -1,9 +1,11 @@
 """The native vector env of ``ImpactGym/PneumaticAbsorber-v0``: many absorbers, one compiled kernel call a step.
 
 ``gym.make_vec("ImpactGym/PneumaticAbsorber-v0", num_envs=n, vectorization_mode="vector_entry_point")``.
-Same arguments as the single env (including ``realism``). Sub-env ``i`` reset with ``seed=s`` draws its
-scenarios (and its realism) from ``np_random`` seeded with ``s + i``, exactly like ``SyncVectorEnv`` over
-single envs, so sub-env ``i`` equals a single env reset with ``seed=s + i``, step for step and bit for bit.
+Same arguments as the single env (including ``realism``), plus ``parallel`` (``None``: the multi-core kernel
+from 64 sub-envs on; ``True``/``False`` force it; results are bit-identical either way). Sub-env ``i`` reset
+with ``seed=s`` draws its scenarios (and its realism) from ``np_random`` seeded with ``s + i``, exactly like
+``SyncVectorEnv`` over single envs, so sub-env ``i`` equals a single env reset with ``seed=s + i``, step for
+step and bit for bit.
 Autoreset is Gymnasium's ``NEXT_STEP`` mode: the step after an episode ends resets that sub-env (its action
 is ignored, reward 0).
 
@@ -49,6 +51,7 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
         reward: Any = None,
         scenario: Any = None,
         realism: Any = None,
+        parallel: bool | None = None,
     ) -> None:
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
@@ -64,10 +67,20 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._sim = AbsorberBatch(self.num_envs, self.config.absorber, self.config.control_period_s,
                                   self.config.max_episode_time_s, self.config.reward,
-                                  parallel=self.num_envs >= PARALLEL_MIN_ENVS, realism=self.config.realism)
+                                  parallel=self._use_parallel(parallel), realism=self.config.realism)
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         self._started = False
+
+    def _use_parallel(self, parallel: bool | None) -> bool:
+        # Results are bit-identical either way; only the speed differs (on a machine whose cores are busy with
+        # other work, the serial kernel can be the faster one).
+        if parallel is None:
+            return self.num_envs >= PARALLEL_MIN_ENVS
+        if not isinstance(parallel, bool):
+            raise ValueError(f"parallel must be True, False or None (auto: from {PARALLEL_MIN_ENVS} envs), "
+                             f"got {parallel!r}")
+        return parallel
 
     @property
     def absorber(self):

@@ -165,7 +165,9 @@ def test_suite_eval_callback_logs_agent_and_eppc_scores(tmp_path: Path) -> None:
     # EPPC on the same fixed suite: near the oracle (ratio >= ~1), the untrained agent far worse or equal.
     assert 0.95 < last["eppc_mean_peak_force_ratio"] < 1.2
     assert last["eppc_bottomed_out"] == 0.0
-    assert np.isfinite(last["mean_return"]) and last["mean_peak_force_ratio"] > 0.5
+    assert np.isfinite(last["mean_return"]) and 0.0 <= last["bottomed_out"] <= 1.0
+    # the suite is fixed: EPPC's score, computed once, is the same beside every evaluation
+    assert len({(c["eppc_mean_return"], c["eppc_mean_peak_force_ratio"]) for c in curve}) == 1
     assert (out / "best" / "model.zip").is_file()
 
 

@@ -174,3 +174,21 @@ def test_vector_env_validates_actions_and_arguments() -> None:
         make_vec(2, randomization={"bogus": (0, 1)})
     with pytest.raises(ValueError, match="seed"):
         envs.reset(seed=[1, 2, 3])
+
+
+def test_parallel_switch_gives_bit_identical_results() -> None:
+    runs = []
+    for parallel in (True, False):
+        venv = gym.make_vec(impact_gym.ENV_ID, num_envs=8, vectorization_mode="vector_entry_point", parallel=parallel)
+        obs, _ = venv.reset(seed=3)
+        rng = np.random.default_rng(0)
+        trace = [obs]
+        for _ in range(50):
+            obs, rew, *_ = venv.step(rng.uniform(-1, 1, (8, 1)).astype(np.float32))
+            trace.append(obs)
+            trace.append(rew)
+        runs.append(trace)
+    for a, b in zip(*runs, strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="parallel"):
+        gym.make_vec(impact_gym.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", parallel="yes")
