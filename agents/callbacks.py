@@ -63,7 +63,7 @@ class SuiteEvalCallback(BaseCallback):
 
         env = make_env(**self.env_kwargs)
         try:
-            return [run_episode(env, controller, e.scenario, controller_name=name, scenario_name=e.name,
+            return [run_episode(env, controller, e.scenario, controller_name=name, scenario_name=e.name, seed=e.seed,
                                 group=e.group).record for e in self._reference["suite"]]
         finally:
             env.close()

@@ -15,7 +15,11 @@ Subcommands:
 
 Suite options (``eval``, ``compare``): ``--suite {paper,random,paper+random}``, ``--episodes N`` and ``--seed S``
 (random suite: scenario ``i`` is the draw of ``env.reset(seed=S + i)``), ``--scenarios FILE.json`` (a JSON list
-of scenario dicts, each optionally with a ``"name"``; overrides ``--suite``), ``--control-period S`` [s].
+of scenario dicts, each optionally with a ``"name"``; overrides ``--suite``), ``--control-period S`` [s],
+``--realism PROFILE|JSON`` (the controllers' env; the oracle reference stays ideal). Every scenario of a suite is
+played with its own ``env.reset`` seed (``baselines.evaluate.SuiteEntry.seed``: its index in the paper suite or
+the file, ``S + i`` for random scenario ``i``), so under ``--realism`` each scenario gets its own sensor noise,
+valve and fault draws, the same on every run and for every controller.
 Outputs: ``--out FILE.json`` (records + companion ``.npz`` traces), ``--csv FILE.csv``, ``--plots DIR``.
 
 Errors (unknown controller, bad scenario file, missing run file...) print ``impact-gym: error: ...`` and exit

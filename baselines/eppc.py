@@ -138,6 +138,17 @@ PHASES = ("build", "track", "open", "end")
 
 _BIG = 1e30  # stands for an infinite required opening (sign kept)
 _BISECT_ITERS = 48
+#: Floors of the measured pressures [Pa] and temperatures [K]: a noisy (or failed) sensor may read zero or less,
+#: and the prediction divides by both (gas masses ``p V / (R T)``, pressure ratios).
+PRESSURE_FLOOR_PA = 1.0
+TEMPERATURE_FLOOR_K = 1.0
+
+
+@njit(cache=True, inline="always")
+def _floored(p1: float, p2: float, t1: float, t2: float) -> tuple[float, float, float, float]:
+    """The measured pressures and temperatures, floored at ``PRESSURE_FLOOR_PA`` and ``TEMPERATURE_FLOOR_K``."""
+    return (max(p1, PRESSURE_FLOOR_PA), max(p2, PRESSURE_FLOOR_PA), max(t1, TEMPERATURE_FLOOR_K),
+            max(t2, TEMPERATURE_FLOOR_K))
 
 
 @njit(cache=True)
@@ -303,8 +314,10 @@ def eppc_step(
 ) -> tuple[float, float, float, float, float, int]:
     """One EPPC decision (sub-optimal analytical strategy, module docstring steps 1-5).
 
-    Returns ``(valve area [m^2], M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], phase)``.
+    Returns ``(valve area [m^2], M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], phase)``. The measured
+    pressures and temperatures are floored (``PRESSURE_FLOOR_PA``, ``TEMPERATURE_FLOOR_K``).
     """
+    p1, p2, t1, t2 = _floored(p1, p2, t1, t2)
     dt = c[C_DT]
     horizon = c[C_HORIZON] * dt
     amax = c[C_AMAX]
@@ -397,8 +410,10 @@ def optimal_step(
     the closed valve also a candidate); True: bisection root of the predicted mean force minus ``F*``
     (decreasing in the opening), the extremes when it has none. ``prm`` is a kernel parameter row of the
     nominal absorber (its mass column is overwritten with ``M_eq``).
-    Returns ``(valve area [m^2], M_eq identified [kg], mu used [1/kg], F* [N], phase)``.
+    Returns ``(valve area [m^2], M_eq identified [kg], mu used [1/kg], F* [N], phase)``. The measured pressures
+    and temperatures are floored (``PRESSURE_FLOOR_PA``, ``TEMPERATURE_FLOOR_K``).
     """
+    p1, p2, t1, t2 = _floored(p1, p2, t1, t2)
     amax = c[C_AMAX]
     dt = c[C_HORIZON] * c[C_DT]  # prediction interval, the opening held constant over it
     f0, mu, m_raw, f_star, phase = _identify(u, v, acc, p1, p2, c)

@@ -20,9 +20,10 @@ Record (one episode; SI units):
 | controller              | the registry name or model path it was built from                                    |
 | privileged              | whether it reads the simulator's hidden state (the oracle)                           |
 | scenario, scenario_name | the scenario dict (``Scenario.to_dict``) and its name; ``group`` its scenario group     |
+| seed                    | the ``env.reset`` seed of the episode (its realism draws; suites: ``SuiteEntry.seed``) |
 | return                  | sum of the env's rewards                                                             |
 | peak_force              | largest total force [N] over the episode, at sub-step resolution (env ``peak_force``) |
-| oracle_peak_force       | the oracle's peak on the same scenario, absorber and control period [N]             |
+| oracle_peak_force       | the oracle's peak on the same scenario, absorber and control period, ideal [N]      |
 | peak_force_ratio        | ``peak_force / oracle_peak_force`` (1.0: the realisable optimum, facts.md)          |
 | max_displacement        | largest stroke used [m]                                                              |
 | bottomed_out            | reached the stroke end with more than 2 % of the impact energy                       |
@@ -47,8 +48,13 @@ joint force (which the paper's strategy cannot avoid either), so compare it with
 
 Suites: ``paper_suite()`` (every ``impact_gym.PRESETS`` entry; groups ``paper-single`` / ``paper-double``),
 ``random_suite(n, seed)`` (scenario ``i`` is what ``env.reset(seed=seed + i)`` draws from the default
-``RandomizationSpec``; groups ``random-single`` / ``random-double``), ``file_suite(path)`` (a JSON list of scenario
-dicts, each optionally with a ``"name"``, or preset names; group ``file``).
+``RandomizationSpec`` for the default absorber's stroke, or ``absorber``'s; groups ``random-single`` /
+``random-double``), ``file_suite(path)`` (a JSON list of scenario dicts, each optionally with a ``"name"``, or
+preset names; group ``file``). Every entry carries its own ``seed``, the ``env.reset`` seed its episodes are
+played with (``evaluate``): the entry's index in its suite (paper, file), or the seed that drew it (random:
+``seed + i``, so the episode is exactly what ``env.reset(seed=seed + i)`` gives, realism included). The scenario
+itself comes from the reset options, so the seed only decides the realism draws (sensor noise and bias, valve
+lag, faults, leakage): different for every entry of a suite, the same on every run.
 
 Run files (``save_run``/``load_run``): ``FILE.json`` holds ``{"meta": ..., "records": [...]}`` and, when traces
 are kept, the companion ``FILE.npz`` beside it holds the traces, array ``"{trace_index:05d}/{field}"`` for the
@@ -69,8 +75,10 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from gymnasium.utils import seeding
 
 import impact_gym
+from impact_gym.physics.params import AbsorberParams
 from impact_gym.scenario import PRESETS, RandomizationSpec, Scenario, resolve_scenario
 
 from .passive import STOPPED_ENERGY_FRACTION
@@ -109,11 +117,13 @@ _INFO_FIELDS = {
 
 @dataclass(frozen=True)
 class SuiteEntry:
-    """One scenario of a suite: its name, the validated scenario and its group."""
+    """One scenario of a suite: its name, the validated scenario, its group and the ``env.reset`` seed of its
+    episodes (realism draws; module docstring). ``seed=None``: ``evaluate`` uses the entry's index in its list."""
 
     name: str
     scenario: Scenario
     group: str
+    seed: int | None = None
 
 
 @dataclass
@@ -141,28 +151,32 @@ def _group(prefix: str, scenario: Scenario) -> str:
 
 
 def paper_suite() -> list[SuiteEntry]:
-    """Every paper preset (``impact_gym.PRESETS``)."""
-    return [SuiteEntry(name, sc, _group("paper", sc)) for name, sc in PRESETS.items()]
+    """Every paper preset (``impact_gym.PRESETS``); entry ``i`` has seed ``i``."""
+    return [SuiteEntry(name, sc, _group("paper", sc), i) for i, (name, sc) in enumerate(PRESETS.items())]
 
 
-def random_suite(n: int, seed: int = 0, spec: RandomizationSpec | None = None) -> list[SuiteEntry]:
-    """``n`` scenarios of ``spec`` (default ``RandomizationSpec``); entry ``i`` is the draw of ``reset(seed=seed + i)``.
-
-    Gymnasium seeds ``np_random`` with ``PCG64(SeedSequence(seed))``, which is reproduced here.
+def random_suite(n: int, seed: int = 0, spec: RandomizationSpec | None = None,
+                 absorber: AbsorberParams | None = None) -> list[SuiteEntry]:
+    """``n`` scenarios of ``spec`` (default ``RandomizationSpec``); entry ``i`` is the draw of ``reset(seed=seed + i)``
+    of an env with ``absorber`` (default ``AbsorberParams()``: the draws scale with its stroke), and has that seed.
     """
-    if not isinstance(n, int) or n < 1:
+    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ValueError(f"random suite: the number of episodes must be an integer >= 1, got {n!r}")
+    if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+        raise ValueError(f"random suite: the seed must be an integer >= 0, got {seed!r}")
     spec = spec or RandomizationSpec()
+    stroke_m = (absorber if absorber is not None else AbsorberParams()).stroke_m
     out = []
     for i in range(n):
-        rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed + i)))
-        sc = spec.sample(rng)
-        out.append(SuiteEntry(f"random-s{seed + i}", sc, _group("random", sc)))
+        rng, _ = seeding.np_random(seed + i)  # what env.reset(seed=seed + i) seeds np_random with
+        sc = spec.sample(rng, stroke_m)
+        out.append(SuiteEntry(f"random-s{seed + i}", sc, _group("random", sc), seed + i))
     return out
 
 
 def file_suite(path: str | Path) -> list[SuiteEntry]:
-    """Scenarios from a JSON file: a list of scenario dicts (optional ``"name"`` key) or preset names.
+    """Scenarios from a JSON file: a list of scenario dicts (optional ``"name"`` key) or preset names; entry ``i``
+    has seed ``i``.
 
     Errors name the file, the entry index and the field: ``ValueError("scenarios file F: entry 2: ...")``.
     """
@@ -197,7 +211,7 @@ def file_suite(path: str | Path) -> list[SuiteEntry]:
                 raise ValueError(f"expected a scenario dict or a preset name, got {type(entry).__name__}")
         except (ValueError, TypeError) as exc:
             raise ValueError(f"scenarios file {path}: entry {i}: {exc}") from exc
-        out.append(SuiteEntry(name, sc, "file"))
+        out.append(SuiteEntry(name, sc, "file", i))
     names = [e.name for e in out]
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
@@ -206,8 +220,10 @@ def file_suite(path: str | Path) -> list[SuiteEntry]:
 
 
 def build_suite(suite: str | None = "paper", episodes: int = 50, seed: int = 0,
-                scenarios_file: str | Path | None = None) -> list[SuiteEntry]:
-    """A suite by name (``paper``, ``random``, ``paper+random``), or from a scenarios file (which wins)."""
+                scenarios_file: str | Path | None = None, absorber: AbsorberParams | None = None) -> list[SuiteEntry]:
+    """A suite by name (``paper``, ``random``, ``paper+random``), or from a scenarios file (which wins).
+
+    ``absorber`` is the one the random scenarios are drawn for (default ``AbsorberParams()``)."""
     if scenarios_file is not None:
         return file_suite(scenarios_file)
     parts = (suite or "paper").split("+")
@@ -216,7 +232,7 @@ def build_suite(suite: str | None = "paper", episodes: int = 50, seed: int = 0,
         if part == "paper":
             out += paper_suite()
         elif part == "random":
-            out += random_suite(episodes, seed)
+            out += random_suite(episodes, seed, absorber=absorber)
         else:
             raise ValueError(f"unknown suite {part!r}: expected 'paper', 'random' or 'paper+random'")
     return out
@@ -279,6 +295,8 @@ def run_episode(
     """One episode of ``controller`` on ``scenario`` in ``env`` (see the module docstring for the outputs).
 
     ``oracle_peak_force`` [N] gives ``peak_force_ratio``; when ``None`` it is ``nan`` (``evaluate`` fills it).
+    ``seed`` is the ``env.reset`` seed: the scenario comes from the reset options, so it only decides the
+    realism draws of a realism env (give every episode of a suite its own: ``SuiteEntry.seed``).
     """
     sc = resolve_scenario(scenario)
     if scenario_name is None:
@@ -329,6 +347,7 @@ def run_episode(
         "scenario_name": scenario_name,
         "group": group,
         "scenario": sc.to_dict(),
+        "seed": seed,
         "return": float(np.sum(rewards)),
         "peak_force": peak,
         "oracle_peak_force": math.nan if oracle_peak_force is None else float(oracle_peak_force),
@@ -360,28 +379,49 @@ _ORACLE_PEAKS: dict[str, float] = {}
 
 
 def _oracle_key(env: gym.Env, scenario: Scenario) -> str:
+    """Cache key of the oracle's peak: everything of the env's config that can change it, and the scenario."""
     cfg = env.unwrapped.config
     return json.dumps(
-        [dataclasses.asdict(cfg.absorber), cfg.control_period_s, cfg.max_episode_time_s, scenario.to_dict()],
+        [dataclasses.asdict(cfg.absorber), cfg.control_period_s, cfg.max_episode_time_s,
+         dataclasses.asdict(cfg.realism), scenario.to_dict()],
         sort_keys=True,
     )
 
 
-def oracle_peak_force(scenario: Scenario, control_period_s: float | None = None, env: gym.Env | None = None) -> float:
-    """The oracle's peak force [N] on ``scenario`` (cached per absorber, control period and scenario)."""
+def ideal_env_like(env: gym.Env) -> gym.Env:
+    """A new env with ``env``'s settings (absorber, control period, time limit, ...) but no realism."""
+    cfg = env.unwrapped.config
+    return gym.make(impact_gym.ENV_ID, absorber=cfg.absorber, control_period_s=cfg.control_period_s,
+                    max_episode_time_s=cfg.max_episode_time_s, randomization=cfg.randomization, reward=cfg.reward,
+                    scenario=cfg.scenario)
+
+
+def oracle_peak_force(scenario: str | dict[str, Any] | Scenario, control_period_s: float | None = None,
+                      env: gym.Env | None = None) -> float:
+    """The oracle's peak force [N] on ``scenario``: the reference of ``peak_force_ratio``.
+
+    Computed on the ideal absorber with ``env``'s settings (a realism env is not used: an ideal copy,
+    ``ideal_env_like``, is), or on a default env with ``control_period_s`` when no env is given. Cached per
+    absorber, control period, time limit and scenario.
+    """
     from .oracle import Oracle
 
-    own = env is None
-    env = env if env is not None else make_env(control_period_s)
+    sc = resolve_scenario(scenario)
+    if env is None:
+        ref, own = make_env(control_period_s), True
+    elif env.unwrapped.config.realism.is_ideal:
+        ref, own = env, False
+    else:
+        ref, own = ideal_env_like(env), True
     try:
-        key = _oracle_key(env, scenario)
+        key = _oracle_key(ref, sc)
         if key not in _ORACLE_PEAKS:
-            res = run_episode(env, Oracle.from_env(env), scenario, controller_name="oracle")
+            res = run_episode(ref, Oracle.from_env(ref), sc, controller_name="oracle")
             _ORACLE_PEAKS[key] = res.record["peak_force"]
         return _ORACLE_PEAKS[key]
     finally:
         if own:
-            env.close()
+            ref.close()
 
 
 # --------------------------------------------------------------------------------------------- evaluate
@@ -423,6 +463,12 @@ def evaluate(
     ideal absorber (it is the reference). ``suites_for`` optionally restricts a controller to some scenario
     groups (``{"eppc-optimal": {"paper-single", ...}}``); controllers are built with
     ``baselines.controllers.make_controller`` (names or model paths).
+
+    Seeds: every episode of an entry is reset with the entry's ``seed`` (its index in ``scenarios`` when it has
+    none): the suites give every entry its own (``paper_suite``, ``file_suite``: its index there;
+    ``random_suite``: the seed that drew it, module docstring). The scenario comes from the reset options, so the
+    seed only decides the realism draws: under realism every entry gets its own sensor noise, biases, valve lag,
+    faults and leakage, and every controller meets the same ones on the same entry.
     """
     from .controllers import make_controller
 
@@ -433,17 +479,19 @@ def evaluate(
     if not names:
         raise ValueError("evaluate: no controllers")
     env_kwargs = dict(env_kwargs or {})
-    # The reference is the realisable optimum of the scenario itself: the oracle always runs on the ideal
-    # absorber (no realism), so under realism the ratios show what the sensors, valve and faults cost.
-    ref_env = make_env(control_period_s, **{k: v for k, v in env_kwargs.items() if k != "realism"})
+    seeds = [e.seed if e.seed is not None else i for i, e in enumerate(entries)]
     plan = [(n, e) for n in names for e in entries if suites_for is None or n not in suites_for
             or e.group in suites_for[n]]
-    missing_oracle = [e for e in entries if _oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS]
-    prog = _progress(progress, len(plan) + (0 if "oracle" in names else len(missing_oracle)))
     records: list[dict[str, Any]] = []
     traces: list[dict[str, np.ndarray] | None] = []
     t_start = time.perf_counter()
+    # The reference is the realisable optimum of the scenario itself: the oracle always runs on the ideal
+    # absorber (no realism), so under realism the ratios show what the sensors, valve and faults cost.
+    ref_env = make_env(control_period_s, **{k: v for k, v in env_kwargs.items() if k != "realism"})
+    prog = None
     try:
+        missing_oracle = [e for e in entries if _oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS]
+        prog = _progress(progress, len(plan) + (0 if "oracle" in names else len(missing_oracle)))
         # References first: the oracle's peak on every scenario (from the oracle's own run when it is evaluated).
         from .oracle import Oracle
 
@@ -455,40 +503,45 @@ def evaluate(
             if key in _ORACLE_PEAKS and "oracle" not in names:
                 continue
             res = run_episode(ref_env, oracle, e.scenario, controller_name="oracle", scenario_name=e.name,
-                              group=e.group)
+                              group=e.group, seed=seeds[i])
             _ORACLE_PEAKS[key] = res.record["peak_force"]
             oracle_results[i] = res
             if prog is not None and "oracle" not in names:
                 prog.update(prog.task_ids[0], advance=1, what=f"oracle reference {e.name}")
         for name in names:
-            if name != "oracle":
-                env = make_env(control_period_s, **env_kwargs)
-                ctrl = make_controller(name, env)
-                _warm_up(env, ctrl, entries[0].scenario)
-            for i, e in enumerate(entries):
-                if suites_for is not None and name in suites_for and e.group not in suites_for[name]:
-                    continue
-                if name == "oracle":
-                    res = oracle_results[i]
-                else:
-                    res = run_episode(env, ctrl, e.scenario, controller_name=name, scenario_name=e.name,
-                                      group=e.group)
-                ref = _ORACLE_PEAKS[_oracle_key(ref_env, e.scenario)]
-                res.record["oracle_peak_force"] = ref
-                res.record["peak_force_ratio"] = res.record["peak_force"] / ref
-                records.append(res.record)
-                traces.append(res.trace if keep_traces else None)
-                if prog is not None:
-                    prog.update(prog.task_ids[0], advance=1, what=f"{name} on {e.name}")
-            if name != "oracle":
-                env.close()
+            env = None
+            try:
+                if name != "oracle":
+                    env = make_env(control_period_s, **env_kwargs)
+                    ctrl = make_controller(name, env)
+                    _warm_up(env, ctrl, entries[0].scenario)
+                for i, e in enumerate(entries):
+                    if suites_for is not None and name in suites_for and e.group not in suites_for[name]:
+                        continue
+                    if name == "oracle":
+                        res = oracle_results[i]
+                    else:
+                        res = run_episode(env, ctrl, e.scenario, controller_name=name, scenario_name=e.name,
+                                          group=e.group, seed=seeds[i])
+                    ref = _ORACLE_PEAKS[_oracle_key(ref_env, e.scenario)]
+                    res.record["oracle_peak_force"] = ref
+                    res.record["peak_force_ratio"] = res.record["peak_force"] / ref
+                    records.append(res.record)
+                    traces.append(res.trace if keep_traces else None)
+                    if prog is not None:
+                        prog.update(prog.task_ids[0], advance=1, what=f"{name} on {e.name}")
+            finally:
+                if env is not None:
+                    env.close()
+        control_period = float(ref_env.unwrapped.control_period_s)
     finally:
+        ref_env.close()
         if prog is not None:
             prog.stop()
     meta = {
         "controllers": names,
         "scenarios": [e.name for e in entries],
-        "control_period_s": float(ref_env.unwrapped.control_period_s),
+        "control_period_s": control_period,
         "realism": _json_safe(env_kwargs.get("realism")),
         "wall_time_s": time.perf_counter() - t_start,
         "impact_gym_version": getattr(impact_gym, "__version__", "0.1.0"),

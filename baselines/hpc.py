@@ -50,6 +50,9 @@ from impact_gym.physics.params import AbsorberParams
 from .base import Controller
 
 DEFAULT_ON_AREA_M2 = 20e-6
+#: Floors of the measured pressures [Pa] and temperatures [K] in the one-step model (a noisy sensor may read 0).
+PRESSURE_FLOOR_PA = 1.0
+TEMPERATURE_FLOOR_K = 1.0
 
 
 class HPC(Controller):
@@ -113,23 +116,38 @@ class HPC(Controller):
             memory["reached"] = True
         return "track", f_p, f_star
 
-    def predicted_force(self, m: dict[str, float], area_m2: float) -> float:
-        """One-step (explicit Euler) prediction of ``F_p`` [N] at the end of the step for a constant opening.
+    def _chambers(self, m: dict[str, float], area_m2: float) -> tuple[float, float, float, float, float, float]:
+        """``(p1, p2 [Pa], V1, V2 [m^3], Q [kg/s], T_up [K])`` of the one-step model at the measured state.
 
-        Adiabatic chambers with the valve flow ``Q`` (``flow.mass_flow``, nominal absorber) from the bottom (2)
-        into the top (1) chamber: ``dp2/dt = kappa (p2 A v - R T2 Q) / V2``,
-        ``dp1/dt = kappa (R T_up Q - p1 A v) / V1``, ``dF_p/dt = A (dp2/dt - dp1/dt)``.
+        Chamber volumes at the measured displacement (floored: the bottom one at half the end margin's) and the
+        valve flow ``Q`` (``flow.mass_flow``, nominal absorber) through ``area_m2`` from the bottom (2) into the
+        top (1) chamber. Measured pressures and temperatures are floored at ``PRESSURE_FLOOR_PA`` and
+        ``TEMPERATURE_FLOOR_K``: a noisy sensor may read zero.
         """
         ab = self.absorber
         area = ab.piston_area_m2
-        u, v = m["displacement_m"], m["velocity_m_s"]
-        p1, p2 = m["pressure_top_pa"], m["pressure_bottom_pa"]
-        t1, t2 = max(m["temperature_top_k"], 1.0), max(m["temperature_bottom_k"], 1.0)
+        u = m["displacement_m"]
+        p1, p2 = max(m["pressure_top_pa"], PRESSURE_FLOOR_PA), max(m["pressure_bottom_pa"], PRESSURE_FLOOR_PA)
+        t1 = max(m["temperature_top_k"], TEMPERATURE_FLOOR_K)
+        t2 = max(m["temperature_bottom_k"], TEMPERATURE_FLOOR_K)
         vol1 = max(ab.top_volume0_m3 + area * u, 1e-12)
         vol2 = max(ab.bottom_volume0_m3 - area * u, area * ab.end_margin_m * 0.5)
-        gas_r = ab.gas_constant_j_kgk
-        q, t_up = mass_flow(area_m2, p1, t1, p2, t2, ab.kappa, gas_r, ab.discharge_coefficient,
+        q, t_up = mass_flow(area_m2, p1, t1, p2, t2, ab.kappa, ab.gas_constant_j_kgk, ab.discharge_coefficient,
                             ab.laminar_pressure_ratio)
+        return p1, p2, vol1, vol2, q, t_up
+
+    def predicted_force(self, m: dict[str, float], area_m2: float) -> float:
+        """One-step (explicit Euler) prediction of ``F_p`` [N] at the end of the step for a constant opening.
+
+        Adiabatic chambers with the valve flow ``Q`` (``HPC._chambers``) from the bottom (2) into the top (1)
+        chamber: ``dp2/dt = kappa (p2 A v - R T2 Q) / V2``, ``dp1/dt = kappa (R T_up Q - p1 A v) / V1``,
+        ``dF_p/dt = A (dp2/dt - dp1/dt)``.
+        """
+        ab = self.absorber
+        area = ab.piston_area_m2
+        v = m["velocity_m_s"]
+        p1, p2, vol1, vol2, q, t_up = self._chambers(m, area_m2)
+        gas_r = ab.gas_constant_j_kgk
         dp2 = ab.kappa * (p2 * area * v - gas_r * t_up * q) / vol2
         dp1 = ab.kappa * (gas_r * t_up * q - p1 * area * v) / vol1
         return area * (p2 - p1) + area * (dp2 - dp1) * self.control_period_s
@@ -184,13 +202,8 @@ class HPCAnalog(HPC):
         """
         ab = self.absorber
         area = ab.piston_area_m2
-        u, v = m["displacement_m"], max(m["velocity_m_s"], 0.0)
-        p1, p2 = m["pressure_top_pa"], m["pressure_bottom_pa"]
-        t1, t2 = max(m["temperature_top_k"], 1.0), max(m["temperature_bottom_k"], 1.0)
-        vol1 = max(ab.top_volume0_m3 + area * u, 1e-12)
-        vol2 = max(ab.bottom_volume0_m3 - area * u, area * ab.end_margin_m * 0.5)
-        q_unit, t_up = mass_flow(1.0, p1, t1, p2, t2, ab.kappa, ab.gas_constant_j_kgk, ab.discharge_coefficient,
-                                 ab.laminar_pressure_ratio)
+        v = max(m["velocity_m_s"], 0.0)
+        p1, p2, vol1, vol2, q_unit, t_up = self._chambers(m, 1.0)
         outflow = ab.gas_constant_j_kgk * t_up * q_unit * (1.0 / vol1 + 1.0 / vol2)
         if outflow <= 0.0:
             return self.valve_area_max_m2, 0.0

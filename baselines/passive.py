@@ -13,7 +13,8 @@ orifice tuned for one mass is too small or too large for another.
     J(A) = peak_force(A)                         if the object stops within the stroke (below),
     J(A) = BOTTOM_OUT_COST_N + 1e3 * A[mm^2]     otherwise (growing with A, so the search turns back),
 
-each evaluation one closed-loop episode of the env with the fixed opening; the result is the best *feasible*
+each evaluation one closed-loop episode of ``Passive`` at that opening (``baselines.evaluate.run_episode``, one
+env for the whole search); the result is the best *feasible*
 opening evaluated. "Stops within the stroke" means the object comes to rest (``v <= 0``) before the stroke end
 ``d - end_margin``, or the kinetic energy left when the episode ends (at the stroke end or at the time limit)
 is at most ``STOPPED_ENERGY_FRACTION`` (1e-4) of the impact energy, i.e. its velocity has fallen below 1 % of
@@ -42,10 +43,8 @@ import json
 import math
 from typing import Any
 
-import numpy as np
-
 from impact_gym.physics.params import AbsorberParams
-from impact_gym.scenario import PRESETS, Scenario
+from impact_gym.scenario import Scenario, resolve_scenario
 
 from .base import Controller
 
@@ -57,7 +56,7 @@ STOPPED_ENERGY_FRACTION = 1e-4
 
 
 class Passive(Controller):
-    """Fixed opening ``area_m2`` [m^2] throughout (clipped to ``[0, A_max]``)."""
+    """Fixed opening ``area_m2`` [m^2] throughout; it must be in ``[0, A_max]`` (a ``ValueError`` otherwise)."""
 
     name = "passive"
 
@@ -82,67 +81,42 @@ class Passive(Controller):
         return self.area_m2
 
 
-def fixed_opening_episode(
-    area_m2: float,
-    scenario: Scenario | dict[str, Any] | str = "single-nominal",
-    absorber: AbsorberParams | None = None,
-    control_period_s: float | None = None,
-) -> dict[str, Any]:
-    """Final ``info`` of one episode at a fixed opening [m^2] (peak force, bottomed out, ...; plus
-    ``terminated`` and ``truncated``)."""
-    import gymnasium as gym
-
-    import impact_gym
-
-    kwargs: dict[str, Any] = {}
-    if absorber is not None:
-        kwargs["absorber"] = absorber
-    if control_period_s is not None:
-        kwargs["control_period_s"] = control_period_s
-    env = gym.make(impact_gym.ENV_ID, **kwargs)
-    try:
-        env.reset(seed=0, options={"scenario": scenario})
-        amax = env.unwrapped.valve_area_max
-        action = np.array([2.0 * min(max(area_m2 / amax, 0.0), 1.0) - 1.0], dtype=np.float32)
-        while True:
-            _, _, terminated, truncated, info = env.step(action)
-            if terminated or truncated:
-                return {**info, "terminated": bool(terminated), "truncated": bool(truncated)}
-    finally:
-        env.close()
-
-
 @functools.lru_cache(maxsize=32)
 def _tuned(absorber_json: str, control_period_s: float | None, scenario_json: str, xatol_m2: float) -> tuple:
     from scipy.optimize import minimize_scalar
+
+    from .evaluate import make_env, run_episode
 
     absorber = AbsorberParams(**json.loads(absorber_json))
     scenario = Scenario.from_dict(json.loads(scenario_json))
 
     feasible: dict[float, float] = {}
     end_m = absorber.stroke_m - absorber.end_margin_m
+    env = make_env(control_period_s, absorber=absorber)
 
     def cost(area_m2: float) -> float:
-        info = fixed_opening_episode(area_m2, scenario, absorber, control_period_s)
-        at_end = info["max_displacement"] >= end_m
+        rec = run_episode(env, Passive.from_env(env, area_m2=float(area_m2)), scenario).record
+        at_end = rec["max_displacement"] >= end_m
         # At rest before the stroke end (the env ends the episode when v <= 0; with a long control period the
         # object may already rebound by the end of that step), or creeping on with almost nothing left.
-        stopped = (info["terminated"] and not at_end) or (
-            info["residual_energy"] <= STOPPED_ENERGY_FRACTION * info["impact_energy"]
+        stopped = (rec["terminated"] and not at_end) or (
+            rec["residual_energy"] <= STOPPED_ENERGY_FRACTION * rec["impact_energy"]
         )
         if not stopped:
             return BOTTOM_OUT_COST_N + 1e3 * area_m2 * 1e6
-        feasible[area_m2] = float(info["peak_force"])
+        feasible[area_m2] = float(rec["peak_force"])
         return feasible[area_m2]
 
     lo, hi = TUNING_BOUNDS_M2
     hi = min(hi, absorber.valve_area_max_m2)
-    res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": xatol_m2})
+    try:
+        res = minimize_scalar(cost, bounds=(lo, hi), method="bounded", options={"xatol": xatol_m2})
+    finally:
+        env.close()
     if not feasible:
         raise RuntimeError(f"passive tuning: no fixed opening in [{lo:g}, {hi:g}] m^2 stops the object in the stroke")
     area = float(min(feasible, key=feasible.__getitem__))
-    info = {"peak_force": feasible[area]}
-    return area, float(info["peak_force"]), int(res.nfev)
+    return area, feasible[area], int(res.nfev)
 
 
 def tuned_passive_area(
@@ -165,7 +139,7 @@ def tuned_passive_result(
     import dataclasses
 
     absorber = absorber if absorber is not None else AbsorberParams()
-    sc = PRESETS[scenario] if isinstance(scenario, str) else Scenario.from_dict(scenario)
+    sc = resolve_scenario(scenario)
     return _tuned(
         json.dumps(dataclasses.asdict(absorber), sort_keys=True),
         None if control_period_s is None else float(control_period_s),

@@ -5,7 +5,8 @@ Each figure (``plot_scenario``) has four panels, every controller in its own col
 (a) valve opening ``A_v`` [mm^2] vs time [ms] (paper Figs. 3c-f, 6, 9), drawn as steps: the opening is held
     over each control period;
 (b) total absorber force ``F_abs`` [N] vs displacement [mm] (Figs. 4, 8, 11); the legend gives the absorbed
-    energy, the area under the curve ``integral F_abs du`` [J], against the impact energy;
+    energy, the area under the curve ``integral F_abs du`` [J] (``evaluate.absorbed_energy_j``), against the
+    impact energy;
 (c) total force vs time with the actually optimal force ``F_opt`` of Eq. (29) on the same trajectory (dotted,
     Figs. 3a-b, 5, 7, 10);
 (d) equivalent mass ``M_eq`` [kg] vs time (Eq. 36, Figs. 6, 9): the controller's identified value where it keeps
@@ -27,6 +28,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from .evaluate import RELEASED_FRACTION, absorbed_energy_j
 
 MASS_CLIP_KG = 1e3
 COLOURS = {
@@ -50,13 +53,9 @@ def safe_filename(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "scenario"
 
 
-def _absorbed(trace: dict[str, np.ndarray]) -> float:
-    f, u = trace["force_abs"], trace["displacement"]
-    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(u)))
-
-
-def active_end_ms(trace: dict[str, np.ndarray], released_fraction: float = 0.05) -> float:
-    """Last time [ms] at which the total force is still at least ``released_fraction`` of its peak.
+def active_end_ms(trace: dict[str, np.ndarray], released_fraction: float = RELEASED_FRACTION) -> float:
+    """Last time [ms] at which the total force is still at least ``released_fraction`` of its peak
+    (default ``evaluate.RELEASED_FRACTION``, the end of the hold phase).
 
     The time axes end a little after it, not at the episode end: a fixed orifice leaves the object creeping
     with almost no force (pressures equalised) until the time limit.
@@ -96,7 +95,7 @@ def plot_scenario(
         area = tr["valve_area"] * 1e6
         ax_a.step(t_ms, area, where="pre", lw=1.0, label=name, **style)
         ax_b.plot(tr["displacement"] * 1e3, tr["force_abs"], lw=1.2,
-                  label=f"{name}: {_absorbed(tr):.1f} J, peak {rec['peak_force']:.0f} N", **style)
+                  label=f"{name}: {absorbed_energy_j(tr):.1f} J, peak {rec['peak_force']:.0f} N", **style)
         ax_c.plot(t_ms, tr["force_abs"], lw=1.2, label=f"{name} F_abs", **style)
         ax_c.plot(t_ms, tr["force_opt"], color=col, lw=0.7, ls=":", alpha=0.8, zorder=1)
         m_eq = np.clip(np.nan_to_num(tr["equivalent_mass"], nan=np.nan, posinf=MASS_CLIP_KG, neginf=-MASS_CLIP_KG),

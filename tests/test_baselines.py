@@ -198,7 +198,8 @@ def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: 
     vn.save(str(run_dir / "vecnormalize.pkl"))
     ctrl = make_controller(str(run_dir / "model.zip"), env)
     x = np.ones(9, dtype=np.float32)
-    assert np.allclose(ctrl.normalize(x), (1.0 - 0.5) / np.sqrt(4.0 + 1e-8), atol=1e-6)
+    # A bare zip is a policy of the raw observation: the policy input is the normalised observation itself.
+    assert np.allclose(ctrl.preprocess(x[None]), (1.0 - 0.5) / np.sqrt(4.0 + 1e-8), atol=1e-6)
     # A model for another env is refused with both shapes in the message.
     other = PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=64, batch_size=32, device="cpu")
     other.save(tmp_path / "pendulum.zip")

@@ -125,21 +125,49 @@ def test_python_dash_m_baselines(tmp_path: Path, scenarios: Path) -> None:
 
 def test_eval_realism_profile_degrades_against_the_ideal_oracle(tmp_path) -> None:
     """--realism harsh runs the controller on the degraded absorber; the oracle reference stays ideal."""
+    import gymnasium as gym
+
+    import impact_gym
     from baselines.cli import main
+    from baselines.evaluate import _ORACLE_PEAKS, run_episode
+    from baselines.oracle import Oracle
+    from impact_gym.scenario import Scenario
 
     out_ideal, out_harsh = tmp_path / "ideal.json", tmp_path / "harsh.json"
     args = ["eval", "--controller", "eppc", "--suite", "random", "--episodes", "4", "--seed", "3", "--no-progress"]
-    assert main([*args, "--out", str(out_ideal)]) == 0
+    # The harsh run first, on an empty cache: its references cannot come from an ideal run's cache entries.
+    _ORACLE_PEAKS.clear()
     assert main([*args, "--realism", "harsh", "--out", str(out_harsh)]) == 0
+    assert main([*args, "--out", str(out_ideal)]) == 0
     ideal = json.loads(out_ideal.read_text())
     harsh = json.loads(out_harsh.read_text())
     assert harsh["meta"]["realism"] == "harsh" and ideal["meta"]["realism"] is None
     ref_i = [r["oracle_peak_force"] for r in ideal["records"]]
     ref_h = [r["oracle_peak_force"] for r in harsh["records"]]
     assert ref_i == ref_h  # same ideal reference
+    # ... and it is the oracle's peak on an explicitly ideal env.
+    ideal_env = gym.make(impact_gym.ENV_ID, realism="ideal")
+    oracle = Oracle.from_env(ideal_env)
+    expected = [run_episode(ideal_env, oracle, Scenario.from_dict(r["scenario"])).record["peak_force"]
+                for r in harsh["records"]]
+    assert ref_h == expected
     peaks_i = [r["peak_force"] for r in ideal["records"]]
     peaks_h = [r["peak_force"] for r in harsh["records"]]
     assert peaks_i != peaks_h
+    # Every entry gets its own realism draws: the same scenario listed twice gives two different harsh
+    # episodes (and one ideal episode twice).
+    twice = tmp_path / "twice.json"
+    twice.write_text(json.dumps([{"name": "first", "mass": 5.0, "velocity": 5.0},
+                                 {"name": "second", "mass": 5.0, "velocity": 5.0}]))
+    file_args = ["eval", "--controller", "eppc", "--scenarios", str(twice), "--no-progress"]
+    assert main([*file_args, "--realism", "harsh", "--out", str(tmp_path / "twice-harsh.json")]) == 0
+    assert main([*file_args, "--out", str(tmp_path / "twice-ideal.json")]) == 0
+    twice_h = json.loads((tmp_path / "twice-harsh.json").read_text())["records"]
+    twice_i = json.loads((tmp_path / "twice-ideal.json").read_text())["records"]
+    assert [r["seed"] for r in twice_h] == [0, 1]
+    assert twice_h[0]["peak_force"] != twice_h[1]["peak_force"]
+    assert twice_i[0]["peak_force"] == twice_i[1]["peak_force"]
+    assert twice_h[0]["oracle_peak_force"] == twice_h[1]["oracle_peak_force"] == twice_i[0]["oracle_peak_force"]
 
 
 def test_eval_realism_bad_value_is_a_clear_error(tmp_path, capsys) -> None:

@@ -301,3 +301,44 @@ def test_invalid_settings_are_rejected() -> None:
     for kwargs in ({"objective": "median"}, {"n_evaluations": 2}, {"n_substeps": 3}):
         with pytest.raises(ValueError):
             EPPCOptimal.from_env(env, **kwargs)
+
+
+@pytest.mark.parametrize("cls", [EPPC, EPPCOptimal])
+def test_zero_sensor_readings_give_finite_actions(cls: type) -> None:
+    # A failed or noisy sensor may read zero pressure or temperature (the observation is clipped at 0): the
+    # prediction divides by both, so they are floored; the decision must stay a finite action in [-1, 1].
+    ctrl = cls.from_env(_env())
+    channels = ("pressure_top_pa", "pressure_bottom_pa", "temperature_top_k", "temperature_bottom_k")
+    cases = [channels, channels[2:], channels[3:], channels[2:3], (channels[0], channels[2]), channels[:1],
+             (channels[1],)]
+    for zeros in cases:
+        for acc in (-100.0, 50.0):
+            m = _measurement(acceleration_m_s2=acc, **dict.fromkeys(zeros, 0.0))
+            obs = impact_gym.encode_observation(np.array([m[k] for k in impact_gym.OBS_FIELDS]))
+            assert all(decode_observation(obs)[k] == 0.0 for k in zeros)
+            ctrl.reset()
+            action, _ = ctrl.predict(obs)
+            assert action.shape == (1,) and np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1.0), zeros
+            assert ctrl.memory(0)["phase"] in ("build", "track", "open", "end")
+
+
+@pytest.mark.parametrize("cls", [EPPC, EPPCOptimal])
+def test_noisy_sensors_full_episode_gives_finite_actions(cls: type) -> None:
+    env = gym.make(impact_gym.ENV_ID, control_period_s=DT, realism="harsh")
+    ctrl = cls.from_env(env)
+    for seed, scenario in ((0, "single-nominal"), (1, "double-10.4ms"), (2, "single-elastic")):
+        ctrl.reset()
+        obs, _ = env.reset(seed=seed, options={"scenario": scenario})
+        start = np.ones((1,), dtype=bool)
+        n = 0
+        while True:
+            action, _ = ctrl.predict(obs, episode_start=start)
+            start = np.zeros((1,), dtype=bool)
+            assert np.all(np.isfinite(action)) and np.all(np.abs(action) <= 1.0), (scenario, n)
+            assert math.isfinite(ctrl.memory(0)["target_force"]) or ctrl.memory(0)["phase"] == "build"
+            obs, _, terminated, truncated, info = env.step(action)
+            n += 1
+            if terminated or truncated:
+                break
+        assert n > 50 and math.isfinite(info["peak_force"])
+    env.close()

@@ -13,7 +13,10 @@ import pytest
 
 import impact_gym
 from baselines.evaluate import (
+    _ORACLE_PEAKS,
     TRACE_FIELDS,
+    SuiteEntry,
+    _oracle_key,
     build_suite,
     evaluate,
     file_suite,
@@ -28,8 +31,11 @@ from baselines.evaluate import (
     summarize,
     summary_markdown,
 )
+from baselines.oracle import Oracle
 from baselines.passive import Passive
 from impact_gym import PRESETS
+from impact_gym.physics.params import AbsorberParams
+from impact_gym.realism import RealismParams
 
 
 @pytest.fixture(scope="module")
@@ -119,8 +125,72 @@ def test_random_suite_is_what_reset_draws(env: gym.Env) -> None:
         assert info["scenario"] == e.scenario.to_dict()
         assert e.group == ("random-double" if e.scenario.has_second_impact else "random-single")
     assert [e.scenario for e in random_suite(3, seed=11)] == [e.scenario for e in suite]
+    assert [e.seed for e in suite] == [11, 12, 13]
     with pytest.raises(ValueError, match="episodes"):
         random_suite(0)
+    with pytest.raises(ValueError, match="seed"):
+        random_suite(2, seed=-1)
+
+
+def test_random_suite_draws_for_the_absorber_stroke() -> None:
+    short = AbsorberParams(stroke_m=0.07)
+    env = gym.make(impact_gym.ENV_ID, absorber=short)
+    suite = random_suite(3, seed=4, absorber=short)
+    for e in suite:
+        _, info = env.reset(seed=e.seed)
+        assert info["scenario"] == e.scenario.to_dict()
+    default = random_suite(3, seed=4)
+    # The disturbances are drawn relative to the absorber's ideal force, which scales with 1 / stroke.
+    assert [e.scenario.mass for e in default] == [e.scenario.mass for e in suite]
+    assert [e.scenario for e in default] != [e.scenario for e in suite]
+    assert [e.scenario for e in build_suite("random", episodes=3, seed=4, absorber=short)] == [
+        e.scenario for e in suite]
+
+
+def test_every_suite_entry_has_its_own_seed(tmp_path: Path) -> None:
+    assert [e.seed for e in paper_suite()] == list(range(len(PRESETS)))
+    combined = build_suite("paper+random", episodes=2, seed=7)
+    assert [e.seed for e in combined] == [*range(len(PRESETS)), 7, 8]
+    p = tmp_path / "twice.json"
+    p.write_text(json.dumps([{"name": "a", "mass": 5.0, "velocity": 5.0}, {"name": "b", "mass": 5.0, "velocity": 5.0}]))
+    twice = file_suite(p)
+    assert [e.seed for e in twice] == [0, 1]
+    # Under realism the seed decides the episode's draws: two entries of a suite do not share them.
+    harsh = gym.make(impact_gym.ENV_ID, realism="harsh")
+    draws = []
+    for e in twice:
+        harsh.reset(seed=e.seed, options={"scenario": e.scenario})
+        draws.append(harsh.unwrapped.simulator.realism.draws[0])
+    assert draws[0] != draws[1] and draws[0].noise_key != draws[1].noise_key
+    # evaluate plays each entry with its seed: the same scenario twice gives two different harsh episodes, the
+    # same ones on every run, and the same ideal episode twice.
+    run = evaluate(["eppc"], twice, progress=False, keep_traces=False, env_kwargs={"realism": "harsh"})
+    assert [r["seed"] for r in run.records] == [0, 1]
+    peaks = [r["peak_force"] for r in run.records]
+    assert peaks[0] != peaks[1]
+    again = evaluate(["eppc"], twice, progress=False, keep_traces=False, env_kwargs={"realism": "harsh"})
+    assert [r["peak_force"] for r in again.records] == peaks
+    ideal = evaluate(["eppc"], twice, progress=False, keep_traces=False)
+    assert ideal.records[0]["peak_force"] == ideal.records[1]["peak_force"]
+    # Entries without a seed get their index in the evaluated list.
+    bare = [SuiteEntry(e.name, e.scenario, e.group) for e in twice]
+    assert [r["seed"] for r in evaluate(["passive"], bare, progress=False, keep_traces=False,
+                                        env_kwargs={"realism": "harsh"}).records] == [0, 1]
+
+
+def test_oracle_reference_is_ideal_and_keyed_by_the_full_config() -> None:
+    sc = PRESETS["single-elastic"]
+    harsh = gym.make(impact_gym.ENV_ID, realism="harsh")
+    ideal = gym.make(impact_gym.ENV_ID, realism="ideal")
+    assert _oracle_key(harsh, sc) != _oracle_key(ideal, sc)
+    assert _oracle_key(gym.make(impact_gym.ENV_ID, max_episode_time_s=0.1), sc) != _oracle_key(ideal, sc)
+    expected = run_episode(ideal, Oracle.from_env(ideal), sc).record["peak_force"]
+    _ORACLE_PEAKS.clear()
+    assert oracle_peak_force(sc, env=harsh) == expected  # computed on an ideal copy, not on the harsh env
+    assert harsh.unwrapped.config.realism == RealismParams.from_any("harsh")
+    _ORACLE_PEAKS.clear()
+    assert oracle_peak_force("single-elastic") == expected
+    assert oracle_peak_force(sc, env=ideal) == expected
 
 
 def test_paper_suite_and_build_suite() -> None:

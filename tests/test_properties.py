@@ -54,7 +54,7 @@ second_impact_wide = st.fixed_dictionaries(
     {
         "second_mass": log_uniform(0.1, 100.0),
         "second_velocity": log_uniform(0.1, 30.0),
-        "second_time": log_uniform(1e-4, 0.04),
+        "second_time": log_uniform(1e-4, 0.039),  # before the 0.04 s time limit (env rejects later ones)
         "contact_stiffness": log_uniform(1e4, 1e8),
         "contact_damping": maybe(log_uniform(10.0, 2e4)),
     }
