@@ -38,7 +38,9 @@ end of the cylinder, ``top_position``; no sub-step carries the piston more than 
 from __future__ import annotations
 
 import math
+import os
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -79,6 +81,13 @@ from .params import (
     S_W_CONTACT,
     S_W_DIST,
 )
+
+# The parallel kernel's threads: numba's default OpenMP layer spin-waits for its peers, which on a 2-core machine
+# with anything else running made the 1024-env vector env slower than the serial kernel (184k vs 295k env-steps/s,
+# benchmarks/bench_env.py); the workqueue layer does not spin (423k in the same conditions). A user's own choice
+# (NUMBA_THREADING_LAYER) wins. The layer is process-wide and chosen at the first parallel launch.
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = "workqueue"
 
 STABILITY_NUMBER = 1.0  # largest rate * sub-step kept (RK4 is stable below ~2.8)
 MAX_SUBSTEP_S = 2.5e-5  # accuracy bound on the sub-step [s]
