@@ -20,7 +20,19 @@ of scenario dicts, each optionally with a ``"name"``; overrides ``--suite``), ``
 played with its own ``env.reset`` seed (``baselines.evaluate.SuiteEntry.seed``: its index in the paper suite or
 the file, ``S + i`` for random scenario ``i``), so under ``--realism`` each scenario gets its own sensor noise,
 valve and fault draws, the same on every run and for every controller.
-Outputs: ``--out FILE.json`` (records + companion ``.npz`` traces), ``--csv FILE.csv``, ``--plots DIR``.
+Outputs: ``--out FILE.json`` (records + companion ``.npz`` traces), ``--csv FILE.csv``, ``--plots DIR``. Every
+results file (JSON, npz, CSV, markdown, the demo's tables) is written atomically (a temporary file in the same
+directory renamed over the target: ``baselines.evaluate.atomic_write``), so an interrupted run never leaves a
+torn file.
+
+Resuming (``eval``/``compare`` with ``--out FILE.json``, ``demo``): while the run goes on, every finished episode
+is appended to the journal ``FILE.json.partial.jsonl`` (``DIR/run.json.partial.jsonl`` for ``demo``; format in
+``baselines.evaluate``: a header line saying what the run is, then one line per episode with its record and
+its trace), fsynced per episode. After an interruption (Ctrl-C, a crash, a killed job) the same command with
+``--resume`` skips the (controller, scenario, seed) episodes the journal holds and plays the rest; it refuses
+a journal written for another suite, other controllers, another control period or realism. Once the final
+files are written the journal is deleted. Without ``--resume`` an existing journal is an error (resume, or
+delete it to start over); ``--resume`` with no journal just runs.
 
 Errors (unknown controller, bad scenario file, missing run file...) print ``impact-gym: error: ...`` and exit
 with status 2.
@@ -103,6 +115,13 @@ def _add_suite_args(p: argparse.ArgumentParser) -> None:
     o.add_argument("--csv", metavar="FILE.csv", default=None, help="write the records as CSV")
     o.add_argument("--plots", metavar="DIR", default=None, help="write one figure per scenario to DIR")
     o.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_resume_arg(o)
+
+
+def _add_resume_arg(p: Any) -> None:
+    p.add_argument("--resume", action="store_true",
+                   help="finish an interrupted run: keep the episodes of the journal OUT.partial.jsonl beside the "
+                        "output (same suite, controllers, control period and realism) and play only the rest")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -141,6 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--control-period", type=float, default=None, metavar="S", help="control period [s]")
     _add_realism_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _add_resume_arg(p)
     p.set_defaults(func=cmd_demo)
 
     for module, func in PLUGIN_PARSERS:
@@ -179,21 +199,47 @@ def _write_outputs(run: Any, args: argparse.Namespace, console: Any) -> None:
         console.print(f"wrote {len(paths)} figure(s) to {args.plots}")
 
 
+def _journal(args: argparse.Namespace, out: str | Path | None) -> Path | None:
+    """The journal of a run writing ``out`` (``None``: no output path, no journal); kept on ``args`` for the
+    interruption message of ``main``."""
+    from .evaluate import journal_path
+
+    if out is None:
+        if getattr(args, "resume", False):
+            raise CLIError("--resume needs --out FILE.json: the journal of a run is kept beside its output")
+        return None
+    args.journal = journal_path(out)
+    return args.journal
+
+
 def _run_and_report(controllers: list[str], args: argparse.Namespace, title: str) -> tuple[Any, list[dict]]:
     from .evaluate import evaluate, summarize, summary_table
 
     console = _console()
     suite = _suite(args)
+    journal = _journal(args, args.out)
     run = evaluate(controllers, suite, control_period_s=args.control_period, progress=not args.no_progress,
-                   keep_traces=bool(args.out or args.plots), env_kwargs=_env_kwargs(args))
+                   keep_traces=bool(args.out or args.plots), env_kwargs=_env_kwargs(args), journal=journal,
+                   resume=args.resume)
+    if run.meta.get("resumed_episodes"):
+        console.print(f"resumed: {run.meta['resumed_episodes']} episode(s) from {journal}")
     rows = summarize(run.records)
     console.print(summary_table(rows, title=title))
     _write_outputs(run, args, console)
     return run, rows
 
 
+def _done(args: argparse.Namespace) -> None:
+    """Every output is written: the journal has served."""
+    from .evaluate import remove_journal
+
+    if getattr(args, "journal", None) is not None:
+        remove_journal(args.journal)
+
+
 def cmd_eval(args: argparse.Namespace) -> int:
     _run_and_report([args.controller], args, f"impact-gym eval: {args.controller}")
+    _done(args)
     return 0
 
 
@@ -205,13 +251,14 @@ def _split(spec: str) -> list[str]:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .evaluate import summary_markdown
+    from .evaluate import atomic_write, summary_markdown
 
     names = _split(args.controllers)
     _, rows = _run_and_report(names, args, "impact-gym compare")
     if args.markdown:
-        Path(args.markdown).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.markdown).write_text(summary_markdown(rows))
+        with atomic_write(args.markdown) as fh:
+            fh.write(summary_markdown(rows))
+    _done(args)
     return 0
 
 
@@ -228,7 +275,16 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .evaluate import build_suite, evaluate, save_csv, save_run, summarize, summary_markdown, summary_table
+    from .evaluate import (
+        atomic_write,
+        build_suite,
+        evaluate,
+        save_csv,
+        save_run,
+        summarize,
+        summary_markdown,
+        summary_table,
+    )
     from .plots import plot_run
 
     console = _console()
@@ -239,8 +295,11 @@ def cmd_demo(args: argparse.Namespace) -> int:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     suite = build_suite("paper+random", episodes=args.episodes, seed=args.seed)
     t0 = time.perf_counter()
+    journal = _journal(args, out / "run.json")
     run = evaluate(names, suite, control_period_s=args.control_period, progress=not args.no_progress,
-                   env_kwargs=_env_kwargs(args))
+                   env_kwargs=_env_kwargs(args), journal=journal, resume=args.resume)
+    if run.meta.get("resumed_episodes"):
+        console.print(f"resumed: {run.meta['resumed_episodes']} episode(s) from {journal}")
     run.meta["suite"] = f"paper (all {sum(e.group.startswith('paper') for e in suite)} presets) + random " \
                         f"({args.episodes} scenarios, seed {args.seed})"
     rows = summarize(run.records)
@@ -255,16 +314,18 @@ def cmd_demo(args: argparse.Namespace) -> int:
           "bottomed-out episode leaves out the end-stop impact: read its ratio together with the bottom-outs. "
           "Hold force spread: std / mean of the total force while it is held (baselines.evaluate).", "",
           summary_markdown(rows)]
-    (out / "table.md").write_text("\n".join(md))
+    with atomic_write(out / "table.md") as fh:
+        fh.write("\n".join(md))
     from rich.console import Console
 
-    with (out / "table.txt").open("w") as fh:
+    with atomic_write(out / "table.txt") as fh:
         Console(file=fh, width=200, force_terminal=False, color_system=None).print(table)
     npz = save_run(run, out / "run.json")
     save_csv(run.records, out / "run.csv")
     paper = [e.name for e in suite if e.group.startswith("paper")]
     rand = [e.name for e in suite if e.group.startswith("random")][: max(args.random_figures, 0)]
     figs = plot_run(run, out / "figures", scenarios=paper + rand)
+    _done(args)
     console.print(f"wrote {out / 'table.md'}, {out / 'table.txt'}, {out / 'run.json'} (+ {npz.name if npz else '-'}),"
                   f" {out / 'run.csv'} and {len(figs)} figures in {out / 'figures'} "
                   f"({time.perf_counter() - t0:.0f} s)")
@@ -283,7 +344,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"impact-gym: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("impact-gym: interrupted", file=sys.stderr)
+        journal = getattr(args, "journal", None)
+        hint = ""
+        if journal is not None and Path(journal).is_file():
+            hint = (f"; the finished episodes are kept in {journal}: run the same command with --resume to play "
+                    "only the rest")
+        print(f"impact-gym: interrupted{hint}", file=sys.stderr)
         return 130
     return int(status or 0)
 

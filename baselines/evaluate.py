@@ -59,16 +59,48 @@ lag, faults, leakage): different for every entry of a suite, the same on every r
 Run files (``save_run``/``load_run``): ``FILE.json`` holds ``{"meta": ..., "records": [...]}`` and, when traces
 are kept, the companion ``FILE.npz`` beside it holds the traces, array ``"{trace_index:05d}/{field}"`` for the
 record whose ``trace_index`` it is (``baselines.plots`` reads both).
+
+Atomic writes: every results file (run JSON, its npz, CSV, the CLI's markdown and text tables) is written with
+``atomic_write``: to a temporary file in the target's directory, flushed and fsynced, then renamed over the
+target (``os.replace``), so an interrupted or crashed run leaves the old file or the new one, never a torn one.
+``save_run`` writes the npz before the JSON that names it.
+
+Journal (resumable runs): ``evaluate(..., journal=PATH)`` appends every finished episode to ``PATH`` (the CLI
+uses ``journal_path(out)`` = ``FILE.json.partial.jsonl`` beside its output), one JSON object per line, each
+line flushed and fsynced before the next episode starts:
+
+- line 1, ``{"type": "header", "format": "impact-gym evaluation journal", "version": 1, ...}``: what the run is
+  (``JOURNAL_IDENTITY``: the suite (every entry's name, group, seed and scenario), the controllers, the
+  per-controller suite restriction, the control period [s], the realism (as ``RealismParams`` fields), the
+  other env arguments, whether traces are kept);
+- ``{"type": "reference", "index": i, "scenario_name": ..., "oracle_peak_force": ...}``: the oracle reference
+  of suite entry ``i`` (so a resumed run does not play the reference episodes again);
+- ``{"type": "episode", "record": {...}, "trace_npz": ...}``: one finished episode: its record (before
+  ``trace_index``; non-finite floats as JSON ``NaN``/``Infinity``, so they come back exactly) and its trace,
+  the bytes of a compressed npz (arrays ``TRACE_FIELDS``) in base64, inside the same line (``null`` without
+  traces): record and trace are written together or not at all.
+
+``resume=True`` reloads the journal (a torn last line, cut off mid-write, is dropped), refuses one written for
+another run (``ValueError`` naming the fields that differ), takes the episodes it holds, keyed by
+(controller, scenario name, seed), and plays only the others; the records come out in the order of an
+uninterrupted run and equal its records (up to the wall-time ``decision_time_s``). Without ``resume`` an
+existing journal is an error (resume it or delete it). ``evaluate`` leaves the journal in place; whoever writes
+the final files removes it afterwards (``remove_journal``; the CLI does so once its outputs are written).
 """
 
 from __future__ import annotations
 
+import base64
+import contextlib
 import csv
 import dataclasses
+import io
 import json
 import math
+import os
+import tempfile
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -424,6 +456,232 @@ def oracle_peak_force(scenario: str | dict[str, Any] | Scenario, control_period_
             ref.close()
 
 
+# --------------------------------------------------------------------------------------------- atomic files, journal
+
+
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _current_umask()
+
+
+@contextlib.contextmanager
+def atomic_write(path: str | Path, mode: str = "w", **open_kwargs: Any) -> Iterator[Any]:
+    """``with atomic_write(path) as fh: ...``: write ``path`` all at once or not at all.
+
+    ``fh`` is a temporary file in ``path``'s directory (created with it); on a clean exit it is flushed, fsynced
+    and renamed over ``path`` (``os.replace``: atomic on POSIX), on any exception (``KeyboardInterrupt`` too) it
+    is removed and ``path`` is left as it was. ``mode`` ``"w"`` (text, ``open_kwargs`` as for ``open``) or
+    ``"wb"``. The file gets the usual permissions (``0o666`` less the umask), not ``mkstemp``'s ``0o600``.
+    """
+    if mode not in ("w", "wb"):
+        raise ValueError(f"atomic_write: mode must be 'w' or 'wb', got {mode!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode, **open_kwargs) as fh:
+            os.fchmod(fh.fileno(), 0o666 & ~_UMASK)
+            yield fh
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+
+
+def _fsync_dir(directory: Path) -> None:
+    # Make a rename or a new file durable (best effort: not every platform or file system allows it).
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+JOURNAL_SUFFIX = ".partial.jsonl"
+JOURNAL_FORMAT = "impact-gym evaluation journal"
+JOURNAL_VERSION = 1
+#: Header fields that must match for ``evaluate(..., resume=True)`` to take a journal's episodes.
+JOURNAL_IDENTITY: tuple[str, ...] = ("suite", "controllers", "suites_for", "control_period_s", "realism",
+                                     "env_kwargs", "keep_traces")
+
+
+def journal_path(out: str | Path) -> Path:
+    """The journal of a run written to ``out`` (``FILE.json`` -> ``FILE.json.partial.jsonl``, beside it)."""
+    out = Path(out)
+    return out.with_name(out.name + JOURNAL_SUFFIX)
+
+
+def remove_journal(path: str | Path) -> None:
+    """Delete a journal once the final files are written (no error if there is none)."""
+    Path(path).unlink(missing_ok=True)
+
+
+def _json_default(x: Any) -> Any:
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return dataclasses.asdict(x)
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, (set, frozenset)):
+        return sorted(x, key=repr)
+    return repr(x)
+
+
+def _jsonable(x: Any) -> Any:
+    """``x`` as it comes back from JSON (tuples to lists, dataclasses to dicts), for comparing headers."""
+    return json.loads(json.dumps(x, default=_json_default))
+
+
+def _journal_header(entries: Sequence[SuiteEntry], seeds: Sequence[int], names: Sequence[str],
+                    suites_for: dict[str, set[str]] | None, control_period_s: float, env_kwargs: dict[str, Any],
+                    keep_traces: bool) -> dict[str, Any]:
+    from impact_gym.realism import RealismParams
+
+    identity = {
+        "suite": [{"name": e.name, "group": e.group, "seed": s, "scenario": e.scenario.to_dict()}
+                  for e, s in zip(entries, seeds, strict=True)],
+        "controllers": list(names),
+        "suites_for": None if suites_for is None else {k: sorted(v) for k, v in sorted(suites_for.items())},
+        "control_period_s": float(control_period_s),
+        "realism": dataclasses.asdict(RealismParams.from_any(env_kwargs.get("realism"))),
+        "env_kwargs": {k: v for k, v in sorted(env_kwargs.items()) if k != "realism"},
+        "keep_traces": bool(keep_traces),
+    }
+    return _jsonable({"type": "header", "format": JOURNAL_FORMAT, "version": JOURNAL_VERSION, **identity})
+
+
+def _encode_trace(trace: dict[str, np.ndarray]) -> str:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **trace)
+    return base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _decode_trace(text: str) -> dict[str, np.ndarray]:
+    with np.load(io.BytesIO(base64.b64decode(text))) as z:
+        return {k: z[k] for k in z.files}
+
+
+def _short(x: Any, n: int = 160) -> str:
+    text = json.dumps(x)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+class EvalJournal:
+    """The append-only journal of one ``evaluate`` run (module docstring: format). ``open`` it, then
+    ``add_reference`` / ``add_episode``; ``episodes`` and ``references`` hold what a resumed journal had."""
+
+    def __init__(self, path: Path, episodes: dict[tuple[str, str, Any], list[EpisodeResult]],
+                 references: dict[int, float]) -> None:
+        self.path = path
+        self.episodes = episodes
+        self.references = references
+        self.n_loaded = sum(len(v) for v in episodes.values())
+        self.n_written = 0
+        self._fh = path.open("a", encoding="utf-8")
+
+    @staticmethod
+    def key(controller: str, scenario_name: str, seed: Any) -> tuple[str, str, Any]:
+        return (controller, scenario_name, seed)
+
+    @classmethod
+    def open(cls, path: str | Path, header: dict[str, Any], resume: bool) -> EvalJournal:
+        """A new journal (writes ``header``), or with ``resume`` the existing one at ``path`` (checked against
+        ``header``; none there: a new one). An existing journal without ``resume`` is a ``ValueError``."""
+        path = Path(path)
+        if path.exists():
+            if not resume:
+                raise ValueError(
+                    f"journal {path} exists: an interrupted run of this output left it (finished episodes "
+                    "inside): pass --resume (evaluate(..., resume=True)) to finish that run, or delete the file "
+                    "to start over")
+            return cls._load(path, header)
+        with atomic_write(path, encoding="utf-8") as fh:
+            fh.write(json.dumps(header) + "\n")
+        return cls(path, {}, {})
+
+    @classmethod
+    def _load(cls, path: Path, header: dict[str, Any]) -> EvalJournal:
+        data = path.read_bytes()
+        end = data.rfind(b"\n") + 1  # complete lines only: a last line cut off mid-write is dropped
+        lines = data[:end].decode("utf-8", errors="replace").splitlines()
+        restart = "delete it to start over"
+        try:
+            stored = json.loads(lines[0]) if lines else None
+        except json.JSONDecodeError:
+            stored = None
+        if not isinstance(stored, dict) or stored.get("format") != JOURNAL_FORMAT:
+            raise ValueError(f"journal {path}: not an impact-gym evaluation journal (no header line): {restart}")
+        if stored.get("version") != JOURNAL_VERSION:
+            raise ValueError(f"journal {path}: format version {stored.get('version')!r}, this impact-gym writes "
+                             f"{JOURNAL_VERSION}: {restart}")
+        diff = [k for k in JOURNAL_IDENTITY if stored.get(k) != header[k]]
+        if diff:
+            def show(k: str, h: dict[str, Any]) -> str:
+                v = h.get(k)
+                return _short([e["name"] for e in v] if k == "suite" and isinstance(v, list) else v)
+
+            details = "; ".join(f"{k}: journal {show(k, stored)}, now {show(k, header)}" for k in diff)
+            raise ValueError(f"journal {path} was written for a different run ({', '.join(diff)} differ: "
+                             f"{details}): resume with the same suite, controllers, control period and realism, "
+                             f"or {restart}")
+        episodes: dict[tuple[str, str, Any], list[EpisodeResult]] = {}
+        references: dict[int, float] = {}
+        for n, line in enumerate(lines[1:], start=2):
+            try:
+                obj = json.loads(line)
+                kind = obj["type"]
+                if kind == "reference":
+                    references[int(obj["index"])] = float(obj["oracle_peak_force"])
+                elif kind == "episode":
+                    rec = obj["record"]
+                    tr = _decode_trace(obj["trace_npz"]) if obj.get("trace_npz") is not None else None
+                    k = cls.key(rec["controller"], rec["scenario_name"], rec["seed"])
+                    episodes.setdefault(k, []).append(EpisodeResult(rec, tr))
+                else:
+                    raise ValueError(f"unknown line type {kind!r}")
+            except (ValueError, KeyError, TypeError, OSError) as exc:
+                raise ValueError(f"journal {path}: line {n} is corrupt ({exc}): {restart}") from exc
+        if end < len(data):
+            os.truncate(path, end)
+        return cls(path, episodes, references)
+
+    def _append(self, obj: dict[str, Any]) -> None:
+        self._fh.write(json.dumps(obj, default=_json_default) + "\n")
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def add_reference(self, index: int, scenario_name: str, peak_force: float) -> None:
+        self._append({"type": "reference", "index": index, "scenario_name": scenario_name,
+                      "oracle_peak_force": float(peak_force)})
+        self.references[index] = float(peak_force)
+
+    def add_episode(self, record: dict[str, Any], trace: dict[str, np.ndarray] | None) -> None:
+        self._append({"type": "episode", "record": record,
+                      "trace_npz": None if trace is None else _encode_trace(trace)})
+        self.n_written += 1
+
+    def close(self, discard_if_empty: bool = False) -> None:
+        """Close; with ``discard_if_empty`` delete a journal that holds nothing but its header (a run that
+        failed before its first result leaves nothing to resume)."""
+        self._fh.close()
+        if discard_if_empty and self.n_loaded == 0 and not self.references and self.n_written == 0:
+            remove_journal(self.path)
+
+
 # --------------------------------------------------------------------------------------------- evaluate
 
 
@@ -456,21 +714,30 @@ def evaluate(
     keep_traces: bool = True,
     suites_for: dict[str, set[str]] | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    journal: str | Path | None = None,
+    resume: bool = False,
 ) -> RunResult:
     """Every controller on every scenario; records with the oracle's peak ratio (oracle run once per scenario).
 
     ``env_kwargs`` go to ``gym.make`` (e.g. ``{"realism": "harsh"}``); the oracle is always evaluated on the
     ideal absorber (it is the reference). ``suites_for`` optionally restricts a controller to some scenario
     groups (``{"eppc-optimal": {"paper-single", ...}}``); controllers are built with
-    ``baselines.controllers.make_controller`` (names or model paths).
+    ``baselines.controllers.make_controller`` (names or model paths), all of them before the first episode
+    (a bad name fails at once).
 
     Seeds: every episode of an entry is reset with the entry's ``seed`` (its index in ``scenarios`` when it has
     none): the suites give every entry its own (``paper_suite``, ``file_suite``: its index there;
     ``random_suite``: the seed that drew it, module docstring). The scenario comes from the reset options, so the
     seed only decides the realism draws: under realism every entry gets its own sensor noise, biases, valve lag,
     faults and leakage, and every controller meets the same ones on the same entry.
+
+    ``journal``: append every finished episode (and oracle reference) to this file, fsynced per episode;
+    ``resume``: take the episodes an earlier, interrupted run with the same arguments left there and play only
+    the rest (module docstring, "Journal"; ``meta["resumed_episodes"]`` counts them). The journal is left in
+    place (``remove_journal`` once the results are saved).
     """
     from .controllers import make_controller
+    from .oracle import Oracle
 
     entries = list(scenarios)
     if not entries:
@@ -480,64 +747,91 @@ def evaluate(
         raise ValueError("evaluate: no controllers")
     env_kwargs = dict(env_kwargs or {})
     seeds = [e.seed if e.seed is not None else i for i, e in enumerate(entries)]
-    plan = [(n, e) for n in names for e in entries if suites_for is None or n not in suites_for
+    # The plan, in the order of the records: (controller, entry index).
+    plan = [(n, i) for n in names for i, e in enumerate(entries) if suites_for is None or n not in suites_for
             or e.group in suites_for[n]]
-    records: list[dict[str, Any]] = []
-    traces: list[dict[str, np.ndarray] | None] = []
+    results: list[EpisodeResult | None] = [None] * len(plan)
     t_start = time.perf_counter()
     # The reference is the realisable optimum of the scenario itself: the oracle always runs on the ideal
     # absorber (no realism), so under realism the ratios show what the sensors, valve and faults cost.
     ref_env = make_env(control_period_s, **{k: v for k, v in env_kwargs.items() if k != "realism"})
+    envs: dict[str, gym.Env] = {}
+    jr: EvalJournal | None = None
     prog = None
+    finished = False
     try:
-        missing_oracle = [e for e in entries if _oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS]
-        prog = _progress(progress, len(plan) + (0 if "oracle" in names else len(missing_oracle)))
-        # References first: the oracle's peak on every scenario (from the oracle's own run when it is evaluated).
-        from .oracle import Oracle
+        control_period = float(ref_env.unwrapped.control_period_s)
+        if journal is not None:
+            header = _journal_header(entries, seeds, names, suites_for, control_period, env_kwargs, keep_traces)
+            jr = EvalJournal.open(journal, header, resume)
+            for p, (n, i) in enumerate(plan):
+                done = jr.episodes.get(EvalJournal.key(n, entries[i].name, seeds[i]))
+                if done:
+                    results[p] = done.pop(0)
+            for i, peak in jr.references.items():
+                _ORACLE_PEAKS.setdefault(_oracle_key(ref_env, entries[i].scenario), peak)
+        n_resumed = sum(r is not None for r in results)
+        pending = [p for p, r in enumerate(results) if r is None]
+        ctrls: dict[str, Any] = {}
+        for name in names:
+            if name != "oracle" and any(plan[p][0] == name for p in pending):
+                envs[name] = make_env(control_period_s, **env_kwargs)
+                ctrls[name] = make_controller(name, envs[name])
+        oracle_plan = {plan[p][1]: p for p in pending if plan[p][0] == "oracle"}  # entry index -> plan index
+        ref_runs = {i for i, e in enumerate(entries)
+                    if i in oracle_plan or _oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS}
+        prog = _progress(progress, len(pending) + sum(i not in oracle_plan for i in ref_runs))
 
-        oracle = Oracle.from_env(ref_env)
-        _warm_up(ref_env, oracle, entries[0].scenario)
-        oracle_results: dict[int, EpisodeResult] = {}
+        def finish(p: int, res: EpisodeResult) -> None:
+            name, i = plan[p]
+            ref = _ORACLE_PEAKS[_oracle_key(ref_env, entries[i].scenario)]
+            res.record["oracle_peak_force"] = ref
+            res.record["peak_force_ratio"] = res.record["peak_force"] / ref
+            trace = res.trace if keep_traces else None
+            if jr is not None:
+                jr.add_episode(res.record, trace)
+            results[p] = EpisodeResult(res.record, trace)
+            if prog is not None:
+                prog.update(prog.task_ids[0], advance=1, what=f"{name} on {entries[i].name}")
+
+        # References first: the oracle's peak on every scenario (from the oracle's own run when it is evaluated).
+        if ref_runs:
+            oracle = Oracle.from_env(ref_env)
+            _warm_up(ref_env, oracle, entries[0].scenario)
         for i, e in enumerate(entries):
             key = _oracle_key(ref_env, e.scenario)
-            if key in _ORACLE_PEAKS and "oracle" not in names:
-                continue
-            res = run_episode(ref_env, oracle, e.scenario, controller_name="oracle", scenario_name=e.name,
-                              group=e.group, seed=seeds[i])
-            _ORACLE_PEAKS[key] = res.record["peak_force"]
-            oracle_results[i] = res
-            if prog is not None and "oracle" not in names:
+            if i in ref_runs:
+                res = run_episode(ref_env, oracle, e.scenario, controller_name="oracle", scenario_name=e.name,
+                                  group=e.group, seed=seeds[i])
+                _ORACLE_PEAKS[key] = res.record["peak_force"]
+            if jr is not None and i not in jr.references:
+                jr.add_reference(i, e.name, _ORACLE_PEAKS[key])
+            if i in oracle_plan:
+                finish(oracle_plan[i], res)
+            elif i in ref_runs and prog is not None:
                 prog.update(prog.task_ids[0], advance=1, what=f"oracle reference {e.name}")
-        for name in names:
-            env = None
-            try:
-                if name != "oracle":
-                    env = make_env(control_period_s, **env_kwargs)
-                    ctrl = make_controller(name, env)
-                    _warm_up(env, ctrl, entries[0].scenario)
-                for i, e in enumerate(entries):
-                    if suites_for is not None and name in suites_for and e.group not in suites_for[name]:
-                        continue
-                    if name == "oracle":
-                        res = oracle_results[i]
-                    else:
-                        res = run_episode(env, ctrl, e.scenario, controller_name=name, scenario_name=e.name,
-                                          group=e.group, seed=seeds[i])
-                    ref = _ORACLE_PEAKS[_oracle_key(ref_env, e.scenario)]
-                    res.record["oracle_peak_force"] = ref
-                    res.record["peak_force_ratio"] = res.record["peak_force"] / ref
-                    records.append(res.record)
-                    traces.append(res.trace if keep_traces else None)
-                    if prog is not None:
-                        prog.update(prog.task_ids[0], advance=1, what=f"{name} on {e.name}")
-            finally:
-                if env is not None:
-                    env.close()
-        control_period = float(ref_env.unwrapped.control_period_s)
+        for name, ctrl in ctrls.items():
+            env = envs[name]
+            _warm_up(env, ctrl, entries[0].scenario)
+            for p in pending:
+                n, i = plan[p]
+                if n != name:
+                    continue
+                e = entries[i]
+                finish(p, run_episode(env, ctrl, e.scenario, controller_name=name, scenario_name=e.name,
+                                      group=e.group, seed=seeds[i]))
+            envs.pop(name).close()
+        finished = True
     finally:
+        for env in envs.values():
+            env.close()
         ref_env.close()
         if prog is not None:
             prog.stop()
+        if jr is not None:
+            jr.close(discard_if_empty=not finished)
+    done_results = [r for r in results if r is not None]
+    assert len(done_results) == len(plan)
     meta = {
         "controllers": names,
         "scenarios": [e.name for e in entries],
@@ -546,7 +840,9 @@ def evaluate(
         "wall_time_s": time.perf_counter() - t_start,
         "impact_gym_version": getattr(impact_gym, "__version__", "0.1.0"),
     }
-    return RunResult(records, traces, meta)
+    if jr is not None:
+        meta["resumed_episodes"] = n_resumed
+    return RunResult([r.record for r in done_results], [r.trace for r in done_results], meta)
 
 
 # --------------------------------------------------------------------------------------------- run files
@@ -572,9 +868,10 @@ def companion_npz(json_path: str | Path) -> Path:
 
 
 def save_run(run: RunResult, json_path: str | Path) -> Path | None:
-    """Write ``run`` to ``json_path`` (+ the traces to ``companion_npz(json_path)``); returns the npz path."""
+    """Write ``run`` to ``json_path`` (+ the traces to ``companion_npz(json_path)``); returns the npz path.
+
+    Both files are written atomically (``atomic_write``), the npz first."""
     json_path = Path(json_path)
-    json_path.parent.mkdir(parents=True, exist_ok=True)
     records = []
     arrays: dict[str, np.ndarray] = {}
     for i, (rec, tr) in enumerate(zip(run.records, run.traces or [None] * len(run.records), strict=False)):
@@ -587,11 +884,13 @@ def save_run(run: RunResult, json_path: str | Path) -> Path | None:
     npz = None
     if arrays:
         npz = companion_npz(json_path)
-        np.savez_compressed(npz, **arrays)
+        with atomic_write(npz, "wb") as fh:  # the traces first: the JSON names them
+            np.savez_compressed(fh, **arrays)
         meta = {**run.meta, "traces": npz.name}
     else:
         meta = dict(run.meta)
-    json_path.write_text(json.dumps(_json_safe({"meta": meta, "records": records}), indent=1))
+    with atomic_write(json_path) as fh:
+        fh.write(json.dumps(_json_safe({"meta": meta, "records": records}), indent=1))
     return npz
 
 
@@ -631,14 +930,12 @@ def flat_record(rec: dict[str, Any]) -> dict[str, Any]:
 
 
 def save_csv(records: Sequence[dict[str, Any]], csv_path: str | Path) -> None:
-    """One CSV row per record (``flat_record``)."""
-    csv_path = Path(csv_path)
-    csv_path.parent.mkdir(parents=True, exist_ok=True)
+    """One CSV row per record (``flat_record``), written atomically (``atomic_write``)."""
     rows = [flat_record(r) for r in records]
     cols: list[str] = []
     for r in rows:
         cols += [k for k in r if k not in cols]
-    with csv_path.open("w", newline="") as fh:
+    with atomic_write(csv_path, newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         for r in rows:

@@ -94,6 +94,9 @@ def test_demo_small(tmp_path: Path) -> None:
                  "--random-figures", "1", "--no-progress"]) == 0
     for name in ("table.md", "table.txt", "run.json", "run.npz", "run.csv"):
         assert (out / name).is_file(), name
+    # Written atomically, the journal removed once done: nothing else is left in the directory.
+    assert sorted(p.name for p in out.iterdir()) == ["figures", "run.csv", "run.json", "run.npz", "table.md",
+                                                     "table.txt"]
     md = (out / "table.md").read_text()
     assert "| oracle | paper-single |" in md and "| passive | random-" in md
     figs = sorted(p.name for p in (out / "figures").glob("*.png"))
@@ -176,3 +179,80 @@ def test_eval_realism_bad_value_is_a_clear_error(tmp_path, capsys) -> None:
     status = main(["eval", "--controller", "eppc", "--suite", "paper", "--realism", "martian", "--no-progress"])
     assert status == 2
     assert "realism" in capsys.readouterr().err
+
+
+class _CtrlC:
+    """A controller that gets Ctrl-C at the 10th decision of its ``at_episode``-th episode (warm-up: episode 1)."""
+
+    def __init__(self, inner, at_episode: int) -> None:
+        self._inner, self._at_episode, self._episodes, self._steps = inner, at_episode, 0, 0
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        if episode_start is not None and bool(episode_start.reshape(-1)[0]):
+            self._episodes, self._steps = self._episodes + 1, 0
+        self._steps += 1
+        if (self._episodes, self._steps) == (self._at_episode, 10):
+            raise KeyboardInterrupt
+        return self._inner.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+def test_interrupted_compare_finishes_with_resume(tmp_path: Path, scenarios: Path, monkeypatch, capsys) -> None:
+    import baselines.controllers
+    import baselines.evaluate
+
+    common = ["compare", "--controllers", "passive,eppc", "--scenarios", str(scenarios), "--no-progress"]
+    ref = tmp_path / "ref.json"
+    assert main([*common, "--out", str(ref)]) == 0
+    assert not (tmp_path / "ref.json.partial.jsonl").exists()
+    out, journal = tmp_path / "run.json", tmp_path / "run.json.partial.jsonl"
+    args = [*common, "--out", str(out), "--csv", str(tmp_path / "run.csv")]
+    real = baselines.controllers.make_controller
+    with monkeypatch.context() as m:
+        m.setattr(baselines.controllers, "make_controller",
+                  lambda name, env, **kw: _CtrlC(real(name, env, **kw), 3) if name == "eppc" else real(name, env, **kw))
+        capsys.readouterr()
+        assert main(args) == 130
+    err = capsys.readouterr().err
+    assert "interrupted" in err and str(journal) in err and "--resume" in err
+    assert journal.is_file() and not out.exists() and not (tmp_path / "run.npz").exists()
+    # An existing journal needs --resume (or deleting); a journal of other controllers is refused.
+    assert main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main([*args, "--controllers", "passive,hpc", "--resume"]) == 2
+    assert "different run (controllers differ" in capsys.readouterr().err
+    assert main(["eval", "--controller", "passive", "--resume", "--no-progress"]) == 2
+    assert "--resume needs --out" in capsys.readouterr().err
+    # Resume: only EPPC's second scenario is played, the result is the uninterrupted run's, the journal is gone.
+    played = []
+    run_episode = baselines.evaluate.run_episode
+    monkeypatch.setattr(baselines.evaluate, "run_episode",
+                        lambda *a, **kw: played.append((kw["controller_name"], kw["scenario_name"])) or run_episode(
+                            *a, **kw))
+    baselines.evaluate._ORACLE_PEAKS.clear()
+    assert main([*args, "--resume"]) == 0
+    assert "resumed: 3 episode(s)" in capsys.readouterr().out
+    assert played == [("eppc", "heavy-damped")]
+    assert not journal.exists() and (tmp_path / "run.npz").is_file() and (tmp_path / "run.csv").is_file()
+
+    def records(p: Path) -> list[str]:
+        return [json.dumps({k: v for k, v in r.items() if k != "decision_time_s"}, sort_keys=True)
+                for r in json.loads(p.read_text())["records"]]
+
+    assert records(out) == records(ref)
+
+
+def test_demo_refuses_a_journal_it_was_not_asked_to_resume(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "demo"
+    out.mkdir()
+    journal = out / "run.json.partial.jsonl"
+    journal.write_text('{"type": "header", "format": "impact-gym evaluation journal", "version": 1, '
+                       '"controllers": ["hpc"]}\n')
+    args = ["demo", "--out", str(out), "--episodes", "1", "--controllers", "passive", "--no-progress"]
+    assert main(args) == 2
+    assert "--resume" in capsys.readouterr().err
+    assert main([*args, "--resume"]) == 2
+    assert "different run" in capsys.readouterr().err
+    assert journal.is_file() and not (out / "run.json").exists()

@@ -5,22 +5,28 @@ from __future__ import annotations
 import csv
 import json
 import math
+import os
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pytest
 
+import baselines.controllers
+import baselines.evaluate
 import impact_gym
 from baselines.evaluate import (
     _ORACLE_PEAKS,
     TRACE_FIELDS,
+    RunResult,
     SuiteEntry,
     _oracle_key,
+    atomic_write,
     build_suite,
     evaluate,
     file_suite,
     hold_phase_metrics,
+    journal_path,
     load_run,
     oracle_peak_force,
     paper_suite,
@@ -282,3 +288,148 @@ def test_summary_counts() -> None:
     assert total["decision_time_us"] == pytest.approx(20.0)
     md = summary_markdown(rows)
     assert md.count("\n") == 5 and "| a | all | 2 | 1.500 | 2.000 |" in md
+
+
+# --------------------------------------------------------------------------------------------- atomic files, resume
+
+
+def test_a_write_interrupted_before_the_rename_leaves_the_old_file(tmp_path: Path, passive_nominal,
+                                                                   monkeypatch) -> None:
+    rec = dict(passive_nominal.record)
+    target = tmp_path / "run.json"
+    save_run(RunResult([rec], [passive_nominal.trace], {"note": "old"}), target)
+    save_csv([rec], tmp_path / "run.csv")
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert set(before) == {"run.json", "run.npz", "run.csv"}
+
+    def interrupted(src, dst):  # the temporary file is complete, the rename never happens
+        assert Path(src).parent == Path(dst).parent and Path(src).stat().st_size > 0
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(os, "replace", interrupted)
+    new = RunResult([dict(rec, controller="new")], [passive_nominal.trace], {"note": "new"})
+    with pytest.raises(KeyboardInterrupt):
+        save_run(new, target)
+    with pytest.raises(KeyboardInterrupt):
+        save_csv(new.records, tmp_path / "run.csv")
+    monkeypatch.undo()
+    # The old files, whole, and no temporary file left behind.
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    assert load_run(target).meta["note"] == "old"
+    # An error while writing: the same.
+    with pytest.raises(RuntimeError), atomic_write(target) as fh:
+        fh.write('{"torn')
+        raise RuntimeError("disk full")
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir()} == before
+    # A clean write replaces the file, with the usual permissions (not mkstemp's 0600).
+    save_run(new, target)
+    assert load_run(target).meta["note"] == "new" and load_run(target).records[0]["controller"] == "new"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.csv", "run.json", "run.npz"]
+    mask = os.umask(0)
+    os.umask(mask)
+    assert target.stat().st_mode & 0o777 == 0o666 & ~mask
+
+
+class _Interrupting:
+    """Wraps a controller; Ctrl-C (KeyboardInterrupt) at the ``at_step``-th decision of its ``at_episode``-th
+    episode (the harness's untimed warm-up call counts as episode 1)."""
+
+    def __init__(self, inner, at_episode: int, at_step: int = 10) -> None:
+        self._inner, self._at = inner, (at_episode, at_step)
+        self._episodes = self._steps = 0
+
+    def __getattr__(self, name):
+        return getattr(self._inner, name)
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        if episode_start is not None and bool(np.asarray(episode_start).reshape(-1)[0]):
+            self._episodes, self._steps = self._episodes + 1, 0
+        self._steps += 1
+        if (self._episodes, self._steps) == self._at:
+            raise KeyboardInterrupt
+        return self._inner.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+def _interrupt(monkeypatch, controller: str, at_episode: int) -> None:
+    real = baselines.controllers.make_controller
+
+    def make(name, env, **kwargs):
+        ctrl = real(name, env, **kwargs)
+        return _Interrupting(ctrl, at_episode) if name == controller else ctrl
+
+    monkeypatch.setattr(baselines.controllers, "make_controller", make)
+
+
+def _count_episodes(monkeypatch) -> list[tuple[str, str]]:
+    played: list[tuple[str, str]] = []
+    real = baselines.evaluate.run_episode
+
+    def counted(*args, **kwargs):
+        played.append((kwargs.get("controller_name"), kwargs.get("scenario_name")))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(baselines.evaluate, "run_episode", counted)
+    return played
+
+
+def _same_records(a: list[dict], b: list[dict]) -> bool:
+    # JSON text compares nan as equal to nan; wall time is no part of the result.
+    def text(r: dict) -> str:
+        return json.dumps({k: v for k, v in r.items() if k != "decision_time_s"}, sort_keys=True)
+
+    return [text(r) for r in a] == [text(r) for r in b]
+
+
+def test_an_interrupted_evaluation_resumes_to_the_uninterrupted_records(tmp_path: Path, monkeypatch) -> None:
+    suite = [e for e in paper_suite() if e.name in ("single-nominal", "single-elastic", "double-6.8ms")]
+    names = ["oracle", "passive", "eppc"]
+    full = evaluate(names, suite, progress=False)
+    journal = journal_path(tmp_path / "run.json")
+    assert journal == tmp_path / "run.json.partial.jsonl"
+
+    # Ctrl-C in EPPC's second episode: the oracle's and passive's 6 episodes and EPPC's first are done.
+    with monkeypatch.context() as m:
+        _interrupt(m, "eppc", at_episode=3)
+        with pytest.raises(KeyboardInterrupt):
+            evaluate(names, suite, progress=False, journal=journal)
+    lines = [json.loads(line) for line in journal.read_text().splitlines()]
+    assert lines[0]["type"] == "header" and lines[0]["controllers"] == names
+    assert [ln["type"] for ln in lines[1:]].count("episode") == 7
+    assert [ln["type"] for ln in lines[1:]].count("reference") == 3
+    # Killed while writing the next line: a torn tail, dropped on resume.
+    with journal.open("a") as fh:
+        fh.write('{"type": "episode", "record": {"controller": "ep')
+
+    # Without resume an existing journal is an error; a journal of another run is refused (and kept).
+    with pytest.raises(ValueError, match=r"exists.*--resume.*delete"):
+        evaluate(names, suite, progress=False, journal=journal)
+    for kwargs, field in [({"controller_names": ["oracle", "eppc"]}, "controllers"),
+                          ({"scenarios": suite[:2]}, "suite"),
+                          ({"control_period_s": 2e-4}, "control_period_s"),
+                          ({"env_kwargs": {"realism": "lab"}}, "realism")]:
+        args = {"controller_names": names, "scenarios": suite, **kwargs}
+        with pytest.raises(ValueError, match=rf"different run \({field} differ"):
+            evaluate(progress=False, journal=journal, resume=True, **args)
+    assert journal.is_file()
+
+    # Resume in a fresh cache: only EPPC's last two episodes are played (no oracle reference either).
+    _ORACLE_PEAKS.clear()
+    played = _count_episodes(monkeypatch)
+    resumed = evaluate(names, suite, progress=False, journal=journal, resume=True)
+    assert played == [("eppc", "single-elastic"), ("eppc", "double-6.8ms")]
+    assert resumed.meta["resumed_episodes"] == 7
+    assert _same_records(resumed.records, full.records)
+    for got, want in zip(resumed.traces, full.traces, strict=True):
+        assert set(got) == set(want) == set(TRACE_FIELDS)
+        for k in TRACE_FIELDS:
+            np.testing.assert_array_equal(got[k], want[k])
+    # The journal stays until the caller has written its files; resuming it again plays nothing.
+    played.clear()
+    again = evaluate(names, suite, progress=False, journal=journal, resume=True)
+    assert played == [] and again.meta["resumed_episodes"] == 9
+    assert _same_records(again.records, full.records)
+    # A run that fails before its first result leaves no journal behind.
+    other = tmp_path / "other.json.partial.jsonl"
+    with pytest.raises(ValueError, match="unknown controller"):
+        evaluate(["passive", "nope"], suite, progress=False, journal=other)
+    assert not other.exists()
