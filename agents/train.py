@@ -58,6 +58,21 @@ def _policy_kwargs(spec: Any) -> dict[str, Any]:
     return eval(spec, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307 - trusted project file
 
 
+def algo_kwargs_from(hp: dict[str, Any]) -> dict[str, Any]:
+    """The algorithm's constructor arguments from an rl-zoo3 section: its own keys, with rl-zoo3's
+    ``lin_<value>`` schedules and ``noise_type``/``noise_std`` action noise turned into SB3 objects."""
+    kwargs = {k: v for k, v in hp.items() if k not in ZOO_ONLY_KEYS and k != "env_kwargs"}
+    for key in ("learning_rate", "clip_range"):
+        if isinstance(kwargs.get(key), str) and kwargs[key].startswith("lin_"):
+            start = float(kwargs[key][4:])
+            kwargs[key] = lambda progress, s=start: progress * s
+    if hp.get("noise_type") == "normal":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(1), float(hp.get("noise_std", 0.1)) * np.ones(1))
+    return kwargs
+
+
 def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", **env_kwargs: Any):
     """The training vec env before normalisation: native (or DummyVecEnv) -> monitor -> features -> stack."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
@@ -146,15 +161,7 @@ def train(
     if isinstance(normalize, str):
         norm_kwargs.update(_policy_kwargs(normalize))
     venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, **env_kwargs)
-    algo_kwargs = {k: v for k, v in hp.items() if k not in ZOO_ONLY_KEYS and k != "env_kwargs"}
-    for key in ("learning_rate", "clip_range"):
-        if isinstance(algo_kwargs.get(key), str) and algo_kwargs[key].startswith("lin_"):
-            start = float(algo_kwargs[key][4:])
-            algo_kwargs[key] = lambda progress, s=start: progress * s
-    if hp.get("noise_type") == "normal":  # rl-zoo3's action-noise keys (TD3)
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        algo_kwargs["action_noise"] = NormalActionNoise(np.zeros(1), float(hp.get("noise_std", 0.1)) * np.ones(1))
+    algo_kwargs = algo_kwargs_from(hp)
     cls = algo_class(algo)
     tb = str(out / "tb") if tensorboard else None
     if resume is not None:

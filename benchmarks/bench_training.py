@@ -23,12 +23,12 @@ def measure(algo: str, vec: str, steps: int, n_envs: int) -> float:
     from stable_baselines3.common.vec_env import VecNormalize
 
     from agents.policy import algo_class
-    from agents.train import ZOO_ONLY_KEYS, _policy_kwargs, load_hyperparams, make_vec_env
+    from agents.train import _policy_kwargs, algo_kwargs_from, load_hyperparams, make_vec_env
 
     torch.set_num_threads(1)
     hp = load_hyperparams(algo)
     venv = VecNormalize(make_vec_env(n_envs, 0, int(hp.get("frame_stack", 1)), vec=vec), norm_reward=False)
-    kwargs = {k: v for k, v in hp.items() if k not in ZOO_ONLY_KEYS}
+    kwargs = algo_kwargs_from(hp)
     if "learning_starts" in kwargs:
         kwargs["learning_starts"] = min(kwargs["learning_starts"], steps // 4)
     model = algo_class(algo)("MlpPolicy", venv, seed=0, device="cpu",
