@@ -24,7 +24,8 @@ def plot_learning_curves(run_dirs: list[Path], out: Path) -> Path:
     for run in run_dirs:
         curve = json.loads((Path(run) / "learning_curve.json").read_text())
         meta_path = Path(run) / "agent.json"
-        label = json.loads(meta_path.read_text()).get("algo", Path(run).name) if meta_path.is_file() else run.name
+        algo = json.loads(meta_path.read_text()).get("algo", "?") if meta_path.is_file() else "?"
+        label = f"{algo}: {Path(run).name}"
         steps = [c["timesteps"] / 1e6 for c in curve]
         ax_r.plot(steps, [c["mean_return"] for c in curve], "o-", label=label)
         ax_p.plot(steps, [c["mean_peak_force_ratio"] for c in curve], "o-", label=label)

@@ -57,7 +57,7 @@ from typing import Any
 PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("agents.cli", "add_train_parser"),)
 
 DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-optimal", "hpc", "hpc-analog", "passive",
-                                     "passive-tuned")
+                                     "passive-tuned", "pretrained")
 DEMO_RANDOM_EPISODES = 50
 DEMO_RANDOM_FIGURES = 6
 

@@ -170,11 +170,19 @@ def test_registry_errors(env: gym.Env, tmp_path: Path) -> None:
     bad.write_bytes(b"not a zip")
     with pytest.raises(ValueError, match="not a loadable SB3 model"):
         make_controller(str(bad), env)
-    from baselines.controllers import PRETRAINED_PATH
 
-    if not PRETRAINED_PATH.is_file():
-        with pytest.raises(ValueError, match="pretrained"):
-            make_controller("pretrained", env)
+
+def test_shipped_pretrained_agent_stops_the_paper_single_impacts(env: gym.Env) -> None:
+    """The agent in agents/pretrained loads by name and stops the paper's single impacts within the stroke,
+    with a peak force between the realisable optimum and 1.3x it (measured 1.12-1.25, README)."""
+    from baselines.evaluate import oracle_peak_force, run_episode
+
+    agent = make_controller("pretrained", env)
+    for name in ("single-nominal", "single-elastic", "single-viscous"):
+        rec = run_episode(env, agent, name).record
+        assert not rec["bottomed_out"]
+        ratio = rec["peak_force"] / oracle_peak_force(name)
+        assert 0.99 < ratio < 1.3, (name, ratio)
 
 
 def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: Path) -> None:

@@ -2,7 +2,7 @@
 #   --gym-packages impact_gym --conf-file agents/hyperparams/ppo.yml
 ImpactGym/PneumaticAbsorber-v0:
   n_envs: 32
-  n_timesteps: !!float 2.4e7
+  n_timesteps: !!float 1.2e7
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   frame_stack: 2
@@ -10,10 +10,10 @@ ImpactGym/PneumaticAbsorber-v0:
   n_steps: 256
   batch_size: 2048
   n_epochs: 10
-  gamma: 0.995
+  gamma: 0.99
   gae_lambda: 0.95
   ent_coef: 0.0
-  learning_rate: lin_3e-4
+  learning_rate: lin_5e-4
   clip_range: 0.2
   max_grad_norm: 0.5
   policy_kwargs: "dict(log_std_init=-2.0, net_arch=dict(pi=[64, 64], vf=[64, 64]))"
