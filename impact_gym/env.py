@@ -11,7 +11,7 @@ from gymnasium import spaces
 from .config import DEFAULT_CONTROL_PERIOD_S, DEFAULT_MAX_EPISODE_TIME_S, EnvConfig
 from .observation import observation_space
 from .scenario import Scenario
-from .simulator import AbsorberBatch
+from .simulator import AbsorberBatch, AbsorberEnvFacts
 
 
 def validate_actions(action: Any, n: int) -> np.ndarray:
@@ -32,7 +32,7 @@ def action_to_area(action: np.ndarray, valve_area_max_m2: float) -> np.ndarray:
     return (action + 1.0) * 0.5 * valve_area_max_m2
 
 
-class PneumaticAbsorberEnv(gym.Env[np.ndarray, np.ndarray]):
+class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):
     """
     ## Description
 
@@ -156,29 +156,10 @@ class PneumaticAbsorberEnv(gym.Env[np.ndarray, np.ndarray]):
         self._history: list[tuple[float, ...]] = []
         self._done = True
 
-    # Public read-only facts a controller may use (they are the absorber's design, not the scenario's).
-    @property
-    def absorber(self):
-        return self.config.absorber
-
-    @property
-    def valve_area_max(self) -> float:
-        """Largest valve opening A_max [m^2]."""
-        return self.config.absorber.valve_area_max_m2
-
-    @property
-    def control_period_s(self) -> float:
-        return self.config.control_period_s
-
     @property
     def scenario(self) -> Scenario | None:
         """The current episode's scenario (privileged: for the oracle and the harness, not for controllers)."""
         return self._sim.scenarios[0]
-
-    @property
-    def simulator(self) -> AbsorberBatch:
-        """The kernel batch behind this env (privileged)."""
-        return self._sim
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)

@@ -9,6 +9,7 @@ path and agree bit for bit on the same seeds.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -302,3 +303,33 @@ class AbsorberBatch:
             "impact_energy": e_imp.copy(),
             "valve_travel": self.valve_travel.copy(),
         }
+
+
+class AbsorberEnvFacts:
+    """What both envs expose about themselves (``config`` and ``_sim`` are set by the env).
+
+    ``absorber``, ``valve_area_max`` and ``control_period_s`` are the absorber's design: public facts a
+    controller may use. ``simulator`` is the kernel batch behind the env: privileged (oracle, harness).
+    """
+
+    config: Any
+    _sim: AbsorberBatch
+
+    @property
+    def absorber(self) -> AbsorberParams:
+        return self.config.absorber
+
+    @property
+    def valve_area_max(self) -> float:
+        """Largest valve opening A_max [m^2]."""
+        return self.config.absorber.valve_area_max_m2
+
+    @property
+    def control_period_s(self) -> float:
+        """Control period [s]: how long each action holds the valve."""
+        return self.config.control_period_s
+
+    @property
+    def simulator(self) -> AbsorberBatch:
+        """The kernel batch behind this env (privileged)."""
+        return self._sim

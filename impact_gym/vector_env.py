@@ -30,12 +30,12 @@ from .config import DEFAULT_CONTROL_PERIOD_S, DEFAULT_MAX_EPISODE_TIME_S, EnvCon
 from .env import action_to_area, validate_actions
 from .observation import observation_space
 from .scenario import Scenario
-from .simulator import AbsorberBatch
+from .simulator import AbsorberBatch, AbsorberEnvFacts
 
 PARALLEL_MIN_ENVS = 64  # below this, threading overhead outweighs the gain of the parallel kernel
 
 
-class PneumaticAbsorberVectorEnv(VectorEnv):
+class PneumaticAbsorberVectorEnv(AbsorberEnvFacts, VectorEnv):
     """``num_envs`` pneumatic absorbers; see ``PneumaticAbsorberEnv`` for spaces, reward and episode end."""
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -81,24 +81,6 @@ class PneumaticAbsorberVectorEnv(VectorEnv):
             raise ValueError(f"parallel must be True, False or None (auto: from {PARALLEL_MIN_ENVS} envs), "
                              f"got {parallel!r}")
         return parallel
-
-    @property
-    def absorber(self):
-        return self.config.absorber
-
-    @property
-    def valve_area_max(self) -> float:
-        """Largest valve opening A_max [m^2]."""
-        return self.config.absorber.valve_area_max_m2
-
-    @property
-    def control_period_s(self) -> float:
-        return self.config.control_period_s
-
-    @property
-    def simulator(self) -> AbsorberBatch:
-        """The kernel batch behind this env (privileged)."""
-        return self._sim
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         options = dict(options or {})
