@@ -9,6 +9,7 @@
 | ``passive``     | fixed opening 7.3 mm^2                                          | ``baselines.passive``|
 | ``passive-tuned``| fixed opening with the lowest nominal peak force (cached search)| ``baselines.passive``|
 | ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle`` |
+| ``oracle-anticipating`` | the same, braking for a bounced object II's return      | ``baselines.oracle`` |
 | ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``    |
 | ``pretrained``  | ``agents/pretrained/model.zip``                                 | ``agents.policy``    |
 
@@ -34,7 +35,8 @@ from typing import Any
 
 import numpy as np
 
-SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "hpc", "hpc-analog", "passive", "passive-tuned", "oracle")
+SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "hpc", "hpc-analog", "passive", "passive-tuned", "oracle",
+                             "oracle-reactive")
 PRETRAINED_PATH = Path(__file__).resolve().parent.parent / "agents" / "pretrained" / "model.zip"
 SB3_ALGOS: tuple[str, ...] = ("PPO", "SAC", "TD3", "TQC")
 
@@ -67,10 +69,10 @@ def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
         from .passive import PassiveTuned
 
         return PassiveTuned.from_env(env, **kwargs)
-    if name == "oracle":
+    if name in ("oracle", "oracle-reactive"):
         from .oracle import Oracle
 
-        return Oracle.from_env(env, **kwargs)
+        return Oracle.from_env(env, anticipate=name == "oracle", **kwargs)
     raise AssertionError(name)
 
 

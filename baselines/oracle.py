@@ -15,8 +15,15 @@ with ``M = M_I`` and ``v_c = v_I`` before object II arrives, and ``M = M_I + M_I
 objects move together (the perfectly inelastic contact of paper Fig. 5) ``v_c = v_I`` and the contact force is
 ``F_c = M_II v^2 / (2 (d - u))``, so ``F_target`` is exactly Eq. (29); during the collision transient and for
 bouncing (non-perfectly inelastic, Fig. 7) contacts it follows the momentum of the pair, which only the
-absorber and external forces change, instead of the spikes of ``F_c``. ``d - u_I`` is floored at the env's
-stroke-end margin and a receding object has no energy to absorb (``v_c <= 0`` gives ``F_ext``).
+absorber and external forces change, instead of the spikes of ``F_c``: a bounced object II will hit again, and
+the oracle, which knows its state, brakes for it. That makes it a full-information bound, the physical limit of
+the scenario, and the reference of every ratio. ``d - u_I`` is floored at the env's stroke-end margin and a
+receding object has no energy to absorb (``v_c <= 0`` gives ``F_ext``).
+
+``oracle-reactive`` (``Oracle(..., anticipate=False)``) counts object II only while it touches object I: after a
+bounce it tracks Eq. (29) for object I alone and, like every controller that sees only object I, reacts to the
+next impact. Identical to the oracle where the objects move together; on the bouncing presets its peak is
+1.4-2.9x the oracle's, and EPPC's lies on either side of it (0.89-1.33x).
 
 Rule, at each control step ``[t_i, t_i + dt]`` (``oracle_area``):
 
@@ -63,6 +70,7 @@ from impact_gym.physics.params import (
     S_SECOND_ACTIVE,
     S_TIME,
     S_U1,
+    S_U2,
     S_V1,
     S_V2,
 )
@@ -75,11 +83,15 @@ DEFAULT_AREA_TOLERANCE_M2 = 1e-12  # 1e-6 mm^2: far below the float32 action res
 
 
 @njit(cache=True)
-def target_force(state: np.ndarray, prm: np.ndarray) -> tuple[float, float]:
-    """``(F_target [N], M [kg])``: the constant total force that stops the objects at the stroke end (module doc)."""
+def target_force(state: np.ndarray, prm: np.ndarray, anticipate: bool = True) -> tuple[float, float]:
+    """``(F_target [N], M [kg])``: the constant total force that stops the objects at the stroke end (module doc).
+
+    Object II counts once it has arrived; without ``anticipate`` only while it touches object I (``u2 >= u1``).
+    """
     m1 = prm[P_MASS1]
     v1 = state[S_V1]
-    if state[S_SECOND_ACTIVE] > 0.5 and prm[P_MASS2] > 0.0:
+    arrived = state[S_SECOND_ACTIVE] > 0.5 and prm[P_MASS2] > 0.0
+    if arrived and (anticipate or state[S_U2] >= state[S_U1]):
         m = m1 + prm[P_MASS2]
         vc = (m1 * v1 + prm[P_MASS2] * state[S_V2]) / m
     else:
@@ -91,17 +103,18 @@ def target_force(state: np.ndarray, prm: np.ndarray) -> tuple[float, float]:
 
 
 @njit(cache=True)
-def _gap(area_m2: float, state: np.ndarray, prm: np.ndarray, dt: float, work: np.ndarray, out: np.ndarray) -> float:
+def _gap(area_m2: float, state: np.ndarray, prm: np.ndarray, dt: float, work: np.ndarray, out: np.ndarray,
+         anticipate: bool) -> float:
     """Predicted end-of-step ``F_abs - F_target`` for a constant opening (on a copy of ``state``)."""
     work[:] = state
     step_one(work, prm, area_m2, dt, out)
-    f_target, _ = target_force(work, prm)
+    f_target, _ = target_force(work, prm, anticipate)
     return out[O_FORCE_ABS] - f_target
 
 
 @njit(cache=True)
 def oracle_area(
-    state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float
+    state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float, anticipate: bool = True
 ) -> tuple[float, int, bool]:
     """``(opening [m^2], phase, saturated)`` for the coming step (rule of the module docstring)."""
     second_pending = prm[P_MASS2] > 0.0 and state[S_SECOND_ACTIVE] < 0.5 and state[S_TIME] < prm[P_T_CONTACT]
@@ -110,14 +123,14 @@ def oracle_area(
         return area_max_m2, PH_OPEN, False
     work = np.empty(N_STATE)
     out = np.empty(N_OUT)
-    if _gap(0.0, state, prm, dt, work, out) <= 0.0:
+    if _gap(0.0, state, prm, dt, work, out, anticipate) <= 0.0:
         return 0.0, PH_BUILD, False
-    if _gap(area_max_m2, state, prm, dt, work, out) >= 0.0:
+    if _gap(area_max_m2, state, prm, dt, work, out, anticipate) >= 0.0:
         return area_max_m2, PH_HOLD, True
     lo, hi = 0.0, area_max_m2  # g(lo) > 0 > g(hi)
     while hi - lo > tol_m2:
         mid = 0.5 * (lo + hi)
-        if _gap(mid, state, prm, dt, work, out) > 0.0:
+        if _gap(mid, state, prm, dt, work, out, anticipate) > 0.0:
             lo = mid
         else:
             hi = mid
@@ -143,6 +156,7 @@ class Oracle(Controller):
         env: Any = None,
         env_index: int = 0,
         area_tolerance_m2: float = DEFAULT_AREA_TOLERANCE_M2,
+        anticipate: bool = True,
     ) -> None:
         super().__init__(valve_area_max_m2, control_period_s, absorber)
         if env is None:
@@ -155,6 +169,9 @@ class Oracle(Controller):
         self._base_env = base
         self.env_index = int(env_index)
         self.area_tolerance_m2 = float(area_tolerance_m2)
+        self.anticipate = bool(anticipate)
+        if not self.anticipate:
+            self.name = "oracle-reactive"
 
     @classmethod
     def from_env(cls, env: Any, **kwargs: Any) -> Oracle:
@@ -167,8 +184,9 @@ class Oracle(Controller):
         sim = self._base_env.simulator
         state = np.ascontiguousarray(sim.state[self.env_index])
         prm = np.ascontiguousarray(sim.prm[self.env_index])
-        area, phase, saturated = oracle_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2)
-        f_target, mass = target_force(state, prm)
+        area, phase, saturated = oracle_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2,
+                                             self.anticipate)
+        f_target, mass = target_force(state, prm, self.anticipate)
         memory["target_force"] = f_target
         memory["phase"] = PHASES[phase]
         memory["saturated"] = bool(saturated) or bool(memory.get("saturated", False))

@@ -158,7 +158,7 @@ def test_registry_builds_every_scripted_controller(env: gym.Env) -> None:
     for name in SCRIPTED:
         ctrl = make_controller(name, env)
         assert ctrl.name == name
-        assert ctrl.privileged == (name == "oracle")
+        assert ctrl.privileged == name.startswith("oracle")
 
 
 def test_registry_errors(env: gym.Env, tmp_path: Path) -> None:
@@ -217,3 +217,18 @@ def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: 
     (run_dir / "vecnormalize.pkl").write_bytes(pickle.dumps({"not": "vecnormalize"})[:5])
     with pytest.raises(ValueError, match="VecNormalize"):
         make_controller(str(run_dir / "model.zip"), env)
+
+
+def test_reactive_oracle_equals_the_oracle_unless_object_two_bounces(env: gym.Env) -> None:
+    """Where the objects move together the two oracles agree; after a bounce the reactive one (which, like any
+    controller seeing object I only, does not brake for the returning object II) needs a higher peak."""
+    from baselines.evaluate import run_episode
+
+    oracle, reactive = make_controller("oracle", env), make_controller("oracle-reactive", env)
+    for name in ("double-10.4ms", "double-elastic"):
+        a = run_episode(env, oracle, name).record["peak_force"]
+        b = run_episode(env, reactive, name).record["peak_force"]
+        assert abs(a - b) / a < 1e-9
+    a = run_episode(env, oracle, "double-10.4ms-contact-low").record
+    b = run_episode(env, reactive, "double-10.4ms-contact-low").record
+    assert b["peak_force"] > 1.5 * a["peak_force"] and not a["bottomed_out"] and not b["bottomed_out"]
