@@ -55,8 +55,8 @@ class SuiteEvalCallback(BaseCallback):
         self.env_kwargs = env_kwargs or {}
         self._last = 0
         self._reference: dict[str, Any] | None = None
-        self._best = np.inf
         self.curve_path = self.out / "learning_curve.json"
+        self._best = self._score_of_saved_best()  # on --resume, DIR/best is only replaced by a better policy
 
     def _run(self, controller: Any, name: str) -> list[dict[str, Any]]:
         from baselines.evaluate import make_env, run_episode
@@ -72,14 +72,27 @@ class SuiteEvalCallback(BaseCallback):
         if self._reference is None:
             from baselines.controllers import make_controller
             from baselines.evaluate import make_env, oracle_peak_force, random_suite
+            from impact_gym.config import EnvConfig
 
-            suite = random_suite(self.episodes, seed=EVAL_SUITE_SEED)
+            absorber = EnvConfig.build(absorber=self.env_kwargs.get("absorber")).absorber
+            suite = random_suite(self.episodes, seed=EVAL_SUITE_SEED, absorber=absorber)
             env = make_env(**self.env_kwargs)
             peaks = np.array([oracle_peak_force(e.scenario, env=env) for e in suite])
             self._reference = {"suite": suite, "oracle_peak": peaks}
             self._reference["eppc"] = self._summary(self._run(make_controller("eppc", env), "eppc"), peaks)
             env.close()
         return self._reference
+
+    def _score_of_saved_best(self) -> float:
+        meta = self.out / "best" / "agent.json"
+        if not meta.is_file():
+            return np.inf
+        summary = json.loads(meta.read_text()).get("eval")
+        return self._score(summary) if summary else np.inf
+
+    @staticmethod
+    def _score(summary: dict[str, float]) -> float:
+        return summary["mean_peak_force_ratio"] + 10.0 * summary["bottomed_out"]
 
     @staticmethod
     def _summary(records: list[dict[str, Any]], oracle_peak: np.ndarray) -> dict[str, float]:
@@ -116,7 +129,7 @@ class SuiteEvalCallback(BaseCallback):
         tmp = self.curve_path.with_name(self.curve_path.name + ".tmp")
         tmp.write_text(json.dumps(curve, indent=2))
         os.replace(tmp, self.curve_path)
-        score = summary["mean_peak_force_ratio"] + 10.0 * summary["bottomed_out"]
+        score = self._score(summary)
         if score < self._best and vecnorm is not None:
             from .train import save_run
 

@@ -58,6 +58,15 @@ PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("agents.cli", "add_train_parser"
 
 DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-optimal", "hpc", "hpc-analog", "passive",
                                      "passive-tuned", "pretrained")
+
+
+def _demo_controllers() -> tuple[str, ...]:
+    """The demo's default controllers: the shipped agent only where the ``[rl]`` extra is installed."""
+    import importlib.util
+
+    if importlib.util.find_spec("stable_baselines3") is None:
+        return tuple(c for c in DEMO_CONTROLLERS if c != "pretrained")
+    return DEMO_CONTROLLERS
 DEMO_RANDOM_EPISODES = 50
 DEMO_RANDOM_FIGURES = 6
 
@@ -154,7 +163,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=DEMO_RANDOM_EPISODES,
                    help=f"random scenarios (default {DEMO_RANDOM_EPISODES})")
     p.add_argument("--seed", type=int, default=0, help="seed of the random suite (default 0)")
-    p.add_argument("--controllers", default=",".join(DEMO_CONTROLLERS), help="comma-separated controllers")
+    p.add_argument("--controllers", default=",".join(_demo_controllers()),
+                   help="comma-separated controllers (default: all baselines, and the pretrained agent with [rl])")
     p.add_argument("--random-figures", type=int, default=DEMO_RANDOM_FIGURES,
                    help=f"figures for the first N random scenarios (default {DEMO_RANDOM_FIGURES})")
     p.add_argument("--control-period", type=float, default=None, metavar="S", help="control period [s]")

@@ -9,7 +9,7 @@
 | ``passive``     | fixed opening 7.3 mm^2                                          | ``baselines.passive``|
 | ``passive-tuned``| fixed opening with the lowest nominal peak force (cached search)| ``baselines.passive``|
 | ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle`` |
-| ``oracle-anticipating`` | the same, braking for a bounced object II's return      | ``baselines.oracle`` |
+| ``oracle-reactive`` | the same, reacting to a bounced object II's return (no anticipation) | ``baselines.oracle`` |
 | ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``    |
 | ``pretrained``  | ``agents/pretrained/model.zip``                                 | ``agents.policy``    |
 

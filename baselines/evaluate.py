@@ -70,7 +70,8 @@ uses ``journal_path(out)`` = ``FILE.json.partial.jsonl`` beside its output), one
 line flushed and fsynced before the next episode starts:
 
 - line 1, ``{"type": "header", "format": "impact-gym evaluation journal", "version": 1, ...}``: what the run is
-  (``JOURNAL_IDENTITY``: the suite (every entry's name, group, seed and scenario), the controllers, the
+  (``JOURNAL_IDENTITY``: the suite (every entry's name, group, seed and scenario), the controllers and the
+  SHA-256 of their model files, the
   per-controller suite restriction, the control period [s], the realism (as ``RealismParams`` fields), the
   other env arguments, whether traces are kept);
 - ``{"type": "reference", "index": i, "scenario_name": ..., "oracle_peak_force": ...}``: the oracle reference
@@ -110,6 +111,7 @@ import numpy as np
 from gymnasium.utils import seeding
 
 import impact_gym
+from impact_gym.config import DEFAULT_MAX_EPISODE_TIME_S
 from impact_gym.physics.params import AbsorberParams
 from impact_gym.scenario import PRESETS, RandomizationSpec, Scenario, resolve_scenario
 
@@ -188,9 +190,11 @@ def paper_suite() -> list[SuiteEntry]:
 
 
 def random_suite(n: int, seed: int = 0, spec: RandomizationSpec | None = None,
-                 absorber: AbsorberParams | None = None) -> list[SuiteEntry]:
+                 absorber: AbsorberParams | None = None,
+                 max_episode_time_s: float = DEFAULT_MAX_EPISODE_TIME_S) -> list[SuiteEntry]:
     """``n`` scenarios of ``spec`` (default ``RandomizationSpec``); entry ``i`` is the draw of ``reset(seed=seed + i)``
-    of an env with ``absorber`` (default ``AbsorberParams()``: the draws scale with its stroke), and has that seed.
+    of an env with ``absorber`` (default ``AbsorberParams()``: the draws scale with its stroke) and that time
+    limit (a second impact drawn after it is dropped, as the env does), and has that seed.
     """
     if not isinstance(n, int) or isinstance(n, bool) or n < 1:
         raise ValueError(f"random suite: the number of episodes must be an integer >= 1, got {n!r}")
@@ -201,7 +205,7 @@ def random_suite(n: int, seed: int = 0, spec: RandomizationSpec | None = None,
     out = []
     for i in range(n):
         rng, _ = seeding.np_random(seed + i)  # what env.reset(seed=seed + i) seeds np_random with
-        sc = spec.sample(rng, stroke_m)
+        sc = spec.sample(rng, stroke_m, max_episode_time_s)
         out.append(SuiteEntry(f"random-s{seed + i}", sc, _group("random", sc), seed + i))
     return out
 
@@ -514,8 +518,8 @@ JOURNAL_SUFFIX = ".partial.jsonl"
 JOURNAL_FORMAT = "impact-gym evaluation journal"
 JOURNAL_VERSION = 1
 #: Header fields that must match for ``evaluate(..., resume=True)`` to take a journal's episodes.
-JOURNAL_IDENTITY: tuple[str, ...] = ("suite", "controllers", "suites_for", "control_period_s", "realism",
-                                     "env_kwargs", "keep_traces")
+JOURNAL_IDENTITY: tuple[str, ...] = ("suite", "controllers", "model_files", "suites_for", "control_period_s",
+                                     "realism", "env_kwargs", "keep_traces")
 
 
 def journal_path(out: str | Path) -> Path:
@@ -546,6 +550,23 @@ def _jsonable(x: Any) -> Any:
     return json.loads(json.dumps(x, default=_json_default))
 
 
+def _model_fingerprints(names: Sequence[str]) -> dict[str, str]:
+    """SHA-256 of the model file behind each controller that is one (a path or ``pretrained``), so a journal is
+    not resumed with a policy that training has overwritten since."""
+    import hashlib
+
+    from .controllers import PRETRAINED_PATH, SCRIPTED
+
+    out = {}
+    for name in names:
+        if name in SCRIPTED:
+            continue
+        path = PRETRAINED_PATH if name == "pretrained" else Path(name)
+        path = path / "model.zip" if path.is_dir() else path
+        out[name] = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else "missing"
+    return out
+
+
 def _journal_header(entries: Sequence[SuiteEntry], seeds: Sequence[int], names: Sequence[str],
                     suites_for: dict[str, set[str]] | None, control_period_s: float, env_kwargs: dict[str, Any],
                     keep_traces: bool) -> dict[str, Any]:
@@ -555,6 +576,7 @@ def _journal_header(entries: Sequence[SuiteEntry], seeds: Sequence[int], names: 
         "suite": [{"name": e.name, "group": e.group, "seed": s, "scenario": e.scenario.to_dict()}
                   for e, s in zip(entries, seeds, strict=True)],
         "controllers": list(names),
+        "model_files": _model_fingerprints(names),
         "suites_for": None if suites_for is None else {k: sorted(v) for k, v in sorted(suites_for.items())},
         "control_period_s": float(control_period_s),
         "realism": dataclasses.asdict(RealismParams.from_any(env_kwargs.get("realism"))),

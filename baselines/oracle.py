@@ -3,7 +3,7 @@
 The oracle is the one controller that reads the simulator's hidden state (``env.unwrapped.simulator``: true
 masses, disturbance and contact forces, object II) and predicts with the true model, so its peak force is the
 lowest peak a controller can reach by *tracking* the actually optimal force online. It is the reference of the
-harness's ``peak_force_ratio`` (1.0 = the physical limit of the scenario, ``shared/reference/facts.md``).
+harness's ``peak_force_ratio`` (1.0 = the realisable optimum, ``shared/reference/facts.md``).
 
 Target force (Eq. 29 with the second object's momentum): the constant total absorber force that stops the
 impacting objects exactly at the stroke end ``d``,
@@ -16,8 +16,9 @@ objects move together (the perfectly inelastic contact of paper Fig. 5) ``v_c = 
 ``F_c = M_II v^2 / (2 (d - u))``, so ``F_target`` is exactly Eq. (29); during the collision transient and for
 bouncing (non-perfectly inelastic, Fig. 7) contacts it follows the momentum of the pair, which only the
 absorber and external forces change, instead of the spikes of ``F_c``: a bounced object II will hit again, and
-the oracle, which knows its state, brakes for it. That makes it a full-information bound, the physical limit of
-the scenario, and the reference of every ratio. ``d - u_I`` is floored at the env's stroke-end margin and a
+the oracle, which knows its state, brakes for it. It is the reference of every ratio: a lower bound for single
+impacts; it does not anticipate object II before that arrives, so on a double impact a controller can come in
+just under it. ``d - u_I`` is floored at the env's stroke-end margin and a
 receding object has no energy to absorb (``v_c <= 0`` gives ``F_ext``).
 
 ``oracle-reactive`` (``Oracle(..., anticipate=False)``) counts object II only while it touches object I: after a

@@ -183,7 +183,8 @@ class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):
                 return self.config.check_scenario(options["scenario"])
         if self.config.scenario is not None:
             return self.config.scenario
-        return self.config.randomization.sample(self.np_random, self.config.absorber.stroke_m)
+        return self.config.randomization.sample(self.np_random, self.config.absorber.stroke_m,
+                                               self.config.max_episode_time_s)
 
     def step(self, action: np.ndarray):
         if self._done:

@@ -233,8 +233,10 @@ class RandomizationSpec:
             )
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
 
-    def sample(self, rng: np.random.Generator, stroke_m: float = 0.094) -> Scenario:
-        """Draw one scenario for an absorber of stroke ``stroke_m`` [m] (default Table 2's 94 mm).
+    def sample(self, rng: np.random.Generator, stroke_m: float = 0.094, max_time_s: float = math.inf) -> Scenario:
+        """Draw one scenario for an absorber of stroke ``stroke_m`` [m] (default Table 2's 94 mm) and episodes of
+        ``max_time_s`` [s]: a second impact drawn at or after the time limit would never happen, so that draw
+        is a single impact (an explicit scenario with such a ``second_time`` is an error, ``EnvConfig``).
 
         16 uniform numbers per draw, always all of them, so the stream stays aligned.
         """
@@ -246,7 +248,7 @@ class RandomizationSpec:
         mass = pick(self.mass_kg, u[0])
         velocity = pick(self.velocity_m_s, u[1])
         f_ref = 0.5 * mass * velocity**2 / stroke_m
-        second = u[10] < self.p_second_impact
+        second = u[10] < self.p_second_impact and pick(self.second_time_s, u[13]) < max_time_s
         return Scenario(
             mass=mass,
             velocity=velocity,

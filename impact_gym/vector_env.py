@@ -119,8 +119,9 @@ class PneumaticAbsorberVectorEnv(AbsorberEnvFacts, VectorEnv):
 
     def _load(self, i: int, scenario: Scenario | None) -> None:
         if scenario is None:
-            stroke_m = self.config.absorber.stroke_m
-            scenario = self.config.scenario or self.config.randomization.sample(self._rngs[i], stroke_m)
+            cfg = self.config
+            scenario = cfg.scenario or cfg.randomization.sample(self._rngs[i], cfg.absorber.stroke_m,
+                                                                cfg.max_episode_time_s)
         self._sim.load(i, scenario, self._rngs[i])
 
     def step(self, actions: np.ndarray):

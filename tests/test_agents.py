@@ -165,9 +165,15 @@ def test_suite_eval_callback_logs_agent_and_eppc_scores(tmp_path: Path) -> None:
     # EPPC on the same fixed suite: near the oracle (ratio >= ~1), the untrained agent far worse or equal.
     assert 0.95 < last["eppc_mean_peak_force_ratio"] < 1.2
     assert last["eppc_bottomed_out"] == 0.0
-    assert np.isfinite(last["mean_return"]) and 0.0 <= last["bottomed_out"] <= 1.0
-    # the suite is fixed: EPPC's score, computed once, is the same beside every evaluation
-    assert len({(c["eppc_mean_return"], c["eppc_mean_peak_force_ratio"]) for c in curve}) == 1
+    assert np.isfinite(last["mean_return"])
+    # EPPC's logged score is EPPC's on the documented fixed suite (the harness' random suite of EVAL_SUITE_SEED)
+    from agents.callbacks import EVAL_SUITE_SEED
+    from baselines.evaluate import evaluate, random_suite
+
+    run = evaluate(["eppc"], random_suite(3, seed=EVAL_SUITE_SEED), progress=False, keep_traces=False)
+    assert last["eppc_mean_return"] == pytest.approx(np.mean([r["return"] for r in run.records]), rel=1e-12)
+    assert last["eppc_mean_peak_force_ratio"] == pytest.approx(
+        np.mean([r["peak_force_ratio"] for r in run.records]), rel=1e-12)
     assert (out / "best" / "model.zip").is_file()
 
 

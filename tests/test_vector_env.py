@@ -180,6 +180,7 @@ def test_parallel_switch_gives_bit_identical_results() -> None:
     runs = []
     for parallel in (True, False):
         venv = gym.make_vec(impact_gym.ENV_ID, num_envs=8, vectorization_mode="vector_entry_point", parallel=parallel)
+        assert venv.unwrapped.simulator._step is (K.step_batch_parallel if parallel else K.step_batch)
         obs, _ = venv.reset(seed=3)
         rng = np.random.default_rng(0)
         trace = [obs]

@@ -85,8 +85,10 @@ from .params import (
 # The parallel kernel's threads: numba's default OpenMP layer spin-waits for its peers, which on a 2-core machine
 # with anything else running made the 1024-env vector env slower than the serial kernel (184k vs 295k env-steps/s,
 # benchmarks/bench_env.py); the workqueue layer does not spin (423k in the same conditions). A user's own choice
-# (NUMBA_THREADING_LAYER) wins. The layer is process-wide and chosen at the first parallel launch.
-if "NUMBA_THREADING_LAYER" not in os.environ:
+# (NUMBA_THREADING_LAYER, a .numba_config.yaml, or numba.config set before this import) wins. The layer is
+# process-wide and chosen at the first parallel launch; workqueue does not allow parallel kernels to run from
+# several Python threads at once (one vector env per thread is fine with step_batch, parallel=False).
+if numba.config.THREADING_LAYER == "default" and "NUMBA_THREADING_LAYER" not in os.environ:
     numba.config.THREADING_LAYER = "workqueue"
 
 STABILITY_NUMBER = 1.0  # largest rate * sub-step kept (RK4 is stable below ~2.8)
