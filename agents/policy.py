@@ -56,6 +56,7 @@ class AgentController:
         # A bare SB3 zip (no agent.json) was trained on the raw observation.
         self.features = bool(meta.get("features", False))
         self.absorber = _absorber_of(meta)
+        self.valve_increment = float(meta.get("valve_increment", 0.0))  # agents.actions
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
         self.epsilon = epsilon
@@ -128,4 +129,9 @@ class AgentController:
         x = self.preprocess(obs[None] if single else obs, episode_start)
         action, _ = self.model.predict(x, deterministic=deterministic)
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(len(x), 1), -1.0, 1.0)
+        if self.valve_increment:
+            from .actions import absolute_action
+
+            action = absolute_action(action, obs[None] if single else obs, self.absorber.valve_area_max_m2,
+                                     self.valve_increment)
         return (action[0] if single else action), state

@@ -31,7 +31,7 @@ from .policy import ALGOS, AgentController, algo_class
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 OFF_POLICY = ("sac", "td3", "tqc")
 ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper", "policy_kwargs",
-                 "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std")
+                 "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std", "valve_increment")
 
 
 def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str, Any]:
@@ -73,7 +73,8 @@ def algo_kwargs_from(hp: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
-def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", **env_kwargs: Any):
+def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", valve_increment: float = 0.0,
+                 **env_kwargs: Any):
     """The training vec env before normalisation: native (or DummyVecEnv) -> monitor -> features -> stack."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
 
@@ -82,7 +83,12 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
 
     if vec == "native":
         native = NativeVecEnv(n_envs, seed=seed, **env_kwargs)
-        venv = VecAbsorberFeatures(VecMonitor(native), absorber=native.venv.unwrapped.absorber)
+        venv = VecMonitor(native)
+        if valve_increment:
+            from .actions import VecIncrementalValve
+
+            venv = VecIncrementalValve(venv, native.venv.unwrapped.valve_area_max, float(valve_increment))
+        venv = VecAbsorberFeatures(venv, absorber=native.venv.unwrapped.absorber)
     elif vec == "dummy":
         import gymnasium as gym
         from stable_baselines3.common.monitor import Monitor
@@ -160,7 +166,10 @@ def train(
     norm_kwargs = {"norm_obs": bool(normalize), "norm_reward": False}
     if isinstance(normalize, str):
         norm_kwargs.update(_policy_kwargs(normalize))
-    venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, **env_kwargs)
+    valve_increment = float(hp.get("valve_increment", 0.0))
+    if valve_increment and vec != "native":
+        raise ValueError("valve_increment (incremental valve actions) needs the native vector env (--vec native)")
+    venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, valve_increment=valve_increment, **env_kwargs)
     algo_kwargs = algo_kwargs_from(hp)
     cls = algo_class(algo)
     tb = str(out / "tb") if tensorboard else None
@@ -185,6 +194,7 @@ def train(
         "env_kwargs": env_kwargs,
         "frame_stack": frame_stack,
         "features": True,
+        "valve_increment": valve_increment,
         "seed": seed,
         "n_envs": n_envs,
         "total_timesteps": total,

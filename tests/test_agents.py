@@ -197,3 +197,33 @@ def _scenario_file(tmp_path: Path) -> Path:
     path = tmp_path / "scenarios.json"
     path.write_text(json.dumps([{"mass": 5.0, "velocity": 5.0, "damping": 40.0}]))
     return path
+
+
+def test_incremental_valve_agent_moves_the_valve_by_bounded_steps(tmp_path: Path) -> None:
+    """With ``valve_increment`` the policy's action moves the opening by at most that fraction of A_max per step,
+    in training (the vec wrapper) and at evaluation (AgentController), which replays the same rule."""
+    from agents.actions import absolute_action
+
+    obs = np.zeros((2, 9), dtype=np.float32)
+    obs[:, 7] = 1.0  # 10 mm^2 open last step
+    acts = absolute_action(np.array([[1.0], [-1.0]]), obs, 30e-6, 0.2)
+    np.testing.assert_allclose((acts[:, 0] + 1.0) / 2.0 * 30e-6, [10e-6 + 6e-6, 10e-6 - 6e-6], rtol=1e-6)
+
+    conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"], valve_increment=0.1)
+    out = train("ppo", 512, seed=6, out=tmp_path / "run", conf_file=conf, eval_freq=0, progress_bar=False,
+                tensorboard=False)
+    agent = AgentController.load(out)
+    assert agent.valve_increment == 0.1
+    env = gym.make(impact_gym.ENV_ID)
+    obs, info = env.reset(seed=0, options={"scenario": "single-nominal"})
+    agent.reset()
+    prev, start, steps = 0.0, True, 0
+    while True:
+        action, _ = agent.predict(obs, episode_start=np.array([start]))
+        start = False
+        obs, _, terminated, truncated, info = env.step(action)
+        assert abs(info["valve_area"] - prev) <= 0.1 * 30e-6 * (1 + 1e-5)
+        prev, steps = info["valve_area"], steps + 1
+        if terminated or truncated:
+            break
+    assert steps > 10
