@@ -10,6 +10,7 @@ import pickle
 import gymnasium as gym
 import numpy as np
 import pytest
+from lockstep import compare_vector_with_singles, make_vec
 
 import impact_gym
 from impact_gym import REALISM_PROFILES, RealismParams, decode_observation
@@ -44,10 +45,6 @@ ZERO9 = (0.0,) * 9
 
 def make(**kwargs) -> gym.Env:
     return gym.make(impact_gym.ENV_ID, **kwargs)
-
-
-def make_vec(num_envs: int, **kwargs):
-    return gym.make_vec(impact_gym.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
 
 
 def act(a: float) -> np.ndarray:
@@ -495,49 +492,22 @@ def test_env_with_realism_pickles_mid_episode() -> None:
         assert o1.tobytes() == o2.tobytes() and r1 == r2
 
 
+REALISM_INFO_KEYS = ("displacement", "pressure_bottom", "valve_area", "valve_command", "reward_tracking")
 CHAOS = {"profile": "harsh", "sensor_delay_steps": (0, 3), "valve_dead_steps": (0, 2), "p_valve_stuck": 0.3,
          "p_valve_reduced": 0.3, "fault_time_s": (0.0, 0.01), "valve_min_opening_frac": (0.0, 0.05)}
 
 
-def compare_vector_with_singles(num_envs, n_steps, seed, rows=None, **kwargs) -> int:
-    envs = make_vec(num_envs, **kwargs)
-    rows = list(range(num_envs)) if rows is None else rows
-    singles = {i: make(**kwargs) for i in rows}
-    obs, info = envs.reset(seed=seed)
-    for i, env in singles.items():
-        o, inf = env.reset(seed=seed + i)
-        assert o.tobytes() == obs[i].tobytes()
-    rng = np.random.default_rng(seed + 1)
-    done = np.zeros(num_envs, dtype=bool)
-    ended = 0
-    for _ in range(n_steps):
-        actions = rng.uniform(-1.0, 0.0, size=(num_envs, 1)).astype(np.float32)
-        obs, rew, term, trunc, info = envs.step(actions)
-        for i, env in singles.items():
-            if done[i]:
-                o, inf = env.reset()
-                r, te, tr = 0.0, False, False
-            else:
-                o, r, te, tr, inf = env.step(actions[i])
-            assert o.tobytes() == obs[i].tobytes(), i
-            assert np.float64(r).tobytes() == rew[i].tobytes(), i
-            assert (te, tr) == (bool(term[i]), bool(trunc[i])), i
-            for key in ("displacement", "pressure_bottom", "valve_area", "valve_command", "reward_tracking"):
-                assert inf[key] == info[key][i], key
-        done = term | trunc
-        ended += int(done[rows].sum())
-    return ended
-
-
 @pytest.mark.parametrize("realism", ["lab", "harsh", CHAOS])
 def test_vector_sub_env_i_equals_a_single_env_seeded_seed_plus_i_with_realism(realism) -> None:
-    ended = compare_vector_with_singles(4, 700, seed=42, realism=realism, max_episode_time_s=0.02)
+    ended = compare_vector_with_singles(4, 700, seed=42, action_range=(-1.0, 0.0), info_keys=REALISM_INFO_KEYS,
+                                        realism=realism, max_episode_time_s=0.02)
     assert ended >= 4 * 3
 
 
 def test_parallel_vector_env_with_realism_equals_single_envs() -> None:
     n = PARALLEL_MIN_ENVS + 8
-    ended = compare_vector_with_singles(n, 300, seed=9, rows=[0, 37, n - 1], realism=CHAOS, max_episode_time_s=0.02)
+    ended = compare_vector_with_singles(n, 300, seed=9, rows=[0, 37, n - 1], action_range=(-1.0, 0.0),
+                                        info_keys=REALISM_INFO_KEYS, realism=CHAOS, max_episode_time_s=0.02)
     assert ended >= 3
 
 

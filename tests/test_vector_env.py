@@ -7,16 +7,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from lockstep import compare_vector_with_singles, make_vec
 
 import impact_gym
 from impact_gym import PRESETS, decode_observation
 from impact_gym.physics import kernel as K
 from impact_gym.physics.params import N_STATE
 from impact_gym.vector_env import PARALLEL_MIN_ENVS, PneumaticAbsorberVectorEnv
-
-
-def make_vec(num_envs: int, **kwargs):
-    return gym.make_vec(impact_gym.ENV_ID, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)
 
 
 def test_make_vec_with_the_vector_entry_point() -> None:
@@ -36,56 +33,16 @@ def test_make_vec_with_the_vector_entry_point() -> None:
     assert envs2.reset(seed=0)[0].shape == (2, 9)
 
 
-def compare_with_single_envs(num_envs: int, n_steps: int, seed: int, **kwargs) -> int:
-    """Step a vector env and ``num_envs`` single envs (seed + i) side by side; returns the episodes ended.
-
-    NEXT_STEP: after sub-env i ends, the next vector step returns the single env's ``reset()`` observation,
-    reward 0 and no flags, and ignores the action.
-    """
-    envs = make_vec(num_envs, **kwargs)
-    singles = [gym.make(impact_gym.ENV_ID, **kwargs) for _ in range(num_envs)]
-    obs, info = envs.reset(seed=seed)
-    for i, env in enumerate(singles):
-        o, inf = env.reset(seed=seed + i)
-        assert o.tobytes() == obs[i].tobytes()
-        assert inf["velocity"] == info["velocity"][i]
-    rng = np.random.default_rng(seed + 1000)
-    done = np.zeros(num_envs, dtype=bool)
-    ended = 0
-    for _ in range(n_steps):
-        actions = rng.uniform(-1.0, -0.2, size=(num_envs, 1)).astype(np.float32)
-        obs, rew, term, trunc, info = envs.step(actions)
-        for i, env in enumerate(singles):
-            if done[i]:
-                o, inf = env.reset()
-                r, te, tr = 0.0, False, False
-            else:
-                o, r, te, tr, inf = env.step(actions[i])
-            assert o.tobytes() == obs[i].tobytes(), i
-            assert np.float64(r).tobytes() == rew[i].tobytes(), i
-            assert (te, tr) == (bool(term[i]), bool(trunc[i])), i
-            for key in ("displacement", "force_abs", "pressure_bottom", "equivalent_mass", "reward_tracking"):
-                assert inf[key] == info[key][i], key
-            if te or tr:
-                assert info["_peak_force"][i] and info["peak_force"][i] == inf["peak_force"]
-                assert info["valve_travel"][i] == inf["valve_travel"]
-            elif "_peak_force" in info:
-                assert not info["_peak_force"][i] and info["peak_force"][i] == 0.0
-        done = term | trunc
-        ended += int(done.sum())
-    return ended
-
-
 def test_sub_env_i_equals_a_single_env_seeded_with_seed_plus_i_through_autoresets() -> None:
     # A short time limit mixes truncations with terminations; each sub-env goes through several episodes.
-    ended = compare_with_single_envs(4, 1000, seed=42, max_episode_time_s=0.03)
+    ended = compare_vector_with_singles(4, 1000, seed=42, max_episode_time_s=0.03)
     assert ended >= 4 * 3
 
 
 def test_parallel_kernel_vector_env_equals_single_envs() -> None:
     n = PARALLEL_MIN_ENVS + 8
     assert make_vec(n).unwrapped.simulator._step is K.step_batch_parallel  # the parallel path is under test
-    ended = compare_with_single_envs(n, 260, seed=7)
+    ended = compare_vector_with_singles(n, 260, seed=7)
     assert ended >= n // 4
 
 
