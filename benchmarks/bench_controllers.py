@@ -25,11 +25,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import statistics
-import sys
 import time
 from pathlib import Path
+
+from machine import machine_info  # benchmarks/machine.py, beside this script
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -88,7 +88,6 @@ def main(argv: list[str] | None = None) -> int:
     if not names or args.repeats < 1:
         parser.error("give at least one controller and --repeats >= 1")
 
-    import numba
 
     suite = paper_suite()
     by_name = {e.name: e for e in suite}
@@ -163,17 +162,7 @@ def main(argv: list[str] | None = None) -> int:
         "warm_up": list(WARM_UP_SCENARIOS),
         "control_period_s": control_period_s,
         "wall_time_s": time.perf_counter() - t_start,
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "load_average_before": load_before,
-            "load_average_after": load_after,
-            "python": sys.version.split()[0],
-            "platform": platform.platform(),
-            "gymnasium": gym.__version__,
-            "numpy": np.__version__,
-            "numba": numba.__version__,
-            "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
-        },
+        "machine": machine_info(load_before, load_after),
         "summary_median_of_pass_means_us": {n: statistics.median(per_pass[n]) for n in names},
     }
     with atomic_write(args.out) as fh:

@@ -27,14 +27,13 @@ import argparse
 import json
 import math
 import os
-import platform
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
+from machine import machine_info  # benchmarks/machine.py, beside this script
 
 import impact_gym  # registers the env
 
@@ -192,19 +191,8 @@ def main(argv: list[str] | None = None) -> int:
         "targets": {"single_ratio_vs_cartpole": TARGET_SINGLE_RATIO, "vector_env_steps_s": TARGET_VECTOR_STEPS_S},
         "targets_met": {"single": rows[0][5], "vector": rows[1][5]},
         "accuracy_closed_valve": accuracy,
-        "machine": {
-            "cpu_count": os.cpu_count(),
-            "numba_threads": threads,
-            "numba_threading_layer": numba.threading_layer(),
-            "load_average_before": load_before,
-            "load_average_after": load_after,
-            "python": sys.version.split()[0],
-            "platform": platform.platform(),
-            "gymnasium": gym.__version__,
-            "numpy": np.__version__,
-            "numba": numba.__version__,
-            "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
-        },
+        "machine": machine_info(load_before, load_after, numba_threads=threads,
+                                numba_threading_layer=numba.threading_layer()),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
