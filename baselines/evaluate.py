@@ -210,6 +210,19 @@ def random_suite(n: int, seed: int = 0, spec: RandomizationSpec | None = None,
     return out
 
 
+def read_json_file(path: Path, what: str) -> Any:
+    """A JSON file's content; ``ValueError`` naming ``what``, the path and where the JSON breaks."""
+    if not path.is_file():
+        raise ValueError(f"{what} {path}: no such file")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{what} {path}: not valid JSON: {exc.msg} at line {exc.lineno} column "
+                         f"{exc.colno}") from exc
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{what} {path}: not a text (UTF-8) file: {exc}") from exc
+
+
 def file_suite(path: str | Path) -> list[SuiteEntry]:
     """Scenarios from a JSON file: a list of scenario dicts (optional ``"name"`` key) or preset names; entry ``i``
     has seed ``i``.
@@ -217,15 +230,7 @@ def file_suite(path: str | Path) -> list[SuiteEntry]:
     Errors name the file, the entry index and the field: ``ValueError("scenarios file F: entry 2: ...")``.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"scenarios file {path}: no such file")
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"scenarios file {path}: not valid JSON: {exc.msg} at line {exc.lineno} column "
-                         f"{exc.colno}") from exc
-    except UnicodeDecodeError as exc:
-        raise ValueError(f"scenarios file {path}: not a text (UTF-8) file: {exc}") from exc
+    data = read_json_file(path, "scenarios file")
     if isinstance(data, dict) and "scenarios" in data:
         data = data["scenarios"]
     if not isinstance(data, list) or not data:
@@ -919,12 +924,7 @@ def save_run(run: RunResult, json_path: str | Path) -> Path | None:
 def load_run(json_path: str | Path, traces: bool = True) -> RunResult:
     """Read a run JSON (and its companion ``.npz`` traces when ``traces``); clear errors for missing files."""
     json_path = Path(json_path)
-    if not json_path.is_file():
-        raise ValueError(f"run file {json_path}: no such file")
-    try:
-        data = json.loads(json_path.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"run file {json_path}: not valid JSON: {exc}") from exc
+    data = read_json_file(json_path, "run file")
     if not isinstance(data, dict) or "records" not in data:
         raise ValueError(f"run file {json_path}: expected an object with 'records' (written by impact-gym eval)")
     records = data["records"]
