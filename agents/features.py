@@ -12,6 +12,21 @@ same measurements (no privileged information):
 | estimated target force     | M_eq v+^2 / (2 (d - u)) (Eq. 37)                                 | 1 kN     |
 | relative force error       | (F_p - target) / max(target, 100 N), limited to [-10, 10]        | 1        |
 
+The ``model`` feature set (``feature_set="model"``) appends one more, from the gas model of Eqs. (8)-(11)
+with the upstream chamber's enthalpy carried by the flow (the kernel's model, nominal absorber):
+
+| feature                    | definition                                                       | scale    |
+|----------------------------|------------------------------------------------------------------|----------|
+| hold action                | the action of the valve area with dF_p/dt = 0 (below)            | [-1, 1]  |
+
+With ``V1 = V1_0 + A u``, ``V2 = V2_0 - A u`` and the flow ``Q`` from the bottom chamber, ``dp2/dt = dp1/dt``
+gives ``Q = A v (p2 / V2 + p1 / V1) / (R T2 (1 / V1 + 1 / V2))``, and the area is ``Q`` over the flow through a
+unit area (``flow.mass_flow``). It is the opening that holds the force where it is; 0 while the piston does not
+move into the absorber or the top chamber is upstream, limited to [0, A_max], and given as the action that
+applies it, ``2 A / A_max - 1`` (bounded, so the observation normalisation is not dominated by the near-infinite
+openings of equal pressures). It is what EPPC's predictive model computes at ``beta = 0`` (``baselines.eppc``),
+a sensor-only quantity that an MLP cannot easily form.
+
 One function, ``absorber_features``, serves training (``AbsorberFeatures`` for single envs and rl-zoo3's
 ``env_wrapper``, ``VecAbsorberFeatures`` for the native vector env) and evaluation (``agents.policy``).
 """
@@ -21,17 +36,64 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from impact_gym.observation import N_OBS, OBS_SCALES
+from impact_gym.physics.flow import mass_flow
 from impact_gym.physics.params import AbsorberParams
 
-N_FEATURES = 5
+#: Feature sets and how many features each appends to the 9 sensor channels.
+FEATURE_SETS: dict[str, int] = {"basic": 5, "model": 6}
+N_FEATURES = FEATURE_SETS["basic"]
 MASS_LIMIT_KG = 50.0
 
 
-def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None) -> np.ndarray:
-    """Observations ``(..., 9)`` to ``(..., 9 + 5)`` float32: the raw channels then the derived features."""
+def check_feature_set(feature_set: str) -> str:
+    if feature_set not in FEATURE_SETS:
+        raise ValueError(f"feature_set must be one of {sorted(FEATURE_SETS)}, got {feature_set!r}")
+    return feature_set
+
+
+def feature_width(feature_set: str | None) -> int:
+    """Width of one preprocessed observation: the 9 channels plus the set's features (``None``: raw)."""
+    return N_OBS + (0 if feature_set is None else FEATURE_SETS[check_feature_set(feature_set)])
+
+
+@njit(cache=True)
+def _hold_area(u: np.ndarray, v: np.ndarray, p1: np.ndarray, p2: np.ndarray, t1: np.ndarray, t2: np.ndarray,
+               c: np.ndarray) -> np.ndarray:
+    """Valve area [m^2] with dF_p/dt = 0 (module docstring), elementwise; ``c`` from ``_model_constants``."""
+    area, v1_0, v2_0, kappa, gas_r, cd, r_lam, limit = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    out = np.zeros(u.shape[0])
+    for i in range(u.shape[0]):
+        if not (v[i] > 0.0 and p2[i] > p1[i] and p1[i] > 0.0 and t1[i] > 0.0 and t2[i] > 0.0):
+            continue
+        vol1 = max(v1_0 + area * u[i], 1e-12)
+        vol2 = max(v2_0 - area * u[i], 1e-12)
+        q = area * v[i] * (p2[i] / vol2 + p1[i] / vol1) / (gas_r * t2[i] * (1.0 / vol1 + 1.0 / vol2))
+        q_unit, _ = mass_flow(1.0, p1[i], t1[i], p2[i], t2[i], kappa, gas_r, cd, r_lam)
+        out[i] = limit if q >= limit * q_unit else q / q_unit
+    return out
+
+
+def _model_constants(absorber: AbsorberParams) -> np.ndarray:
+    return np.array([absorber.piston_area_m2, absorber.top_volume0_m3, absorber.bottom_volume0_m3,
+                     absorber.kappa, absorber.gas_constant_j_kgk, absorber.discharge_coefficient,
+                     absorber.laminar_pressure_ratio, absorber.valve_area_max_m2])
+
+
+def hold_area(si: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
+    """The hold opening [m^2] of SI observations ``(..., 9)`` (``OBS_SCALES`` applied), in [0, A_max]."""
+    flat = np.ascontiguousarray(si, dtype=np.float64).reshape(-1, N_OBS)
+    cols = [np.ascontiguousarray(flat[:, j]) for j in (0, 1, 3, 4, 5, 6)]
+    return _hold_area(*cols, _model_constants(absorber)).reshape(si.shape[:-1])
+
+
+def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None,
+                      feature_set: str = "basic") -> np.ndarray:
+    """Observations ``(..., 9)`` to ``(..., 9 + n)`` float32: the raw channels then the set's derived features."""
+    check_feature_set(feature_set)
     absorber = absorber or AbsorberParams()
     raw = np.asarray(obs, dtype=np.float32)
     si = raw.astype(np.float64) * OBS_SCALES
@@ -44,39 +106,48 @@ def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None) -
     decel_opt = vp * vp / (2.0 * np.maximum(absorber.stroke_m - u, 1e-3))
     target = m_eq * decel_opt
     rel_err = np.clip((f_p - target) / np.maximum(target, 100.0), -10.0, 10.0)
-    extra = np.stack([f_p / 1e3, m_eq / 10.0, decel_opt / 1e3, target / 1e3, rel_err], axis=-1)
+    columns = [f_p / 1e3, m_eq / 10.0, decel_opt / 1e3, target / 1e3, rel_err]
+    if feature_set == "model":
+        columns.append(2.0 * hold_area(si, absorber) / absorber.valve_area_max_m2 - 1.0)
+    extra = np.stack(columns, axis=-1)
     return np.concatenate([raw, extra.astype(np.float32)], axis=-1)
 
 
-def _feature_space() -> spaces.Box:
-    return spaces.Box(-np.inf, np.inf, shape=(N_OBS + N_FEATURES,), dtype=np.float32)
+def _feature_space(feature_set: str) -> spaces.Box:
+    return spaces.Box(-np.inf, np.inf, shape=(feature_width(feature_set),), dtype=np.float32)
 
 
 class AbsorberFeatures(gym.ObservationWrapper):
-    """Single-env wrapper appending ``absorber_features`` (usable as rl-zoo3's ``env_wrapper``)."""
+    """Single-env wrapper appending ``absorber_features`` (usable as rl-zoo3's ``env_wrapper``, with
+    ``{agents.features.AbsorberFeatures: {feature_set: model}}`` for the model set)."""
 
-    def __init__(self, env: gym.Env) -> None:
+    def __init__(self, env: gym.Env, feature_set: str = "basic") -> None:
         super().__init__(env)
-        self.observation_space = _feature_space()
+        self.feature_set = check_feature_set(feature_set)
+        self.observation_space = _feature_space(feature_set)
         self._absorber = env.unwrapped.absorber
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        return absorber_features(observation, self._absorber)
+        return absorber_features(observation, self._absorber, self.feature_set)
 
 
 class VecAbsorberFeatures(VecEnvWrapper):
     """SB3 vec-env wrapper appending ``absorber_features`` to every observation (terminal ones included)."""
 
-    def __init__(self, venv, absorber: AbsorberParams | None = None) -> None:
-        super().__init__(venv, observation_space=_feature_space())
+    def __init__(self, venv, absorber: AbsorberParams | None = None, feature_set: str = "basic") -> None:
+        self.feature_set = check_feature_set(feature_set)
+        super().__init__(venv, observation_space=_feature_space(feature_set))
         self._absorber = absorber or AbsorberParams()
 
+    def _features(self, obs: np.ndarray) -> np.ndarray:
+        return absorber_features(obs, self._absorber, self.feature_set)
+
     def reset(self) -> np.ndarray:
-        return absorber_features(self.venv.reset(), self._absorber)
+        return self._features(self.venv.reset())
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()
         for info in infos:
             if "terminal_observation" in info:
-                info["terminal_observation"] = absorber_features(info["terminal_observation"], self._absorber)
-        return absorber_features(obs, self._absorber), rewards, dones, infos
+                info["terminal_observation"] = self._features(info["terminal_observation"])
+        return self._features(obs), rewards, dones, infos

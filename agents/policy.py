@@ -16,8 +16,9 @@ from typing import Any
 
 import numpy as np
 
+from .actions import check_valve_action, hold_relative_action
 from .cli import ALGOS
-from .features import absorber_features
+from .features import absorber_features, check_feature_set, feature_width
 
 
 def algo_class(name: str):
@@ -53,10 +54,13 @@ class AgentController:
         self.meta = meta
         self.name = meta.get("name", f"agent-{meta.get('algo', '?')}")
         self.frame_stack = int(meta.get("frame_stack", 1))
-        # A bare SB3 zip (no agent.json) was trained on the raw observation.
-        self.features = bool(meta.get("features", False))
+        # A bare SB3 zip (no agent.json) was trained on the raw observation; ``true`` is the basic set.
+        features = meta.get("features", False)
+        self.feature_set: str | None = ("basic" if features is True else None if features is False
+                                        else check_feature_set(str(features)))
         self.absorber = _absorber_of(meta)
         self.valve_increment = float(meta.get("valve_increment", 0.0))  # agents.actions
+        self.valve_action = check_valve_action(str(meta.get("valve_action", "absolute")))
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs
         self.epsilon = epsilon
@@ -100,14 +104,15 @@ class AgentController:
         return agent
 
     def _width(self) -> int:
-        return 9 + (5 if self.features else 0)
+        return feature_width(self.feature_set)
 
     def reset(self) -> None:
         self._stack = None
 
     def preprocess(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
         """Raw observations ``(n, 9)`` to the policy's input, updating the frame stack (VecFrameStack's rule)."""
-        x = absorber_features(obs, self.absorber) if self.features else np.asarray(obs, dtype=np.float32)
+        x = (np.asarray(obs, dtype=np.float32) if self.feature_set is None
+             else absorber_features(obs, self.absorber, self.feature_set))
         n, width = x.shape
         if self._stack is None or self._stack.shape[0] != n:
             self._stack = np.zeros((n, width * self.frame_stack), dtype=np.float32)
@@ -134,4 +139,6 @@ class AgentController:
 
             action = absolute_action(action, obs[None] if single else obs, self.absorber.valve_area_max_m2,
                                      self.valve_increment)
+        elif self.valve_action == "hold":
+            action = hold_relative_action(action, obs[None] if single else obs, self.absorber)
         return (action[0] if single else action), state

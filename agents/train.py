@@ -31,7 +31,8 @@ from .policy import ALGOS, AgentController, algo_class
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 OFF_POLICY = ("sac", "td3", "tqc")
 ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper", "policy_kwargs",
-                 "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std", "valve_increment")
+                 "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std", "valve_increment",
+                 "valve_action")
 
 
 def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str, Any]:
@@ -73,8 +74,25 @@ def algo_kwargs_from(hp: dict[str, Any]) -> dict[str, Any]:
     return kwargs
 
 
+def feature_set_of(hp: dict[str, Any]) -> str:
+    """The ``feature_set`` of ``AbsorberFeatures`` in rl-zoo3's ``env_wrapper`` entry ("basic" by default).
+
+    rl-zoo3 takes a class path, or a list of class paths and ``{class path: kwargs}`` dicts.
+    """
+    from .features import check_feature_set
+
+    spec = hp.get("env_wrapper")
+    entries = spec if isinstance(spec, list) else [spec]
+    for entry in entries:
+        if isinstance(entry, dict):
+            for path, kwargs in entry.items():
+                if str(path).endswith("AbsorberFeatures") and kwargs:
+                    return check_feature_set(str(kwargs.get("feature_set", "basic")))
+    return "basic"
+
+
 def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", valve_increment: float = 0.0,
-                 **env_kwargs: Any):
+                 feature_set: str = "basic", valve_action: str = "absolute", **env_kwargs: Any):
     """The training vec env before normalisation: native (or DummyVecEnv) -> monitor -> features -> stack."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
 
@@ -88,13 +106,17 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
             from .actions import VecIncrementalValve
 
             venv = VecIncrementalValve(venv, native.venv.unwrapped.valve_area_max, float(valve_increment))
-        venv = VecAbsorberFeatures(venv, absorber=native.venv.unwrapped.absorber)
+        if valve_action == "hold":
+            from .actions import VecHoldRelativeValve
+
+            venv = VecHoldRelativeValve(venv, native.venv.unwrapped.absorber)
+        venv = VecAbsorberFeatures(venv, absorber=native.venv.unwrapped.absorber, feature_set=feature_set)
     elif vec == "dummy":
         import gymnasium as gym
         from stable_baselines3.common.monitor import Monitor
 
         def make(i: int):
-            return lambda: AbsorberFeatures(Monitor(gym.make(ENV_ID, **env_kwargs)))
+            return lambda: AbsorberFeatures(Monitor(gym.make(ENV_ID, **env_kwargs)), feature_set)
 
         venv = DummyVecEnv([make(i) for i in range(n_envs)])
         venv.seed(seed)
@@ -169,7 +191,14 @@ def train(
     valve_increment = float(hp.get("valve_increment", 0.0))
     if valve_increment and vec != "native":
         raise ValueError("valve_increment (incremental valve actions) needs the native vector env (--vec native)")
-    venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, valve_increment=valve_increment, **env_kwargs)
+    from .actions import check_valve_action
+
+    valve_action = check_valve_action(str(hp.get("valve_action", "absolute")))
+    if valve_action != "absolute" and (vec != "native" or valve_increment):
+        raise ValueError("valve_action 'hold' needs the native vector env (--vec native) and no valve_increment")
+    feature_set = feature_set_of(hp)
+    venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, valve_increment=valve_increment,
+                        feature_set=feature_set, valve_action=valve_action, **env_kwargs)
     algo_kwargs = algo_kwargs_from(hp)
     cls = algo_class(algo)
     tb = str(out / "tb") if tensorboard else None
@@ -193,8 +222,9 @@ def train(
         "env_id": ENV_ID,
         "env_kwargs": env_kwargs,
         "frame_stack": frame_stack,
-        "features": True,
+        "features": feature_set,
         "valve_increment": valve_increment,
+        "valve_action": valve_action,
         "seed": seed,
         "n_envs": n_envs,
         "total_timesteps": total,

@@ -17,10 +17,16 @@ single impact):
 | second_time       | s      | > 0 or None         | when it reaches object I, after the first contact (t_c)    |
 | contact_stiffness | N/m    | > 0                 | unilateral contact spring between the objects               |
 | contact_damping   | N s/m  | >= 0                | contact damper: high = perfectly inelastic (paper Fig. 5)   |
+| contact_bonded    | -      | bool                | the objects stay joined once they touch (see below)         |
 
 Contact defaults: 1e6 N/m and 4000 N s/m. For the paper's pair (4 kg and 2 kg, reduced mass 1.33 kg) that is
 a damping ratio of 1.7: the objects move together after the collision (perfectly inelastic, Fig. 5). The
 "non-perfectly inelastic" presets use 1000, 400 and 150 N s/m (damping ratios 0.43, 0.17, 0.065; Fig. 7).
+
+The contact is unilateral by default: it pushes, never pulls, so with little damping object II bounces off and
+hits again later. ``contact_bonded=True`` keeps the objects joined once they touch (a coupling, or the
+"joint movement" the paper assumes in section 5.2): the same spring-damper then acts in tension too, and
+the objects oscillate against each other instead of separating. The paper does not say which it used.
 """
 
 from __future__ import annotations
@@ -64,10 +70,14 @@ class Scenario:
     second_time: float | None = None
     contact_stiffness: float = DEFAULT_CONTACT_STIFFNESS_N_M
     contact_damping: float = DEFAULT_CONTACT_DAMPING_N_S_M
+    contact_bonded: bool = False
 
     def __post_init__(self) -> None:
         own = "scenario"
         set_ = object.__setattr__
+        if not isinstance(self.contact_bonded, (bool, np.bool_)):
+            raise ValueError(f"scenario.contact_bonded must be true or false, got {self.contact_bonded!r}")
+        set_(self, "contact_bonded", bool(self.contact_bonded))
         set_(self, "mass", _check("mass", self.mass, low=0.0, strict=True, owner=own))
         set_(self, "velocity", _check("velocity", self.velocity, low=0.0, strict=True, owner=own))
         for name in ("stiffness", "damping", "friction", "contact_damping"):
@@ -103,7 +113,7 @@ class Scenario:
             e += 0.5 * self.second_mass * self.second_velocity**2  # type: ignore[operator]
         return e
 
-    def to_dict(self) -> dict[str, float | None]:
+    def to_dict(self) -> dict[str, float | bool | None]:
         return dataclasses.asdict(self)
 
     @classmethod

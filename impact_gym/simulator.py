@@ -18,6 +18,7 @@ from .observation import N_OBS, OBS_HIGH, OBS_LOW, OBS_SCALES
 from .physics import kernel as K
 from .physics.params import (
     N_STATE,
+    P_BONDED,
     P_C_CONTACT,
     P_DAMP,
     P_EIMP,
@@ -162,6 +163,7 @@ class AbsorberBatch:
         row[P_F_EXT] = scenario.external_force
         row[P_K_CONTACT] = scenario.contact_stiffness
         row[P_C_CONTACT] = scenario.contact_damping
+        row[P_BONDED] = 1.0 if scenario.contact_bonded else 0.0
         if scenario.has_second_impact:
             row[P_MASS2] = scenario.second_mass
             row[P_VEL2_0] = scenario.second_velocity

@@ -64,6 +64,7 @@ class Model:
     t_contact: float  # inf for a single impact
     k_contact: float
     c_contact: float
+    bonded: bool
 
     @classmethod
     def build(cls, absorber: AbsorberParams, scenario: Scenario) -> Model:
@@ -91,6 +92,7 @@ class Model:
             t_contact=scenario.second_time if second else math.inf,
             k_contact=scenario.contact_stiffness,
             c_contact=scenario.contact_damping,
+            bonded=scenario.contact_bonded,
         )
 
     @property
@@ -161,6 +163,8 @@ def contact(m: Model, y, active: bool) -> float:
     if not active:
         return 0.0
     overlap = y[IU2] - y[IU1]
+    if m.bonded:  # joined once touched: the spring-damper acts in tension too
+        return m.k_contact * overlap + m.c_contact * (y[IV2] - y[IV1])
     if overlap < 0.0:  # at zero overlap (the arrival) the right limit: c_c times the closing speed, if closing
         return 0.0
     return max(0.0, m.k_contact * overlap + m.c_contact * (y[IV2] - y[IV1]))

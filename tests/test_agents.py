@@ -227,3 +227,105 @@ def test_incremental_valve_agent_moves_the_valve_by_bounded_steps(tmp_path: Path
         if terminated or truncated:
             break
     assert steps > 10
+
+
+def _eppc_hold_states(n_steps: int = 150) -> tuple[gym.Env, list[np.ndarray], list[float]]:
+    """Observations of EPPC's run on the nominal case and the opening it applied after each of them."""
+    from baselines.controllers import make_controller
+
+    env = gym.make(impact_gym.ENV_ID)
+    ctl = make_controller("eppc", env)
+    obs, _ = env.reset(seed=0, options={"scenario": "single-nominal"})
+    observations, areas = [], []
+    for _ in range(n_steps):
+        action, _ = ctl.predict(obs)
+        observations.append(obs)
+        obs, _, _, _, info = env.step(action)
+        areas.append(info["valve_area"])
+    return env, observations, areas
+
+
+def test_model_features_hold_opening_is_what_holds_the_force() -> None:
+    """The "model" feature set's hold opening equals EPPC's applied opening in its hold phase (EPPC holds the
+    force constant there), and applying it for one step from a held state keeps the pneumatic force."""
+    from agents.features import FEATURE_SETS, absorber_features, feature_width, hold_area
+    from impact_gym.observation import OBS_SCALES
+
+    env, observations, areas = _eppc_hold_states()
+    absorber = env.unwrapped.absorber
+    x = absorber_features(np.array(observations), absorber, "model")
+    assert x.shape == (len(observations), feature_width("model")) == (len(observations), 9 + FEATURE_SETS["model"])
+    np.testing.assert_array_equal(x[:, :14], absorber_features(np.array(observations), absorber))  # basic prefix
+    assert np.all(np.abs(x[:, -1]) <= 1.0)
+    hold = hold_area(np.array(observations, dtype=np.float64) * OBS_SCALES, absorber)
+    held = slice(100, 150)  # 10-15 ms: EPPC holds 809 N (the closed phase ends at 8.6 ms)
+    np.testing.assert_allclose(hold[held], np.array(areas)[held], rtol=0.01)
+    # One step of the hold opening from a held state: the force moves far less than with the valve closed.
+    env.reset(seed=0, options={"scenario": "single-nominal"})
+    sim = env.unwrapped.simulator
+    for area in areas[:120]:
+        env.step(np.array([2.0 * area / absorber.valve_area_max_m2 - 1.0], dtype=np.float32))
+    state = sim.state.copy()
+    changes = {}
+    for name, area in (("hold", float(hold[120])), ("closed", 0.0)):
+        sim.state[:] = state
+        f0 = None
+        for _ in range(5):
+            _, _, _, _, info = env.step(np.array([2.0 * area / absorber.valve_area_max_m2 - 1.0], dtype=np.float32))
+            f0 = info["force_pneumatic"] if f0 is None else f0
+        changes[name] = abs(info["force_pneumatic"] - f0) / f0
+    assert changes["hold"] < 0.01 < changes["closed"]
+
+
+def test_hold_relative_actions_scale_the_hold_opening(tmp_path: Path) -> None:
+    """``valve_action: hold``: b = -1 closes, b = 0 applies the hold opening, b = 1 twice it (within A_max), in
+    training (the vec wrapper) and at evaluation (AgentController), which replays the same rule."""
+    from agents.actions import hold_relative_action
+    from agents.features import hold_area
+    from impact_gym.observation import OBS_SCALES
+
+    env, observations, _ = _eppc_hold_states(130)
+    absorber = env.unwrapped.absorber
+    obs = np.array(observations[110:113])
+    hold = hold_area(obs.astype(np.float64) * OBS_SCALES, absorber)
+    assert np.all(hold > 5e-6)
+    for b, factor in ((-1.0, 0.0), (0.0, 1.0), (0.5, 1.5)):
+        act = hold_relative_action(np.full((3, 1), b), obs, absorber)
+        np.testing.assert_allclose((act[:, 0] + 1.0) / 2.0 * absorber.valve_area_max_m2,
+                                   np.minimum(factor * hold, absorber.valve_area_max_m2), rtol=1e-5, atol=1e-12)
+    with pytest.raises(ValueError, match="valve_action must be one of"):
+        train("ppo", 256, seed=0, out=tmp_path / "bad",
+              conf_file=_short_conf(tmp_path, "ppo", **SHORT["ppo"], valve_action="relative"), eval_freq=0,
+              progress_bar=False, tensorboard=False)
+
+    conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"], valve_action="hold",
+                       env_wrapper=[{"agents.features.AbsorberFeatures": {"feature_set": "model"}}])
+    out = train("ppo", 512, seed=6, out=tmp_path / "run", conf_file=conf, eval_freq=0, progress_bar=False,
+                tensorboard=False)
+    agent = AgentController.load(out)
+    assert (agent.valve_action, agent.feature_set) == ("hold", "model")
+    assert agent.model.observation_space.shape == (2 * 15,)  # frame stack 2 of 9 + 6
+    env = gym.make(impact_gym.ENV_ID)
+    obs, info = env.reset(seed=0, options={"scenario": "single-nominal"})
+    agent.reset()
+    start, steps = True, 0
+    while True:
+        ceiling = 2.0 * float(hold_area(obs.astype(np.float64)[None] * OBS_SCALES, absorber)[0])
+        action, _ = agent.predict(obs, episode_start=np.array([start]))
+        start = False
+        obs, _, terminated, truncated, info = env.step(action)
+        assert info["valve_area"] <= min(ceiling, absorber.valve_area_max_m2) * (1 + 1e-5) + 1e-12
+        steps += 1
+        if terminated or truncated:
+            break
+    assert steps > 10
+
+
+def test_feature_set_comes_from_the_rl_zoo_env_wrapper_entry() -> None:
+    from agents.train import feature_set_of
+
+    assert feature_set_of({}) == "basic"
+    assert feature_set_of({"env_wrapper": "agents.features.AbsorberFeatures"}) == "basic"
+    assert feature_set_of({"env_wrapper": [{"agents.features.AbsorberFeatures": {"feature_set": "model"}}]}) == "model"
+    with pytest.raises(ValueError, match="feature_set must be one of"):
+        feature_set_of({"env_wrapper": [{"agents.features.AbsorberFeatures": {"feature_set": "fancy"}}]})

@@ -232,8 +232,10 @@ def test_upstream_bottom_chamber_is_isentropic_with_the_valve_open() -> None:
         (Scenario(mass=5.0, velocity=5.0, stiffness=2000.0, damping=40.0, friction=20.0, external_force=50.0),
          varying_areas(2000, seed=5)),
         ("double-10.4ms-contact-low", varying_areas(2000, seed=7, mean=6e-6)),
+        (Scenario(mass=4.0, velocity=4.5, second_mass=2.0, second_velocity=5.0, second_time=10.4e-3,
+                  contact_damping=150.0, contact_bonded=True), varying_areas(2000, seed=7, mean=6e-6)),
     ],
-    ids=["open-7.3mm2", "all-disturbances-varying", "double-impact-soft-contact"],
+    ids=["open-7.3mm2", "all-disturbances-varying", "double-impact-soft-contact", "double-impact-bonded"],
 )
 def test_energy_balance_eq21_holds_with_the_accumulators(scenario, areas) -> None:
     sc = impact_gym.resolve_scenario(scenario)
@@ -264,6 +266,11 @@ ENV_CASES = {
         {"mass": 4.0, "velocity": 4.5, "second_mass": 2.0, "second_velocity": 5.0, "second_time": 7.35e-3,
          "contact_damping": 400.0},
         varying_areas(2000, seed=14),
+    ),
+    "double-bonded-soft-contact-varying": (
+        {"mass": 4.0, "velocity": 4.5, "second_mass": 2.0, "second_velocity": 5.0, "second_time": 10.4e-3,
+         "contact_damping": 150.0, "contact_bonded": True},
+        varying_areas(2000, seed=15),
     ),
 }
 
@@ -400,3 +407,28 @@ def test_piston_pulled_back_past_the_top_stops_at_the_top_end() -> None:
     assert (states[:, 6] > 0.0).all() and (states[:, S_M1] > 0.0).all()
     res = energy_residual(states, infos, initial_energy(scenario))
     assert np.abs(res).max() < 1e-6 * (scenario.impact_energy_j + 100.0)
+
+
+def test_bonded_contact_pulls_and_keeps_the_objects_joined() -> None:
+    """Unilateral contact: object II bounces off a soft contact and the force never pulls; bonded: the same
+    spring-damper pulls (negative force) and the gap never opens beyond the spring's stretch under that pull."""
+    base = {"mass": 4.0, "velocity": 4.5, "second_mass": 2.0, "second_velocity": 5.0, "second_time": 10.4e-3,
+            "contact_damping": 150.0}
+    areas = [6e-6]
+    uni, _, uni_states = run_env(impact_gym.resolve_scenario(base), areas)
+    bond, _, bond_states = run_env(impact_gym.resolve_scenario({**base, "contact_bonded": True}), areas)
+    f_uni = np.array([i["force_contact"] for i in uni])
+    f_bond = np.array([i["force_contact"] for i in bond])
+    assert f_uni.min() >= 0.0 and f_uni.max() > 100.0
+    assert f_bond.min() < -50.0  # it pulls
+
+    def gap_after_arrival(infos, states) -> np.ndarray:
+        """u1 - u2 [m] (> 0 once object II lags behind) after object II's arrival."""
+        arrived = np.array([i["time"] for i in infos]) > 10.5e-3
+        return (states[:, 0] - states[:, 2])[arrived]
+
+    bounce = gap_after_arrival(uni, uni_states).max()
+    stretch = gap_after_arrival(bond, bond_states).max()
+    assert bounce > 1.5e-3  # separated by millimetres: a real bounce (2.35 mm measured)
+    # Joined: only the spring's stretch under the pull (0.90 mm measured, |F_min| / k = 0.91 mm).
+    assert stretch < min(0.5 * bounce, 1.2 * -f_bond.min() / 1e6)

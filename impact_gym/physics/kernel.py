@@ -48,6 +48,7 @@ from .flow import laminar_conductance, mass_flow
 from .params import (
     N_ODE,
     P_AREA,
+    P_BONDED,
     P_C_CONTACT,
     P_CD,
     P_DAMP,
@@ -136,10 +137,16 @@ def disturbance_force(u1: float, v1: float, prm: np.ndarray) -> float:
 
 @njit(cache=True, inline="always")
 def contact_force(y: np.ndarray, prm: np.ndarray, active: float) -> float:
-    """Unilateral spring-damper contact force of object II on object I [N] (>= 0, never pulls)."""
+    """Spring-damper contact force of object II on object I [N].
+
+    Unilateral by default (>= 0, never pulls: the objects may separate and hit again); with ``P_BONDED`` the
+    objects stay joined once object II has arrived and the same spring-damper acts in tension too.
+    """
     if active < 0.5:
         return 0.0
     overlap = y[S_U2] - y[S_U1]
+    if prm[P_BONDED] > 0.5:
+        return prm[P_K_CONTACT] * overlap + prm[P_C_CONTACT] * (y[S_V2] - y[S_V1])
     # ``< 0``, not ``<= 0``: at the arrival of object II the overlap is exactly 0 while the objects close at
     # v2 - v1 > 0, and the force's right limit there is c_c (v2 - v1); dropping it would make the first RK4
     # stage after a mid-step arrival wrong (an O(h) error in v1). At zero overlap and opening speed it is 0.

@@ -122,7 +122,8 @@ P_KAPPA, P_R, P_CD, P_RLAM = 15, 16, 17, 18
 P_LEAK_AREA = 19  # parasitic orifice between the chambers [m^2], added to the valve area in the flow (0: none)
 # Reward normalisation: F_ref [N], T_ref [s], impact energy [J], clip of the normalised error.
 P_FREF, P_TREF, P_EIMP, P_ERR_CAP = 20, 21, 22, 23
-N_PARAMS = 24
+P_BONDED = 24  # 1.0: the contact spring-damper also pulls once object II has arrived (Scenario.contact_bonded)
+N_PARAMS = 25
 
 # Column layout of the kernel state row (float64).
 S_U1, S_V1, S_U2, S_V2, S_M1, S_M2, S_T1, S_T2 = 0, 1, 2, 3, 4, 5, 6, 7
