@@ -8,10 +8,14 @@ action space are unchanged; ``agents.policy`` applies the same map at evaluation
   where ``A_prev`` is the opening of the last step, read from the observation (channel 7). Holding a constant
   force needs a smoothly varying opening; as increments, that is a small, nearly constant action with feedback
   around it, which an MLP policy learns more precisely than the absolute opening.
-- ``valve_action = "hold"``: ``clip(A_hold (1 + b), 0, A_max)``, with ``A_hold`` the opening that holds the
-  pneumatic force where it is (``agents.features.hold_area``, from the sensors and the nominal gas model):
-  ``b = -1`` closes the valve, ``b = 0`` holds the force, ``b = 1`` opens twice as wide as holding needs. The
-  policy then learns when to build, hold or release force, not the gas dynamics' inverse.
+- ``valve_action = "hold"``: piecewise linear through the opening ``A_hold`` that holds the pneumatic force
+  where it is (``agents.features.hold_area``, from the sensors and the nominal gas model, in [0, A_max]):
+  ``b <= 0`` closes the valve, ``b`` in [0, 1/2] gives ``2 b A_hold`` (from closed to holding), ``b`` in
+  [1/2, 1] gives ``A_hold + (2 b - 1) (A_max - A_hold)`` (from holding to fully open). Since the force rate is
+  linear in the flow, ``1 - 2b`` on the lower half is the force rate as a fraction of the closed valve's: the
+  policy learns when to build, hold or release force, not the gas dynamics' inverse. Closing is a half space,
+  not the edge of the action range: at first contact the pressures are equal and ``A_hold`` is ``A_max``, so a
+  map with a closed valve only at ``b = -1`` would dump the force that must build.
 """
 
 from __future__ import annotations
@@ -39,7 +43,8 @@ def hold_relative_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberP
     si = np.asarray(raw_obs, dtype=np.float64) * OBS_SCALES
     hold = hold_area(si, absorber)
     b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(hold)), -1.0, 1.0)
-    frac = np.clip(hold * (1.0 + b) / absorber.valve_area_max_m2, 0.0, 1.0)
+    hold_frac = np.clip(hold / absorber.valve_area_max_m2, 0.0, 1.0)
+    frac = np.where(b <= 0.5, 2.0 * np.maximum(b, 0.0) * hold_frac, hold_frac + (2.0 * b - 1.0) * (1.0 - hold_frac))
     return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
 
 

@@ -278,7 +278,7 @@ def test_model_features_hold_opening_is_what_holds_the_force() -> None:
 
 
 def test_hold_relative_actions_scale_the_hold_opening(tmp_path: Path) -> None:
-    """``valve_action: hold``: b = -1 closes, b = 0 applies the hold opening, b = 1 twice it (within A_max), in
+    """``valve_action: hold``: b <= 0 closes, b = 1/2 applies the hold opening, b = 1 opens fully, in
     training (the vec wrapper) and at evaluation (AgentController), which replays the same rule."""
     from agents.actions import hold_relative_action
     from agents.features import hold_area
@@ -289,10 +289,13 @@ def test_hold_relative_actions_scale_the_hold_opening(tmp_path: Path) -> None:
     obs = np.array(observations[110:113])
     hold = hold_area(obs.astype(np.float64) * OBS_SCALES, absorber)
     assert np.all(hold > 5e-6)
-    for b, factor in ((-1.0, 0.0), (0.0, 1.0), (0.5, 1.5)):
+    a_max = absorber.valve_area_max_m2
+    for b, expected in ((-1.0, 0.0 * hold), (0.0, 0.0 * hold), (0.25, 0.5 * hold), (0.5, hold),
+                        (0.75, 0.5 * (hold + a_max)), (1.0, a_max + 0.0 * hold)):
         act = hold_relative_action(np.full((3, 1), b), obs, absorber)
-        np.testing.assert_allclose((act[:, 0] + 1.0) / 2.0 * absorber.valve_area_max_m2,
-                                   np.minimum(factor * hold, absorber.valve_area_max_m2), rtol=1e-5, atol=1e-12)
+        np.testing.assert_allclose((act[:, 0] + 1.0) / 2.0 * a_max, expected, rtol=1e-5, atol=1e-12)
+    grid = hold_relative_action(np.linspace(-1, 1, 201)[:, None], np.repeat(obs[:1], 201, axis=0), absorber)
+    assert np.all(np.diff(grid[:, 0]) >= 0.0)  # monotone in b
     with pytest.raises(ValueError, match="valve_action must be one of"):
         train("ppo", 256, seed=0, out=tmp_path / "bad",
               conf_file=_short_conf(tmp_path, "ppo", **SHORT["ppo"], valve_action="relative"), eval_freq=0,
@@ -305,16 +308,24 @@ def test_hold_relative_actions_scale_the_hold_opening(tmp_path: Path) -> None:
     agent = AgentController.load(out)
     assert (agent.valve_action, agent.feature_set) == ("hold", "model")
     assert agent.model.observation_space.shape == (2 * 15,)  # frame stack 2 of 9 + 6
+    raw_outputs = []
+    policy_predict = agent.model.predict
+
+    def recording_predict(x, **kw):
+        out = policy_predict(x, **kw)
+        raw_outputs.append(np.clip(np.asarray(out[0], dtype=np.float64).reshape(-1, 1), -1.0, 1.0))
+        return out
+
+    agent.model.predict = recording_predict
     env = gym.make(impact_gym.ENV_ID)
     obs, info = env.reset(seed=0, options={"scenario": "single-nominal"})
     agent.reset()
     start, steps = True, 0
     while True:
-        ceiling = 2.0 * float(hold_area(obs.astype(np.float64)[None] * OBS_SCALES, absorber)[0])
         action, _ = agent.predict(obs, episode_start=np.array([start]))
+        np.testing.assert_array_equal(action, hold_relative_action(raw_outputs[-1], obs[None], absorber)[0])
         start = False
         obs, _, terminated, truncated, info = env.step(action)
-        assert info["valve_area"] <= min(ceiling, absorber.valve_area_max_m2) * (1 + 1e-5) + 1e-12
         steps += 1
         if terminated or truncated:
             break
@@ -329,3 +340,15 @@ def test_feature_set_comes_from_the_rl_zoo_env_wrapper_entry() -> None:
     assert feature_set_of({"env_wrapper": [{"agents.features.AbsorberFeatures": {"feature_set": "model"}}]}) == "model"
     with pytest.raises(ValueError, match="feature_set must be one of"):
         feature_set_of({"env_wrapper": [{"agents.features.AbsorberFeatures": {"feature_set": "fancy"}}]})
+
+
+@pytest.mark.parametrize("path", sorted((HYPERPARAMS_DIR / "experiments").glob("*.yml")), ids=lambda p: p.stem)
+def test_experiment_configs_parse(path: Path) -> None:
+    """The README's experiment configs load, and their feature set and valve action are known ones."""
+    from agents.actions import check_valve_action
+    from agents.train import algo_kwargs_from, feature_set_of
+
+    hp = load_hyperparams(path.stem.split("_")[0], path)
+    assert feature_set_of(hp) == "model"
+    assert check_valve_action(str(hp.get("valve_action", "absolute"))) in ("absolute", "hold")
+    assert "valve_action" not in algo_kwargs_from(hp)  # ours, not the algorithm's

@@ -1,0 +1,23 @@
+# Experiment (README, Agents): TQC as agents/hyperparams/tqc.yml (1M steps), with the 'model' features and hold-relative valve actions.
+#   impact-gym train --algo tqc --seed 0 --out runs/tqc_hold --conf-file agents/hyperparams/experiments/tqc_hold.yml \
+#       --eval-freq 100000 --eval-episodes 40
+# valve_action is ours (impact-gym train), not an rl-zoo3 key: rl-zoo3 would pass it to the algorithm.
+ImpactGym/PneumaticAbsorber-v0:
+  n_envs: 4
+  n_timesteps: !!float 1e6
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  valve_action: hold
+  env_wrapper:
+    - agents.features.AbsorberFeatures:
+        feature_set: model
+  learning_rate: !!float 3e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 5000
+  train_freq: 4
+  gradient_steps: 2
+  gamma: 0.995
+  tau: 0.01
+  ent_coef: 'auto'
+  policy_kwargs: "dict(net_arch=[128, 128], n_critics=2, n_quantiles=25)"
