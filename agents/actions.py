@@ -16,6 +16,14 @@ action space are unchanged; ``agents.policy`` applies the same map at evaluation
   policy learns when to build, hold or release force, not the gas dynamics' inverse. Closing is a half space,
   not the edge of the action range: at first contact the pressures are equal and ``A_hold`` is ``A_max``, so a
   map with a closed valve only at ``b = -1`` would dump the force that must build.
+- ``valve_action = "rate"``: ``b`` sets the rate of the pneumatic force on the scale of the force itself,
+  ``dF_p/dt = (1 - 2 b) F_s / tau`` for ``b >= 0`` with ``F_s = max(F_p, F*, 100 N)`` (``F*`` the Eq. 37
+  target of ``agents.features``) and ``tau = RATE_TIME_S``; ``b`` from 0 to -1 raises the rate on to the closed
+  valve's ``R_c = kappa A^2 v (p2 / V2 + p1 / V1)``, so ``b = -1`` always closes. In the gas model the rate is
+  linear in the opening, ``dF_p/dt = R_c (1 - A / A_hold)``, which gives the opening. Unlike the "hold" map,
+  whose unit of ``b`` is a fraction of ``R_c``, the sensitivity does not grow as the bottom chamber shrinks
+  (``R_c`` grows as ``1 / V2`` towards the stroke end). Without a rate to scale (the piston not moving into the
+  absorber, the top chamber upstream) it falls back to the "hold" map.
 """
 
 from __future__ import annotations
@@ -26,10 +34,14 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 from impact_gym.observation import OBS_SCALES
 from impact_gym.physics.params import AbsorberParams
 
-from .features import hold_area
+from .features import absorber_features, hold_area
 
 VALVE_CHANNEL = 7
-VALVE_ACTIONS = ("absolute", "hold")
+VALVE_ACTIONS = ("absolute", "hold", "rate")
+#: Time scale of the "rate" map [s]: b = 0 changes the force by its own size in this time. 5 ms puts b = 0 near
+#: the closed valve's rate in mid-stroke of the nominal case (R_c = 1.4e5 N/s at 809 N, 12 ms).
+RATE_TIME_S = 5e-3
+RATE_FORCE_FLOOR_N = 100.0
 
 
 def check_valve_action(valve_action: str) -> str:
@@ -46,6 +58,34 @@ def hold_relative_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberP
     hold_frac = np.clip(hold / absorber.valve_area_max_m2, 0.0, 1.0)
     frac = np.where(b <= 0.5, 2.0 * np.maximum(b, 0.0) * hold_frac, hold_frac + (2.0 * b - 1.0) * (1.0 - hold_frac))
     return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
+
+
+def rate_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
+    """Policy actions ``(n, 1)`` and the raw observations ``(n, 9)`` they answer to -> env actions ``(n, 1)``
+    (the "rate" map of the module docstring)."""
+    raw = np.asarray(raw_obs, dtype=np.float64).reshape(-1, OBS_SCALES.shape[0])
+    si = raw * OBS_SCALES
+    hold = hold_area(si, absorber)
+    b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(hold)), -1.0, 1.0)
+    feats = absorber_features(raw.astype(np.float32), absorber).astype(np.float64)
+    f_p, target = feats[:, 9] * 1e3, feats[:, 12] * 1e3  # [N], columns of the basic set (module table there)
+    u, v, p1, p2 = si[:, 0], si[:, 1], si[:, 3], si[:, 4]
+    area = absorber.piston_area_m2
+    vol1 = np.maximum(absorber.top_volume0_m3 + area * u, 1e-12)
+    vol2 = np.maximum(absorber.bottom_volume0_m3 - area * u, 1e-12)
+    r_closed = absorber.kappa * area * area * v * (p2 / vol2 + p1 / vol1)  # [N/s]
+    scale = np.maximum(np.maximum(f_p, target), RATE_FORCE_FLOOR_N) / RATE_TIME_S
+    rate = np.where(b >= 0.0, (1.0 - 2.0 * b) * scale, scale - b * np.maximum(r_closed - scale, 0.0))
+    a_max = absorber.valve_area_max_m2
+    ok = (v > 0.0) & (hold > 0.0) & (r_closed > 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.clip(hold * (1.0 - rate / np.where(ok, r_closed, 1.0)) / a_max, 0.0, 1.0)
+    fallback = (hold_relative_action(b[:, None], raw, absorber)[:, 0].astype(np.float64) + 1.0) / 2.0
+    frac = np.where(ok, frac, fallback)
+    return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
+
+
+VALVE_MAPS = {"hold": hold_relative_action, "rate": rate_action}
 
 
 def absolute_action(increment: np.ndarray, raw_obs: np.ndarray, valve_area_max_m2: float,
@@ -80,12 +120,16 @@ class VecIncrementalValve(VecEnvWrapper):
         return obs, rewards, dones, infos
 
 
-class VecHoldRelativeValve(VecEnvWrapper):
-    """SB3 vec-env wrapper turning hold-relative actions into openings; must sit directly on the raw observations."""
+class VecValveMap(VecEnvWrapper):
+    """SB3 vec-env wrapper applying a ``VALVE_MAPS`` map to the policy's actions; must sit directly on the raw
+    observations."""
 
-    def __init__(self, venv, absorber: AbsorberParams) -> None:
+    def __init__(self, venv, absorber: AbsorberParams, valve_action: str) -> None:
+        if valve_action not in VALVE_MAPS:
+            raise ValueError(f"valve_action must be one of {sorted(VALVE_MAPS)} here, got {valve_action!r}")
         super().__init__(venv)
         self.absorber = absorber
+        self._map = VALVE_MAPS[valve_action]
         self._obs: np.ndarray | None = None
 
     def reset(self) -> np.ndarray:
@@ -93,7 +137,7 @@ class VecHoldRelativeValve(VecEnvWrapper):
         return self._obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(hold_relative_action(actions, self._obs, self.absorber))
+        self.venv.step_async(self._map(actions, self._obs, self.absorber))
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .actions import check_valve_action, hold_relative_action
+from .actions import VALVE_MAPS, check_valve_action
 from .cli import ALGOS
 from .features import absorber_features, check_feature_set, feature_width
 
@@ -139,6 +139,6 @@ class AgentController:
 
             action = absolute_action(action, obs[None] if single else obs, self.absorber.valve_area_max_m2,
                                      self.valve_increment)
-        elif self.valve_action == "hold":
-            action = hold_relative_action(action, obs[None] if single else obs, self.absorber)
+        elif self.valve_action != "absolute":
+            action = VALVE_MAPS[self.valve_action](action, obs[None] if single else obs, self.absorber)
         return (action[0] if single else action), state

@@ -106,10 +106,10 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
             from .actions import VecIncrementalValve
 
             venv = VecIncrementalValve(venv, native.venv.unwrapped.valve_area_max, float(valve_increment))
-        if valve_action == "hold":
-            from .actions import VecHoldRelativeValve
+        if valve_action != "absolute":
+            from .actions import VecValveMap
 
-            venv = VecHoldRelativeValve(venv, native.venv.unwrapped.absorber)
+            venv = VecValveMap(venv, native.venv.unwrapped.absorber, valve_action)
         venv = VecAbsorberFeatures(venv, absorber=native.venv.unwrapped.absorber, feature_set=feature_set)
     elif vec == "dummy":
         import gymnasium as gym
@@ -195,7 +195,8 @@ def train(
 
     valve_action = check_valve_action(str(hp.get("valve_action", "absolute")))
     if valve_action != "absolute" and (vec != "native" or valve_increment):
-        raise ValueError("valve_action 'hold' needs the native vector env (--vec native) and no valve_increment")
+        raise ValueError(f"valve_action {valve_action!r} needs the native vector env (--vec native) and no "
+                         "valve_increment")
     feature_set = feature_set_of(hp)
     venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, valve_increment=valve_increment,
                         feature_set=feature_set, valve_action=valve_action, **env_kwargs)

@@ -352,3 +352,35 @@ def test_experiment_configs_parse(path: Path) -> None:
     assert feature_set_of(hp) == "model"
     assert check_valve_action(str(hp.get("valve_action", "absolute"))) in ("absolute", "hold")
     assert "valve_action" not in algo_kwargs_from(hp)  # ours, not the algorithm's
+
+
+def test_rate_actions_set_the_force_rate_on_the_force_scale() -> None:
+    """``valve_action: rate``: from a held state of EPPC's nominal run, b = 1/2 holds the pneumatic force,
+    b = 0.4 raises it at 0.2 F_s / tau and b = 0.6 lowers it at that rate (over a 10 us step);
+    b = -1 closes the valve; the map is monotone in b."""
+    from agents.actions import RATE_TIME_S, rate_action
+    from agents.features import absorber_features
+
+    _, _, areas = _eppc_hold_states(130)
+    # A 10 us control period: the rate is the instantaneous one (the gas relaxes the force towards the held
+    # level within a fraction of a millisecond, so over 0.1 ms the change is already a third smaller).
+    env = gym.make(impact_gym.ENV_ID, control_period_s=1e-5)
+    absorber = env.unwrapped.absorber
+    sim = env.unwrapped.simulator
+    a_max = absorber.valve_area_max_m2
+    obs, info = env.reset(seed=0, options={"scenario": "single-nominal"})
+    for k in range(1200):
+        obs, _, _, _, info = env.step(np.array([2.0 * areas[k // 10] / a_max - 1.0], dtype=np.float32))
+    state = sim.state.copy()
+    np.testing.assert_array_equal(rate_action(np.array([[-1.0]]), obs[None], absorber), [[-1.0]])
+    grid = rate_action(np.linspace(-1, 1, 201)[:, None], np.repeat(obs[None], 201, axis=0), absorber)
+    assert np.all(np.diff(grid[:, 0]) >= 0.0)
+    feats = absorber_features(obs[None], absorber)[0]
+    f0 = info["force_pneumatic"]
+    f_s = max(feats[9], feats[12]) * 1e3  # F_p and the target F* [N]
+    unit = 0.2 * f_s / RATE_TIME_S * env.unwrapped.control_period_s  # [N] over one step at b = 0.4
+    assert unit < 0.5 * 1.36e5 * env.unwrapped.control_period_s  # well below the closed rate (1.36e5 N/s here)
+    for b, sign in ((0.5, 0.0), (0.4, 1.0), (0.6, -1.0)):
+        sim.state[:] = state
+        _, _, _, _, after = env.step(rate_action(np.array([[b]]), obs[None], absorber)[0])
+        assert abs(after["force_pneumatic"] - f0 - sign * unit) < 0.1 * unit

@@ -435,3 +435,12 @@ def test_an_interrupted_evaluation_resumes_to_the_uninterrupted_records(tmp_path
     with pytest.raises(ValueError, match="unknown controller"):
         evaluate(["passive", "nope"], suite, progress=False, journal=other)
     assert not other.exists()
+
+
+def test_the_readme_contact_study_file_is_a_valid_suite() -> None:
+    """docs/scenarios/contact_study.json (README, the contact study): the Fig. 7 dampings, unilateral and bonded."""
+    entries = file_suite(Path(__file__).resolve().parents[1] / "docs" / "scenarios" / "contact_study.json")
+    assert len(entries) == 6
+    assert sorted(e.scenario.contact_bonded for e in entries) == [False] * 3 + [True] * 3
+    assert {e.scenario.contact_damping for e in entries} == {1000.0, 400.0, 150.0}
+    assert all(e.scenario.has_second_impact for e in entries)
