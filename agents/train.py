@@ -203,6 +203,8 @@ def train(
     algo_kwargs = algo_kwargs_from(hp)
     cls = algo_class(algo)
     tb = str(out / "tb") if tensorboard else None
+    # Read before training: resuming in place (--out == --resume), the checkpoints overwrite DIR/agent.json.
+    previous_wall_time_s = _previous_wall_time(resume)
     if resume is not None:
         rdir = Path(resume)
         venv = VecNormalize.load(str(rdir / "vecnormalize.pkl"), venv)
@@ -242,7 +244,7 @@ def train(
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress_bar,
                     reset_num_timesteps=reset_num_timesteps, tb_log_name=algo)
-    meta["train_wall_time_s"] = time.time() - t0 + float(_previous_wall_time(resume))
+    meta["train_wall_time_s"] = time.time() - t0 + previous_wall_time_s
     save_run(model, venv, out, meta, replay=algo in OFF_POLICY)
     if eval_freq > 0:
         callbacks[-1].evaluate_now(model)
@@ -251,10 +253,11 @@ def train(
 
 
 def _previous_wall_time(resume: str | Path | None) -> float:
+    """Training wall time [s] of the run being resumed (0 for a new run)."""
     if resume is None:
         return 0.0
     meta = Path(resume) / "agent.json"
-    return json.loads(meta.read_text()).get("train_wall_time_s", 0.0) if meta.is_file() else 0.0
+    return float(json.loads(meta.read_text()).get("train_wall_time_s", 0.0)) if meta.is_file() else 0.0
 
 
 def run_from_args(args: argparse.Namespace) -> int:

@@ -116,6 +116,24 @@ def test_resume_continues_the_step_count_and_replay_buffer(tmp_path: Path) -> No
     assert model.replay_buffer.size() > n_before  # the old transitions were kept and new ones added
 
 
+def test_resuming_in_place_accumulates_the_training_wall_time(tmp_path: Path) -> None:
+    """``--out DIR --resume DIR``: the checkpoints of the resumed run overwrite DIR/agent.json, and the wall time
+    must still be the first run's plus the second's."""
+    import time
+
+    conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"])
+    run = train("ppo", 1536, seed=4, out=tmp_path / "run", conf_file=conf, eval_freq=0, progress_bar=False,
+                tensorboard=False)
+    first = json.loads((run / "agent.json").read_text())["train_wall_time_s"]
+    t0 = time.time()
+    train("ppo", 2048, seed=4, out=run, conf_file=conf, resume=run, eval_freq=0, checkpoint_freq=256,
+          progress_bar=False, tensorboard=False)
+    second_call_s = time.time() - t0
+    meta = json.loads((run / "agent.json").read_text())
+    assert meta["num_timesteps"] == 2048
+    assert first < meta["train_wall_time_s"] <= first + second_call_s
+
+
 def test_agent_evaluation_is_deterministic(tmp_path: Path) -> None:
     conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"])
     out = train("ppo", 512, seed=3, out=tmp_path / "run", conf_file=conf, eval_freq=0,
