@@ -15,7 +15,9 @@ action space are unchanged; ``agents.policy`` applies the same map at evaluation
   linear in the flow, ``1 - 2b`` on the lower half is the force rate as a fraction of the closed valve's: the
   policy learns when to build, hold or release force, not the gas dynamics' inverse. Closing is a half space,
   not the edge of the action range: at first contact the pressures are equal and ``A_hold`` is ``A_max``, so a
-  map with a closed valve only at ``b = -1`` would dump the force that must build.
+  map with a closed valve only at ``b = -1`` would dump the force that must build. Where ``A_hold`` is clipped
+  to ``A_max`` (holding needs more than the valve has), the upper half opens no further and the rate reading of
+  ``b`` holds only below ``A_max``.
 - ``valve_action = "rate"``: ``b`` sets the rate of the pneumatic force on the scale of the force itself,
   ``dF_p/dt = (1 - 2 b) F_s / tau`` for ``b >= 0`` with ``F_s = max(F_p, F*, 100 N)`` (``F*`` the Eq. 37
   target of ``agents.features``) and ``tau = RATE_TIME_S``; ``b`` from 0 to -1 raises the rate on to the closed
@@ -52,7 +54,7 @@ def check_valve_action(valve_action: str) -> str:
 
 def hold_relative_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
     """Policy actions ``(n, 1)`` and the raw observations ``(n, 9)`` they answer to -> env actions ``(n, 1)``."""
-    si = np.asarray(raw_obs, dtype=np.float64) * OBS_SCALES
+    si = np.asarray(raw_obs, dtype=np.float64).reshape(-1, OBS_SCALES.shape[0]) * OBS_SCALES
     hold = hold_area(si, absorber)
     b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(hold)), -1.0, 1.0)
     hold_frac = np.clip(hold / absorber.valve_area_max_m2, 0.0, 1.0)

@@ -21,8 +21,10 @@ with the upstream chamber's enthalpy carried by the flow (the kernel's model, no
 
 With ``V1 = V1_0 + A u``, ``V2 = V2_0 - A u`` and the flow ``Q`` from the bottom chamber, ``dp2/dt = dp1/dt``
 gives ``Q = A v (p2 / V2 + p1 / V1) / (R T2 (1 / V1 + 1 / V2))``, and the area is ``Q`` over the flow through a
-unit area (``flow.mass_flow``). It is the opening that holds the force where it is; 0 while the piston does not
-move into the absorber or the top chamber is upstream, limited to [0, A_max], and given as the action that
+unit area (``flow.mass_flow``). It is the opening that holds the force where it is (the ideal valve: a
+realism profile's parasitic leak is not subtracted); ``A_max`` at equal pressures (no flow can hold the force,
+e.g. at first contact), 0 while the piston does not move into the absorber or the top chamber is upstream,
+limited to [0, A_max], and given as the action that
 applies it, ``2 A / A_max - 1`` (bounded, so the observation normalisation is not dominated by the near-infinite
 openings of equal pressures). It is what EPPC's predictive model computes at ``beta = 0`` (``baselines.eppc``),
 a sensor-only quantity that an MLP cannot easily form.
@@ -67,7 +69,7 @@ def _hold_area(u: np.ndarray, v: np.ndarray, p1: np.ndarray, p2: np.ndarray, t1:
     area, v1_0, v2_0, kappa, gas_r, cd, r_lam, limit = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
     out = np.zeros(u.shape[0])
     for i in range(u.shape[0]):
-        if not (v[i] > 0.0 and p2[i] > p1[i] and p1[i] > 0.0 and t1[i] > 0.0 and t2[i] > 0.0):
+        if not (v[i] > 0.0 and p2[i] >= p1[i] and p1[i] > 0.0 and t1[i] > 0.0 and t2[i] > 0.0):
             continue
         vol1 = max(v1_0 + area * u[i], 1e-12)
         vol2 = max(v2_0 - area * u[i], 1e-12)

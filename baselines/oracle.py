@@ -23,8 +23,9 @@ receding object has no energy to absorb (``v_c <= 0`` gives ``F_ext``).
 
 ``oracle-reactive`` (``Oracle(..., anticipate=False)``) counts object II only while it touches object I: after a
 bounce it tracks Eq. (29) for object I alone and, like every controller that sees only object I, reacts to the
-next impact. Identical to the oracle where the objects move together; on the bouncing presets its peak is
-1.4-2.9x the oracle's, and EPPC's lies on either side of it (0.89-1.33x).
+next impact. Identical to the oracle where the objects move together (bonded objects always do, once object II
+has arrived); on the bouncing presets its peak is 1.4-2.9x the oracle's, and EPPC's lies on either side of it
+(0.89-1.33x).
 
 Rule, at each control step ``[t_i, t_i + dt]`` (``oracle_area``):
 
@@ -62,6 +63,7 @@ from numba import njit
 from impact_gym.physics.kernel import N_OUT, O_FORCE_ABS, step_one
 from impact_gym.physics.params import (
     N_STATE,
+    P_BONDED,
     P_END,
     P_F_EXT,
     P_MASS1,
@@ -87,12 +89,13 @@ DEFAULT_AREA_TOLERANCE_M2 = 1e-12  # 1e-6 mm^2: far below the float32 action res
 def target_force(state: np.ndarray, prm: np.ndarray, anticipate: bool = True) -> tuple[float, float]:
     """``(F_target [N], M [kg])``: the constant total force that stops the objects at the stroke end (module doc).
 
-    Object II counts once it has arrived; without ``anticipate`` only while it touches object I (``u2 >= u1``).
+    Object II counts once it has arrived; without ``anticipate`` only while it touches object I (``u2 >= u1``),
+    or, bonded (``P_BONDED``), always once arrived: joined objects move together even with the spring stretched.
     """
     m1 = prm[P_MASS1]
     v1 = state[S_V1]
     arrived = state[S_SECOND_ACTIVE] > 0.5 and prm[P_MASS2] > 0.0
-    if arrived and (anticipate or state[S_U2] >= state[S_U1]):
+    if arrived and (anticipate or prm[P_BONDED] > 0.5 or state[S_U2] >= state[S_U1]):
         m = m1 + prm[P_MASS2]
         vc = (m1 * v1 + prm[P_MASS2] * state[S_V2]) / m
     else:

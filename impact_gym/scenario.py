@@ -15,7 +15,7 @@ single impact):
 | second_mass       | kg     | > 0 or None         | object II, M_II                                             |
 | second_velocity   | m/s    | > 0 or None         | its velocity when it reaches object I                       |
 | second_time       | s      | > 0 or None         | when it reaches object I, after the first contact (t_c)    |
-| contact_stiffness | N/m    | > 0                 | unilateral contact spring between the objects               |
+| contact_stiffness | N/m    | > 0                 | contact spring between the objects                          |
 | contact_damping   | N s/m  | >= 0                | contact damper: high = perfectly inelastic (paper Fig. 5)   |
 | contact_bonded    | -      | bool                | the objects stay joined once they touch (see below)         |
 
@@ -100,6 +100,9 @@ class Scenario:
         for name in given:
             # second_time > 0: the second object cannot reach object I before (or at) the first contact.
             set_(self, name, _check(name, second[name], low=0.0, strict=True, owner=own))
+        if self.contact_bonded and not given:
+            raise ValueError("scenario.contact_bonded needs a second impact (second_mass, second_velocity, "
+                             "second_time); got a single impact")
 
     @property
     def has_second_impact(self) -> bool:

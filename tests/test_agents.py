@@ -274,7 +274,10 @@ def test_model_features_hold_opening_is_what_holds_the_force() -> None:
     x = absorber_features(np.array(observations), absorber, "model")
     assert x.shape == (len(observations), feature_width("model")) == (len(observations), 9 + FEATURE_SETS["model"])
     np.testing.assert_array_equal(x[:, :14], absorber_features(np.array(observations), absorber))  # basic prefix
-    assert np.all(np.abs(x[:, -1]) <= 1.0)
+    assert x[0, -1] == 1.0  # first contact: equal pressures, no flow can hold the force, A_hold = A_max
+    rebound = np.array(observations[100:101])
+    rebound[0, 1] = -rebound[0, 1]  # the same state moving out of the absorber: nothing to hold
+    assert absorber_features(rebound, absorber, "model")[0, -1] == -1.0
     hold = hold_area(np.array(observations, dtype=np.float64) * OBS_SCALES, absorber)
     held = slice(100, 150)  # 10-15 ms: EPPC holds 809 N (the closed phase ends at 8.6 ms)
     np.testing.assert_allclose(hold[held], np.array(areas)[held], rtol=0.01)
@@ -368,7 +371,7 @@ def test_experiment_configs_parse(path: Path) -> None:
 
     hp = load_hyperparams(path.stem.split("_")[0], path)
     assert feature_set_of(hp) == "model"
-    assert check_valve_action(str(hp.get("valve_action", "absolute"))) in ("absolute", "hold")
+    assert check_valve_action(str(hp.get("valve_action", "absolute"))) in ("absolute", "hold", "rate")
     assert "valve_action" not in algo_kwargs_from(hp)  # ours, not the algorithm's
 
 
@@ -402,3 +405,50 @@ def test_rate_actions_set_the_force_rate_on_the_force_scale() -> None:
         sim.state[:] = state
         _, _, _, _, after = env.step(rate_action(np.array([[b]]), obs[None], absorber)[0])
         assert abs(after["force_pneumatic"] - f0 - sign * unit) < 0.1 * unit
+
+
+@pytest.mark.parametrize("valve_action", ["hold", "rate"])
+def test_valve_maps_are_the_same_in_training_and_evaluation(valve_action: str) -> None:
+    """The env actions that ``VecValveMap`` sends during training equal those ``AgentController`` sends at
+    evaluation for the same policy outputs, through episode ends (short episodes: the map must use the next
+    episode's first observation after an autoreset)."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    from agents.actions import VecValveMap
+
+    class Capture(VecEnvWrapper):
+        def reset(self):
+            return self.venv.reset()
+
+        def step_async(self, actions):
+            self.sent = np.array(actions, copy=True)
+            self.venv.step_async(actions)
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+    n = 3
+    native = NativeVecEnv(n, seed=5, max_episode_time_s=0.003)
+    absorber = native.venv.unwrapped.absorber
+    capture = Capture(native)
+    mapped = VecValveMap(capture, absorber, valve_action)
+    obs = mapped.reset()
+
+    class Stub:  # the policy: returns the outputs this test chose
+        observation_space = None
+        outputs = np.zeros((n, 1), dtype=np.float32)
+
+        def predict(self, x, deterministic=True):
+            return self.outputs, None
+
+    agent = AgentController(Stub(), {"valve_action": valve_action, "features": "model", "frame_stack": 2})
+    rng = np.random.default_rng(1)
+    starts, resets = np.ones(n, dtype=bool), 0
+    for _ in range(80):
+        b = rng.uniform(-1.0, 1.0, size=(n, 1)).astype(np.float32)
+        agent.model.outputs = b
+        expected, _ = agent.predict(obs, episode_start=starts)
+        obs, _, dones, _ = mapped.step(b)
+        np.testing.assert_array_equal(capture.sent, expected)
+        starts, resets = dones, resets + int(dones.sum())
+    assert resets >= n  # every env went through an episode end

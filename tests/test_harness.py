@@ -233,6 +233,8 @@ def test_scenario_file_ok(tmp_path: Path) -> None:
         ('[{"mass": 5.0, "velocity": "fast"}]', r"entry 0: scenario\.velocity must be a number"),
         ('[{"mass": 5.0, "velocity": 5.0, "contact_bonded": 1}]',
          r"entry 0: scenario\.contact_bonded must be true or false"),
+        ('[{"mass": 5.0, "velocity": 5.0, "contact_bonded": true}]',
+         r"entry 0: scenario\.contact_bonded needs a second"),
         ('[{"mass": 4.0, "velocity": 4.5, "second_mass": 2.0}]', "entry 0: .*second_time"),
         ('["no-such-preset"]', "entry 0: unknown scenario preset"),
         ("[3]", "entry 0: expected a scenario dict"),

@@ -431,4 +431,5 @@ def test_bonded_contact_pulls_and_keeps_the_objects_joined() -> None:
     stretch = gap_after_arrival(bond, bond_states).max()
     assert bounce > 1.5e-3  # separated by millimetres: a real bounce (2.35 mm measured)
     # Joined: only the spring's stretch under the pull (0.90 mm measured, |F_min| / k = 0.91 mm).
-    assert stretch < min(0.5 * bounce, 1.2 * -f_bond.min() / 1e6)
+    k_contact = impact_gym.resolve_scenario(base).contact_stiffness
+    assert stretch < min(0.5 * bounce, 1.2 * -f_bond.min() / k_contact)

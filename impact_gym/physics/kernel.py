@@ -19,7 +19,9 @@ Pressures follow from the equation of state ``p = m R T / V`` (Eq. 1) with ``V1 
 Forces on object I: pneumatic ``F_p = A (p2 - p1)``; disturbance ``F_dist = k u1 + c v1 + F_fric tanh(v1 / v_eps)``
 (Coulomb friction smoothed over ``v_eps`` = 1 mm/s so the right-hand side stays Lipschitz); the external force
 ``F_ext`` pushing the object into the absorber; and the contact force of object II, a unilateral
-spring-damper ``F_c = max(0, k_c delta + c_c d(delta)/dt)`` for overlap ``delta = u2 - u1 > 0`` (it never pulls).
+spring-damper ``F_c = max(0, k_c delta + c_c d(delta)/dt)`` for overlap ``delta = u2 - u1 > 0`` (it never pulls),
+or, with ``P_BONDED`` (``Scenario.contact_bonded``), ``k_c delta + c_c d(delta)/dt`` of either sign once object
+II has arrived (the objects stay joined; ``F_c`` and with it Eq. (29)'s ``F_opt`` can then be negative).
 
 Integration: classic RK4 with sub-steps inside each control step. The sub-step count comes from the
 stiffness, not from trial: the fastest mode is pressure equalisation through the valve, rate
