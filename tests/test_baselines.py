@@ -174,7 +174,7 @@ def test_registry_errors(env: gym.Env, tmp_path: Path) -> None:
 
 def test_shipped_pretrained_agent_stops_the_paper_single_impacts(env: gym.Env) -> None:
     """The agent in agents/pretrained loads by name and stops the paper's single impacts within the stroke,
-    with a peak force between the realisable optimum and 1.3x it (measured 1.12-1.25, README)."""
+    with a peak force between the realisable optimum and 1.3x it (measured 1.09-1.19, README)."""
     from baselines.evaluate import oracle_peak_force, run_episode
 
     agent = make_controller("pretrained", env)
