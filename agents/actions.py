@@ -52,13 +52,18 @@ def check_valve_action(valve_action: str) -> str:
     return valve_action
 
 
+def _hold_frac(b: np.ndarray, hold: np.ndarray, valve_area_max_m2: float) -> np.ndarray:
+    """The "hold" map as a fraction of ``A_max``, from clipped actions ``(n,)`` and hold openings [m^2] ``(n,)``."""
+    hold_frac = np.clip(hold / valve_area_max_m2, 0.0, 1.0)
+    return np.where(b <= 0.5, 2.0 * np.maximum(b, 0.0) * hold_frac, hold_frac + (2.0 * b - 1.0) * (1.0 - hold_frac))
+
+
 def hold_relative_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
     """Policy actions ``(n, 1)`` and the raw observations ``(n, 9)`` they answer to -> env actions ``(n, 1)``."""
     si = np.asarray(raw_obs, dtype=np.float64).reshape(-1, OBS_SCALES.shape[0]) * OBS_SCALES
     hold = hold_area(si, absorber)
     b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(hold)), -1.0, 1.0)
-    hold_frac = np.clip(hold / absorber.valve_area_max_m2, 0.0, 1.0)
-    frac = np.where(b <= 0.5, 2.0 * np.maximum(b, 0.0) * hold_frac, hold_frac + (2.0 * b - 1.0) * (1.0 - hold_frac))
+    frac = _hold_frac(b, hold, absorber.valve_area_max_m2)
     return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
 
 
@@ -82,8 +87,7 @@ def rate_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) ->
     ok = (v > 0.0) & (hold > 0.0) & (r_closed > 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         frac = np.clip(hold * (1.0 - rate / np.where(ok, r_closed, 1.0)) / a_max, 0.0, 1.0)
-    fallback = (hold_relative_action(b[:, None], raw, absorber)[:, 0].astype(np.float64) + 1.0) / 2.0
-    frac = np.where(ok, frac, fallback)
+    frac = np.where(ok, frac, _hold_frac(b, hold, a_max))
     return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
 
 

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from .actions import VALVE_MAPS, check_valve_action
+from .actions import VALVE_MAPS, absolute_action, check_valve_action
 from .cli import ALGOS
 from .features import absorber_features, check_feature_set, feature_width
 
@@ -135,8 +135,6 @@ class AgentController:
         action, _ = self.model.predict(x, deterministic=deterministic)
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(len(x), 1), -1.0, 1.0)
         if self.valve_increment:
-            from .actions import absolute_action
-
             action = absolute_action(action, obs[None] if single else obs, self.absorber.valve_area_max_m2,
                                      self.valve_increment)
         elif self.valve_action != "absolute":
