@@ -1,6 +1,6 @@
-"""Agent-side valve actions: the policy moves the valve, or scales the hold opening, instead of placing it.
+"""Agent-side valve actions: the policy moves the valve, scales the hold opening or corrects EPPC.
 
-Two optional action maps, each part of the agent's pipeline like its observation features (the env and its
+Optional action maps, each part of the agent's pipeline like its observation features (the env and its
 action space are unchanged; ``agents.policy`` applies the same map at evaluation). The policy's action ``b`` in
 [-1, 1] becomes the env action of the opening:
 
@@ -26,6 +26,13 @@ action space are unchanged; ``agents.policy`` applies the same map at evaluation
   whose unit of ``b`` is a fraction of ``R_c``, the sensitivity does not grow as the bottom chamber shrinks
   (``R_c`` grows as ``1 / V2`` towards the stroke end). Without a rate to scale (the piston not moving into the
   absorber, the top chamber upstream) it falls back to the "hold" map.
+- ``valve_action = "eppc-residual"``: a learned correction of EPPC (residual policy learning, Silver et al.
+  2018; Johannink et al. 2019). ``baselines.eppc.EPPC`` (its defaults, the agent's nominal absorber and control
+  period) decides from the same observation, and the policy adds to its opening as a fraction of ``A_max``:
+  ``clip(A_eppc / A_max + b, 0, 1)``. ``b = 0`` is EPPC itself, ``b = -1`` always closes and ``b = 1`` always
+  opens, so the agent has the valve's full range; it starts as EPPC (SB3's policy head starts near 0) and
+  learns where EPPC's identification misleads it (the bounce of a second object, ``baselines.eppc``). EPPC is
+  a prior model here, not the simulator: it sees the observation only.
 """
 
 from __future__ import annotations
@@ -33,13 +40,14 @@ from __future__ import annotations
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
 from impact_gym.observation import OBS_SCALES
 from impact_gym.physics.params import AbsorberParams
 
-from .features import absorber_features, hold_area
+from .features import absorber_features, eppc_opening, hold_area
 
 VALVE_CHANNEL = 7
-VALVE_ACTIONS = ("absolute", "hold", "rate")
+VALVE_ACTIONS = ("absolute", "hold", "rate", "eppc-residual")
 #: Time scale of the "rate" map [s]: b = 0 changes the force by its own size in this time. 5 ms puts b = 0 near
 #: the closed valve's rate in mid-stroke of the nominal case (R_c = 1.4e5 N/s at 809 N, 12 ms).
 RATE_TIME_S = 5e-3
@@ -91,7 +99,29 @@ def rate_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) ->
     return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
 
 
-VALVE_MAPS = {"hold": hold_relative_action, "rate": rate_action}
+def eppc_residual_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams,
+                         control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> np.ndarray:
+    """Policy actions ``(n, 1)`` and the raw observations ``(n, 9)`` they answer to -> env actions ``(n, 1)``
+    (the "eppc-residual" map of the module docstring)."""
+    base = eppc_opening(raw_obs, absorber, control_period_s)
+    b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(base)), -1.0, 1.0)
+    frac = np.clip(base + b, 0.0, 1.0)
+    return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
+
+
+def _instantaneous(valve_map):
+    """A map of the observation alone, with the maps' common signature (the control period unused)."""
+
+    def mapped(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams,
+               control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> np.ndarray:
+        return valve_map(b, raw_obs, absorber)
+
+    return mapped
+
+
+#: ``valve_action`` -> ``map(b, raw_obs, absorber, control_period_s)`` (module docstring).
+VALVE_MAPS = {"hold": _instantaneous(hold_relative_action), "rate": _instantaneous(rate_action),
+              "eppc-residual": eppc_residual_action}
 
 
 def absolute_action(increment: np.ndarray, raw_obs: np.ndarray, valve_area_max_m2: float,
@@ -130,11 +160,13 @@ class VecValveMap(VecEnvWrapper):
     """SB3 vec-env wrapper applying a ``VALVE_MAPS`` map to the policy's actions; must sit directly on the raw
     observations."""
 
-    def __init__(self, venv, absorber: AbsorberParams, valve_action: str) -> None:
+    def __init__(self, venv, absorber: AbsorberParams, valve_action: str,
+                 control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> None:
         if valve_action not in VALVE_MAPS:
             raise ValueError(f"valve_action must be one of {sorted(VALVE_MAPS)} here, got {valve_action!r}")
         super().__init__(venv)
         self.absorber = absorber
+        self.control_period_s = float(control_period_s)
         self._map = VALVE_MAPS[valve_action]
         self._obs: np.ndarray | None = None
 
@@ -143,7 +175,7 @@ class VecValveMap(VecEnvWrapper):
         return self._obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self.venv.step_async(self._map(actions, self._obs, self.absorber))
+        self.venv.step_async(self._map(actions, self._obs, self.absorber, self.control_period_s))
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()

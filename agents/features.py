@@ -29,11 +29,18 @@ applies it, ``2 A / A_max - 1`` (bounded, so the observation normalisation is no
 openings of equal pressures). It is what EPPC's predictive model computes at ``beta = 0`` (``baselines.eppc``),
 a sensor-only quantity that an MLP cannot easily form.
 
+The ``eppc`` feature set (``feature_set="eppc"``) appends, after the model set's, EPPC's own decision on the
+same observation, as an action in [-1, 1] (``baselines.eppc.EPPC`` with its defaults, the nominal absorber and
+the agent's control period): the prior controller's answer, for an agent that corrects it
+(``agents.actions``, ``valve_action = "eppc-residual"``) or learns when to follow it.
+
 One function, ``absorber_features``, serves training (``AbsorberFeatures`` for single envs and rl-zoo3's
 ``env_wrapper``, ``VecAbsorberFeatures`` for the native vector env) and evaluation (``agents.policy``).
 """
 
 from __future__ import annotations
+
+from functools import lru_cache
 
 import gymnasium as gym
 import numpy as np
@@ -41,12 +48,13 @@ from gymnasium import spaces
 from numba import njit
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
 from impact_gym.observation import N_OBS, OBS_SCALES
 from impact_gym.physics.flow import mass_flow
 from impact_gym.physics.params import AbsorberParams
 
 #: Feature sets and how many features each appends to the 9 sensor channels.
-FEATURE_SETS: dict[str, int] = {"basic": 5, "model": 6}
+FEATURE_SETS: dict[str, int] = {"basic": 5, "model": 6, "eppc": 7}
 N_FEATURES = FEATURE_SETS["basic"]
 MASS_LIMIT_KG = 50.0
 
@@ -92,8 +100,22 @@ def hold_area(si: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
     return _hold_area(*cols, _model_constants(absorber)).reshape(si.shape[:-1])
 
 
+@lru_cache(maxsize=16)
+def _eppc(absorber: AbsorberParams, control_period_s: float):
+    from baselines.eppc import EPPC  # the controller layer; imported on first use only
+
+    return EPPC(absorber.valve_area_max_m2, control_period_s, absorber)
+
+
+def eppc_opening(raw_obs: np.ndarray, absorber: AbsorberParams,
+                 control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> np.ndarray:
+    """EPPC's opening as a fraction of ``A_max`` ``(n,)`` for raw observations ``(n, 9)`` (the residual's base)."""
+    si = np.asarray(raw_obs, dtype=np.float64).reshape(-1, OBS_SCALES.shape[0]) * OBS_SCALES
+    return np.clip(_eppc(absorber, float(control_period_s)).areas(si) / absorber.valve_area_max_m2, 0.0, 1.0)
+
+
 def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None,
-                      feature_set: str = "basic") -> np.ndarray:
+                      feature_set: str = "basic", control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> np.ndarray:
     """Observations ``(..., 9)`` to ``(..., 9 + n)`` float32: the raw channels then the set's derived features."""
     check_feature_set(feature_set)
     absorber = absorber or AbsorberParams()
@@ -109,8 +131,10 @@ def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None,
     target = m_eq * decel_opt
     rel_err = np.clip((f_p - target) / np.maximum(target, 100.0), -10.0, 10.0)
     columns = [f_p / 1e3, m_eq / 10.0, decel_opt / 1e3, target / 1e3, rel_err]
-    if feature_set == "model":
+    if feature_set in ("model", "eppc"):
         columns.append(2.0 * hold_area(si, absorber) / absorber.valve_area_max_m2 - 1.0)
+    if feature_set == "eppc":
+        columns.append(2.0 * eppc_opening(raw, absorber, control_period_s).reshape(u.shape) - 1.0)
     extra = np.stack(columns, axis=-1)
     return np.concatenate([raw, extra.astype(np.float32)], axis=-1)
 
@@ -128,21 +152,24 @@ class AbsorberFeatures(gym.ObservationWrapper):
         self.feature_set = check_feature_set(feature_set)
         self.observation_space = _feature_space(feature_set)
         self._absorber = env.unwrapped.absorber
+        self._control_period_s = env.unwrapped.config.control_period_s
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
-        return absorber_features(observation, self._absorber, self.feature_set)
+        return absorber_features(observation, self._absorber, self.feature_set, self._control_period_s)
 
 
 class VecAbsorberFeatures(VecEnvWrapper):
     """SB3 vec-env wrapper appending ``absorber_features`` to every observation (terminal ones included)."""
 
-    def __init__(self, venv, absorber: AbsorberParams | None = None, feature_set: str = "basic") -> None:
+    def __init__(self, venv, absorber: AbsorberParams | None = None, feature_set: str = "basic",
+                 control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> None:
         self.feature_set = check_feature_set(feature_set)
         super().__init__(venv, observation_space=_feature_space(feature_set))
         self._absorber = absorber or AbsorberParams()
+        self._control_period_s = float(control_period_s)
 
     def _features(self, obs: np.ndarray) -> np.ndarray:
-        return absorber_features(obs, self._absorber, self.feature_set)
+        return absorber_features(obs, self._absorber, self.feature_set, self._control_period_s)
 
     def reset(self) -> np.ndarray:
         return self._features(self.venv.reset())

@@ -36,11 +36,14 @@ def algo_class(name: str):
     return classes[name]
 
 
-def _absorber_of(meta: dict[str, Any]):
-    """The absorber the agent was trained on (its features use the piston area and the stroke)."""
-    from impact_gym.config import EnvConfig
+def _config_of(meta: dict[str, Any]):
+    """The absorber and control period the agent was trained on (its features and valve maps use them)."""
+    from impact_gym.config import DEFAULT_CONTROL_PERIOD_S, EnvConfig
 
-    return EnvConfig.build(absorber=(meta.get("env_kwargs") or {}).get("absorber")).absorber
+    kwargs = meta.get("env_kwargs") or {}
+    config = EnvConfig.build(absorber=kwargs.get("absorber"),
+                             control_period_s=kwargs.get("control_period_s", DEFAULT_CONTROL_PERIOD_S))
+    return config.absorber, config.control_period_s
 
 
 class AgentController:
@@ -58,7 +61,7 @@ class AgentController:
         features = meta.get("features", False)
         self.feature_set: str | None = ("basic" if features is True else None if features is False
                                         else check_feature_set(str(features)))
-        self.absorber = _absorber_of(meta)
+        self.absorber, self.control_period_s = _config_of(meta)
         self.valve_increment = float(meta.get("valve_increment", 0.0))  # agents.actions
         self.valve_action = check_valve_action(str(meta.get("valve_action", "absolute")))
         self.obs_rms = obs_rms
@@ -112,7 +115,7 @@ class AgentController:
     def preprocess(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
         """Raw observations ``(n, 9)`` to the policy's input, updating the frame stack (VecFrameStack's rule)."""
         x = (np.asarray(obs, dtype=np.float32) if self.feature_set is None
-             else absorber_features(obs, self.absorber, self.feature_set))
+             else absorber_features(obs, self.absorber, self.feature_set, self.control_period_s))
         n, width = x.shape
         if self._stack is None or self._stack.shape[0] != n:
             self._stack = np.zeros((n, width * self.frame_stack), dtype=np.float32)
@@ -138,5 +141,6 @@ class AgentController:
             action = absolute_action(action, obs[None] if single else obs, self.absorber.valve_area_max_m2,
                                      self.valve_increment)
         elif self.valve_action != "absolute":
-            action = VALVE_MAPS[self.valve_action](action, obs[None] if single else obs, self.absorber)
+            action = VALVE_MAPS[self.valve_action](action, obs[None] if single else obs, self.absorber,
+                                                    self.control_period_s)
         return (action[0] if single else action), state

@@ -101,16 +101,18 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
 
     if vec == "native":
         native = NativeVecEnv(n_envs, seed=seed, **env_kwargs)
+        base = native.venv.unwrapped
         venv = VecMonitor(native)
         if valve_increment:
             from .actions import VecIncrementalValve
 
-            venv = VecIncrementalValve(venv, native.venv.unwrapped.valve_area_max, float(valve_increment))
+            venv = VecIncrementalValve(venv, base.valve_area_max, float(valve_increment))
         if valve_action != "absolute":
             from .actions import VecValveMap
 
-            venv = VecValveMap(venv, native.venv.unwrapped.absorber, valve_action)
-        venv = VecAbsorberFeatures(venv, absorber=native.venv.unwrapped.absorber, feature_set=feature_set)
+            venv = VecValveMap(venv, base.absorber, valve_action, base.config.control_period_s)
+        venv = VecAbsorberFeatures(venv, absorber=base.absorber, feature_set=feature_set,
+                                   control_period_s=base.config.control_period_s)
     elif vec == "dummy":
         import gymnasium as gym
         from stable_baselines3.common.monitor import Monitor

@@ -105,6 +105,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from impact_gym.observation import OBS_FIELDS
 from impact_gym.physics.flow import mass_flow
 from impact_gym.physics.kernel import N_OUT, O_FORCE_PNEU, step_one
 from impact_gym.physics.params import (
@@ -365,6 +366,16 @@ def eppc_step(
 
 
 @njit(cache=True)
+def eppc_areas(si: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """EPPC's openings [m^2] for a batch of SI observations ``(n, 9)`` (``OBS_FIELDS`` order), one ``eppc_step``
+    per row: the decision is a function of the observation alone (the previous opening is channel 7)."""
+    out = np.empty(si.shape[0])
+    for i in range(si.shape[0]):
+        out[i] = eppc_step(si[i, 0], si[i, 1], si[i, 2], si[i, 3], si[i, 4], si[i, 5], si[i, 6], si[i, 7], c)[0]
+    return out
+
+
+@njit(cache=True)
 def _predicted_cost(
     area_m2: float, state0: np.ndarray, prm: np.ndarray, f0: float, f_star: float, n_sub: int, dt: float,
     mean_force: bool, work: np.ndarray, out: np.ndarray,
@@ -590,6 +601,12 @@ class EPPC(Controller):
         return area
 
 
+    def areas(self, si: np.ndarray) -> np.ndarray:
+        """Openings [m^2] for SI observations ``(n, 9)`` at once, as ``decide`` gives them row by row (EPPC keeps no
+        state between steps; the previous opening is in the observation). For agents that build on EPPC."""
+        return eppc_areas(np.ascontiguousarray(si, dtype=np.float64).reshape(-1, len(OBS_FIELDS)), self._c)
+
+
 class EPPCOptimal(EPPC):
     """EPPC, optimal strategy (Eq. 53): numerical prediction through the physics kernel, best constant opening.
 
@@ -632,6 +649,11 @@ class EPPCOptimal(EPPC):
         # Simpson nodes over the prediction interval: n_substeps per control period, an even total.
         self._n_nodes = 2 * math.ceil(0.5 * n_substeps * horizon_steps)
         super().__init__(valve_area_max_m2, control_period_s, absorber, horizon_steps=horizon_steps, **kwargs)
+
+    def areas(self, si: np.ndarray) -> np.ndarray:
+        """Openings [m^2] for SI observations ``(n, 9)``, one numerical-prediction decision per row."""
+        rows = np.asarray(si, dtype=np.float64).reshape(-1, len(OBS_FIELDS))
+        return np.array([self.decide(dict(zip(OBS_FIELDS, map(float, row), strict=True)), {}) for row in rows])
 
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Valve area [m^2] for the coming step from the numerical dynamics prediction (Eq. 53)."""

@@ -370,8 +370,8 @@ def test_experiment_configs_parse(path: Path) -> None:
     from agents.train import algo_kwargs_from, feature_set_of
 
     hp = load_hyperparams(path.stem.split("_")[0], path)
-    assert feature_set_of(hp) == "model"
-    assert check_valve_action(str(hp.get("valve_action", "absolute"))) in ("absolute", "hold", "rate")
+    assert feature_set_of(hp) in ("model", "eppc")
+    assert check_valve_action(str(hp.get("valve_action", "absolute"))) in ("absolute", "hold", "rate", "eppc-residual")
     assert "valve_action" not in algo_kwargs_from(hp)  # ours, not the algorithm's
 
 
@@ -407,7 +407,55 @@ def test_rate_actions_set_the_force_rate_on_the_force_scale() -> None:
         assert abs(after["force_pneumatic"] - f0 - sign * unit) < 0.1 * unit
 
 
-@pytest.mark.parametrize("valve_action", ["hold", "rate"])
+def test_eppc_residual_at_zero_is_eppc_and_spans_the_valve() -> None:
+    """``valve_action: eppc-residual``: with b = 0 the agent's env actions are EPPC's own, step by step through a
+    double impact (so the residual's base is exactly the baseline it corrects); the ``eppc`` feature set's last
+    column is the same action; b = -1 closes and b = 1 opens from any state; the map is monotone in b."""
+    from agents.actions import eppc_residual_action
+    from agents.features import absorber_features
+    from baselines.eppc import EPPC
+
+    env = gym.make(impact_gym.ENV_ID)
+    absorber = env.unwrapped.absorber
+    eppc = EPPC.from_env(env)
+    obs, _ = env.reset(seed=0, options={"scenario": "double-6.8ms"})
+    steps, tracked = 0, 0
+    while True:
+        expected, _ = eppc.predict(obs)
+        np.testing.assert_array_equal(eppc_residual_action(np.zeros((1, 1)), obs[None], absorber)[0], expected)
+        np.testing.assert_allclose(absorber_features(obs[None], absorber, "eppc")[0, -1], expected[0], atol=1e-6)
+        tracked += int(-1.0 < expected[0] < 1.0)
+        obs, _, terminated, truncated, _ = env.step(expected)
+        steps += 1
+        if terminated or truncated:
+            break
+    assert steps > 100 and tracked > 50  # long enough, and mostly in EPPC's tracking phase (partial openings)
+    batch = np.repeat(obs[None], 201, axis=0)
+    grid = eppc_residual_action(np.linspace(-1, 1, 201)[:, None], batch, absorber)
+    assert grid[0, 0] == -1.0 and grid[-1, 0] == 1.0 and np.all(np.diff(grid[:, 0]) >= 0.0)
+
+
+def test_eppc_residual_agent_at_zero_scores_as_eppc() -> None:
+    """A residual agent whose policy outputs 0 is scored by the harness exactly as EPPC (same peak force)."""
+    from baselines.eppc import EPPC
+    from baselines.evaluate import run_episode
+
+    class Zero:
+        observation_space = None
+
+        def predict(self, x, deterministic=True):
+            return np.zeros((len(x), 1), dtype=np.float32), None
+
+    agent = AgentController(Zero(), {"valve_action": "eppc-residual", "features": "eppc", "frame_stack": 2})
+    env = gym.make(impact_gym.ENV_ID)
+    eppc = EPPC.from_env(env)
+    for name in ("single-nominal", "double-10.4ms-contact-high"):
+        ours, theirs = run_episode(env, agent, name).record, run_episode(env, eppc, name).record
+        assert ours["peak_force"] == theirs["peak_force"] > 500.0
+        assert ours["valve_travel"] == theirs["valve_travel"]
+
+
+@pytest.mark.parametrize("valve_action", ["hold", "rate", "eppc-residual"])
 def test_valve_maps_are_the_same_in_training_and_evaluation(valve_action: str) -> None:
     """The env actions that ``VecValveMap`` sends during training equal those ``AgentController`` sends at
     evaluation for the same policy outputs, through episode ends (short episodes: the map must use the next
@@ -442,6 +490,7 @@ def test_valve_maps_are_the_same_in_training_and_evaluation(valve_action: str) -
             return self.outputs, None
 
     agent = AgentController(Stub(), {"valve_action": valve_action, "features": "model", "frame_stack": 2})
+    assert agent.control_period_s == native.venv.unwrapped.config.control_period_s
     rng = np.random.default_rng(1)
     starts, resets = np.ones(n, dtype=bool), 0
     for _ in range(80):

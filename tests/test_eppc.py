@@ -342,3 +342,24 @@ def test_noisy_sensors_full_episode_gives_finite_actions(cls: type) -> None:
                 break
         assert n > 50 and math.isfinite(info["peak_force"])
     env.close()
+
+
+def test_batched_openings_equal_the_decisions_row_by_row() -> None:
+    """``EPPC.areas`` (the agents' residual base) gives, for a batch of observations, the openings ``decide``
+    gives one at a time: EPPC keeps no state between steps."""
+    from impact_gym.observation import OBS_SCALES
+
+    env = gym.make(impact_gym.ENV_ID)
+    ctrl = EPPC.from_env(env)
+    obs, _ = env.reset(seed=0, options={"scenario": "double-6.8ms"})
+    rows = []
+    for _ in range(300):
+        action, _ = ctrl.predict(obs)
+        rows.append(obs)
+        obs, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
+            break
+    rows = np.array(rows)
+    one_by_one = np.array([ctrl.decide(decode_observation(r), {}) for r in rows])
+    assert np.count_nonzero((one_by_one > 0.0) & (one_by_one < ctrl.valve_area_max_m2)) > 50
+    np.testing.assert_array_equal(ctrl.areas(rows.astype(np.float64) * OBS_SCALES), one_by_one)
