@@ -57,15 +57,17 @@ from typing import Any
 PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("agents.cli", "add_train_parser"),)
 
 DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-optimal", "hpc", "hpc-analog", "passive",
-                                     "passive-tuned", "pretrained")
+                                     "passive-tuned", "pretrained", "pretrained-residual")
 
 
 def _demo_controllers() -> tuple[str, ...]:
-    """The demo's default controllers: the shipped agent only where the ``[rl]`` extra is installed."""
+    """The demo's default controllers: the shipped agents only where the ``[rl]`` extra is installed."""
     import importlib.util
 
+    from .controllers import PRETRAINED
+
     if importlib.util.find_spec("stable_baselines3") is None:
-        return tuple(c for c in DEMO_CONTROLLERS if c != "pretrained")
+        return tuple(c for c in DEMO_CONTROLLERS if c not in PRETRAINED)
     return DEMO_CONTROLLERS
 DEMO_RANDOM_EPISODES = 50
 DEMO_RANDOM_FIGURES = 6
@@ -164,7 +166,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"random scenarios (default {DEMO_RANDOM_EPISODES})")
     p.add_argument("--seed", type=int, default=0, help="seed of the random suite (default 0)")
     p.add_argument("--controllers", default=",".join(_demo_controllers()),
-                   help="comma-separated controllers (default: all baselines, and the pretrained agent with [rl])")
+                   help="comma-separated controllers (default: all baselines, and the shipped agents with [rl])")
     p.add_argument("--random-figures", type=int, default=DEMO_RANDOM_FIGURES,
                    help=f"figures for the first N random scenarios (default {DEMO_RANDOM_FIGURES})")
     p.add_argument("--control-period", type=float, default=None, metavar="S", help="control period [s]")

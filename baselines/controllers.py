@@ -12,6 +12,7 @@
 | ``oracle-reactive`` | the same, reacting to a bounced object II's return (no anticipation) | ``baselines.oracle`` |
 | ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``    |
 | ``pretrained``  | ``agents/pretrained/model.zip``                                 | ``agents.policy``    |
+| ``pretrained-residual`` | ``agents/pretrained_residual/model.zip`` (corrects EPPC)  | ``agents.policy``    |
 
 Every controller is built for the env it will run in (valve range, control period, nominal absorber; the
 oracle also keeps the env to read its true state) and is called through the same SB3-style
@@ -37,13 +38,18 @@ import numpy as np
 
 SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "hpc", "hpc-analog", "passive", "passive-tuned", "oracle",
                              "oracle-reactive")
-PRETRAINED_PATH = Path(__file__).resolve().parent.parent / "agents" / "pretrained" / "model.zip"
+_AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
+#: The shipped agents by controller name (agents/README section of the top README).
+PRETRAINED: dict[str, Path] = {
+    "pretrained": _AGENTS_DIR / "pretrained" / "model.zip",
+    "pretrained-residual": _AGENTS_DIR / "pretrained_residual" / "model.zip",
+}
 SB3_ALGOS: tuple[str, ...] = ("PPO", "SAC", "TD3", "TQC")
 
 
 def available_controllers() -> list[str]:
     """Names ``make_controller`` accepts besides model paths."""
-    return [*SCRIPTED, "pretrained"]
+    return [*SCRIPTED, *PRETRAINED]
 
 
 def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
@@ -81,13 +87,13 @@ def make_controller(name_or_path: str | Path, env: Any, **kwargs: Any) -> Any:
     spec = str(name_or_path)
     if spec in SCRIPTED:
         return _scripted(spec, env, **kwargs)
-    if spec == "pretrained":
-        if not PRETRAINED_PATH.is_file():
+    if spec in PRETRAINED:
+        if not PRETRAINED[spec].is_file():
             raise ValueError(
-                f"controller 'pretrained': no pretrained agent at {PRETRAINED_PATH} (it ships with the agents "
+                f"controller {spec!r}: no pretrained agent at {PRETRAINED[spec]} (it ships with the agents "
                 "package once trained; train one or pass a model path PATH.zip)"
             )
-        return load_sb3_controller(PRETRAINED_PATH, env)
+        return load_sb3_controller(PRETRAINED[spec], env)
     path = Path(spec)
     if path.suffix == ".zip" or path.is_dir() or path.exists():
         return load_sb3_controller(path, env)

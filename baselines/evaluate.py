@@ -556,17 +556,17 @@ def _jsonable(x: Any) -> Any:
 
 
 def _model_fingerprints(names: Sequence[str]) -> dict[str, str]:
-    """SHA-256 of the model file behind each controller that is one (a path or ``pretrained``), so a journal is
+    """SHA-256 of the model file behind each controller that is one (a path or a shipped agent), so a journal is
     not resumed with a policy that training has overwritten since."""
     import hashlib
 
-    from .controllers import PRETRAINED_PATH, SCRIPTED
+    from .controllers import PRETRAINED, SCRIPTED
 
     out = {}
     for name in names:
         if name in SCRIPTED:
             continue
-        path = PRETRAINED_PATH if name == "pretrained" else Path(name)
+        path = PRETRAINED.get(name, Path(name))
         path = path / "model.zip" if path.is_dir() else path
         out[name] = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else "missing"
     return out

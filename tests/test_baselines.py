@@ -185,6 +185,25 @@ def test_shipped_pretrained_agent_stops_the_paper_single_impacts(env: gym.Env) -
         assert 0.99 < ratio < 1.3, (name, ratio)
 
 
+def test_shipped_residual_agent_corrects_eppc(env: gym.Env) -> None:
+    """The EPPC-residual agent in agents/pretrained_residual loads by name with its map and features, and on the
+    paper's single impacts and a double impact stays near EPPC: within the stroke, its peak force within 10 %
+    of EPPC's (measured 1.00-1.03x, README), and not equal to it everywhere (the policy does act)."""
+    from baselines.eppc import EPPC
+    from baselines.evaluate import run_episode
+
+    agent = make_controller("pretrained-residual", env)
+    assert (agent.valve_action, agent.feature_set) == ("eppc-residual", "eppc")
+    eppc = EPPC.from_env(env)
+    travel = []
+    for name in ("single-nominal", "single-elastic", "single-viscous", "double-6.8ms"):
+        ours, base = run_episode(env, agent, name).record, run_episode(env, eppc, name).record
+        assert not ours["bottomed_out"]
+        assert 0.97 < ours["peak_force"] / base["peak_force"] < 1.1, name
+        travel.append((ours["valve_travel"], base["valve_travel"]))
+    assert any(a != b for a, b in travel)
+
+
 def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: Path) -> None:
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import PPO
