@@ -102,7 +102,9 @@ def hold_area(si: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
 
 @lru_cache(maxsize=16)
 def _eppc(absorber: AbsorberParams, control_period_s: float):
-    from baselines.eppc import EPPC  # the controller layer; imported on first use only
+    # The agents sit beside the controllers (README layout): EPPC is the agents' prior model here, imported on
+    # first use so the other feature sets do not load it.
+    from baselines.eppc import EPPC
 
     return EPPC(absorber.valve_area_max_m2, control_period_s, absorber)
 

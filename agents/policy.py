@@ -1,10 +1,11 @@
 """A trained agent as a controller: the SB3 model with the preprocessing it was trained with.
 
 A run directory (``agents.train``) holds ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and
-``agent.json`` (algorithm, frame stack, features). ``AgentController.load(path)`` accepts the directory or the
-zip inside it and rebuilds, for raw env observations, exactly the training pipeline
-``features -> frame stack -> normalisation -> policy``, so the harness scores it through the same
-``predict(obs, state, episode_start, deterministic)`` call as the scripted controllers.
+``agent.json`` (algorithm, frame stack, feature set, valve map, env settings: absorber and control period).
+``AgentController.load(path)`` accepts the directory or the zip inside it and rebuilds, for raw env
+observations, exactly the training pipeline ``features -> frame stack -> normalisation -> policy -> valve map``,
+so the harness scores it through the same ``predict(obs, state, episode_start, deterministic)`` call as the
+scripted controllers.
 """
 
 from __future__ import annotations

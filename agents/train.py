@@ -5,7 +5,8 @@ Hyperparameters come from rl-zoo3-format YAML under ``agents/hyperparams/`` (top
 the algorithm's own arguments), so the same file also drives ``python -m rl_zoo3.train``.
 
 The training env is the native vector env through ``NativeVecEnv`` (SB3 same-step autoreset semantics),
-then ``VecMonitor`` (raw episode returns), ``VecAbsorberFeatures``, ``VecFrameStack`` and ``VecNormalize``
+then ``VecMonitor`` (raw episode returns), the valve map if any (``VecValveMap``, ``VecIncrementalValve``),
+``VecAbsorberFeatures``, ``VecFrameStack`` and ``VecNormalize``
 (observations only: the reward is already normalised by the scenario). Every checkpoint writes the model,
 the normalisation statistics and, for off-policy algorithms, the replay buffer, each through a temporary
 file and a rename, so an interrupted run leaves no torn file and ``--resume DIR`` continues where it stopped.

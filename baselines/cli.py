@@ -8,7 +8,8 @@ Subcommands:
   bottom-outs, mean return, hold-phase force spread, residual energy and decision time.
 - ``plot --run FILE.json --out DIR``: one PNG per scenario from a saved run (its traces are in the companion
   ``FILE.npz`` that ``eval``/``compare --out FILE.json`` write beside the JSON).
-- ``demo --out DIR``: the project's main job: ``compare`` of all baselines on the paper suite and a random
+- ``demo --out DIR``: the project's main job: ``compare`` of all baselines (and the shipped agents, with the
+  ``[rl]`` extra) on the paper suite and a random
   suite (50 episodes, seed 0), writing ``table.md`` (markdown, for the README), ``table.txt``, ``run.json`` +
   ``run.npz``, ``run.csv`` and ``figures/`` (every paper scenario, the first random ones) to ``DIR``.
 - ``train``: registered by the agents package when importable (``agents.cli.add_train_parser``).
@@ -61,14 +62,14 @@ DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-optimal", "hpc", "h
 
 
 def _demo_controllers() -> tuple[str, ...]:
-    """The demo's default controllers: the shipped agents only where the ``[rl]`` extra is installed."""
+    """The demo's default controllers: the shipped agents only where the ``[rl]`` extra is installed and their
+    files are there."""
     import importlib.util
 
     from .controllers import PRETRAINED
 
-    if importlib.util.find_spec("stable_baselines3") is None:
-        return tuple(c for c in DEMO_CONTROLLERS if c not in PRETRAINED)
-    return DEMO_CONTROLLERS
+    rl = importlib.util.find_spec("stable_baselines3") is not None
+    return tuple(c for c in DEMO_CONTROLLERS if c not in PRETRAINED or (rl and PRETRAINED[c].is_file()))
 DEMO_RANDOM_EPISODES = 50
 DEMO_RANDOM_FIGURES = 6
 

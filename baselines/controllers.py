@@ -18,10 +18,12 @@ Every controller is built for the env it will run in (valve range, control perio
 oracle also keeps the env to read its true state) and is called through the same SB3-style
 ``predict(obs, state, episode_start, deterministic)``, scripted or learned.
 
-SB3 models (``PATH.zip``, a run directory holding ``model.zip``, ``pretrained``) are loaded by
-``agents.policy.AgentController.load``, the one loader of the project: with an ``agent.json`` beside the zip (a
-run directory of ``agents.train``, or ``agents/pretrained/``: ``model.zip``, ``vecnormalize.pkl``, ``agent.json``)
-it rebuilds the training preprocessing (features, frame stack, normalisation); a bare zip is taken as a policy
+SB3 models (``PATH.zip``, a run directory holding ``model.zip``, the shipped agents ``pretrained`` and
+``pretrained-residual``) are loaded by ``agents.policy.AgentController.load``, the one loader of the project: with
+an ``agent.json`` beside the zip (a run directory of ``agents.train``, or ``agents/pretrained/``: ``model.zip``,
+``vecnormalize.pkl``, ``agent.json``) it rebuilds the training preprocessing (features, valve map, frame stack,
+normalisation), with the control period of the env it is built for (an ``eppc`` feature or ``eppc-residual`` map
+runs EPPC for that env, as the ``eppc`` controller would); a bare zip is taken as a policy
 of the raw observation (no features, no frame stack), its algorithm found by trying PPO, SAC, TD3 and TQC in
 turn, normalised by a ``vecnormalize.pkl`` beside it if there is one. This module adds clear errors: no such
 file, not a loadable SB3 model, a model whose input or action shape does not fit the env (naming both
@@ -39,7 +41,7 @@ import numpy as np
 SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "hpc", "hpc-analog", "passive", "passive-tuned", "oracle",
                              "oracle-reactive")
 _AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
-#: The shipped agents by controller name (agents/README section of the top README).
+#: The shipped agents by controller name (the Agents section of the README).
 PRETRAINED: dict[str, Path] = {
     "pretrained": _AGENTS_DIR / "pretrained" / "model.zip",
     "pretrained-residual": _AGENTS_DIR / "pretrained_residual" / "model.zip",
@@ -142,6 +144,9 @@ def load_sb3_controller(path: str | Path, env: Any) -> Any:
         raise ValueError(f"{what}: {type(exc).__name__}: {exc}") from exc
     m_obs = tuple(agent.model.observation_space.shape)
     m_act = tuple(agent.model.action_space.shape)
+    # Built for the env it will run in, like the scripted controllers: its EPPC prior (the ``eppc`` features and
+    # the ``eppc-residual`` map) plans for the env's control period, not only the one it was trained at.
+    agent.control_period_s = float(base.control_period_s)
     if m_act != act_shape:
         raise ValueError(f"{zip_path}: incompatible model: its action space has shape {m_act}, the env's {act_shape}")
     if agent.obs_rms is not None and tuple(np.shape(agent.obs_rms.mean)) != m_obs:

@@ -600,7 +600,6 @@ class EPPC(Controller):
         memory["beta"] = beta
         return area
 
-
     def areas(self, si: np.ndarray) -> np.ndarray:
         """Openings [m^2] for SI observations ``(n, 9)`` at once, as ``decide`` gives them row by row (EPPC keeps no
         state between steps; the previous opening is in the observation). For agents that build on EPPC."""

@@ -371,7 +371,7 @@ def test_experiment_configs_parse(path: Path) -> None:
 
     hp = load_hyperparams(path.stem.split("_")[0], path)
     assert feature_set_of(hp) in ("model", "eppc")
-    assert check_valve_action(str(hp.get("valve_action", "absolute"))) in ("absolute", "hold", "rate", "eppc-residual")
+    check_valve_action(str(hp.get("valve_action", "absolute")))  # raises for an unknown map
     assert "valve_action" not in algo_kwargs_from(hp)  # ours, not the algorithm's
 
 
@@ -475,11 +475,11 @@ def test_valve_maps_are_the_same_in_training_and_evaluation(valve_action: str) -
         def step_wait(self):
             return self.venv.step_wait()
 
-    n = 3
-    native = NativeVecEnv(n, seed=5, max_episode_time_s=0.003)
+    n, period = 3, 2e-4  # not the default period: the EPPC prior of the residual map must plan for this one
+    native = NativeVecEnv(n, seed=5, max_episode_time_s=0.003, control_period_s=period)
     absorber = native.venv.unwrapped.absorber
     capture = Capture(native)
-    mapped = VecValveMap(capture, absorber, valve_action)
+    mapped = VecValveMap(capture, absorber, valve_action, period)
     obs = mapped.reset()
 
     class Stub:  # the policy: returns the outputs this test chose
@@ -489,8 +489,9 @@ def test_valve_maps_are_the_same_in_training_and_evaluation(valve_action: str) -
         def predict(self, x, deterministic=True):
             return self.outputs, None
 
-    agent = AgentController(Stub(), {"valve_action": valve_action, "features": "model", "frame_stack": 2})
-    assert agent.control_period_s == native.venv.unwrapped.config.control_period_s
+    agent = AgentController(Stub(), {"valve_action": valve_action, "features": "model", "frame_stack": 2,
+                                     "env_kwargs": {"control_period_s": period}})
+    assert agent.control_period_s == period
     rng = np.random.default_rng(1)
     starts, resets = np.ones(n, dtype=bool), 0
     for _ in range(80):

@@ -194,6 +194,8 @@ def test_shipped_residual_agent_corrects_eppc(env: gym.Env) -> None:
 
     agent = make_controller("pretrained-residual", env)
     assert (agent.valve_action, agent.feature_set) == ("eppc-residual", "eppc")
+    slow = gym.make(impact_gym.ENV_ID, control_period_s=2e-4)
+    assert make_controller("pretrained-residual", slow).control_period_s == 2e-4  # its EPPC plans for its env
     eppc = EPPC.from_env(env)
     travel = []
     for name in ("single-nominal", "single-elastic", "single-viscous", "double-6.8ms"):
@@ -201,7 +203,7 @@ def test_shipped_residual_agent_corrects_eppc(env: gym.Env) -> None:
         assert not ours["bottomed_out"]
         assert 0.97 < ours["peak_force"] / base["peak_force"] < 1.1, name
         travel.append((ours["valve_travel"], base["valve_travel"]))
-    assert any(a != b for a, b in travel)
+    assert any(abs(a - b) > 0.05 * b for a, b in travel)  # the policy acts: not EPPC with a rounding error
 
 
 def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: Path) -> None:

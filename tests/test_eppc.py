@@ -363,3 +363,7 @@ def test_batched_openings_equal_the_decisions_row_by_row() -> None:
     one_by_one = np.array([ctrl.decide(decode_observation(r), {}) for r in rows])
     assert np.count_nonzero((one_by_one > 0.0) & (one_by_one < ctrl.valve_area_max_m2)) > 50
     np.testing.assert_array_equal(ctrl.areas(rows.astype(np.float64) * OBS_SCALES), one_by_one)
+    optimal = EPPCOptimal.from_env(env)
+    some = rows[::40]
+    np.testing.assert_array_equal(optimal.areas(some.astype(np.float64) * OBS_SCALES),
+                                  [optimal.decide(decode_observation(r), {}) for r in some])
