@@ -1,0 +1,31 @@
+# Experiment (README, Agents): experiments/ppo_residual.yml trained with bouncing contacts (contact damping down to
+# 100 N s/m, a second impact in half the episodes), to see whether a learned correction of EPPC brakes for a
+# bounced object II (the soft-contact presets, README Results). Evaluated on the presets with its final policy.
+#   impact-gym train --algo ppo --seed 0 --out runs/ppo_residual_bouncy --conf-file agents/hyperparams/experiments/ppo_residual_bouncy.yml \
+#       --eval-freq 1000000 --eval-episodes 40 --checkpoint-freq 1000000
+# valve_action is ours (impact-gym train), not an rl-zoo3 key: rl-zoo3 would pass it to the algorithm.
+ImpactGym/PneumaticAbsorber-v0:
+  n_envs: 32
+  env_kwargs:
+    randomization:
+      contact_damping_n_s_m: [100.0, 5000.0]
+      p_second_impact: 0.5
+  n_timesteps: !!float 8e6
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  frame_stack: 4
+  valve_action: eppc-residual
+  env_wrapper:
+    - agents.features.AbsorberFeatures:
+        feature_set: eppc
+  n_steps: 256
+  batch_size: 2048
+  n_epochs: 10
+  gamma: 0.99
+  gae_lambda: 0.95
+  ent_coef: 0.0
+  learning_rate: lin_3e-4
+  clip_range: 0.1
+  target_kl: 0.01
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(log_std_init=-3.0, net_arch=dict(pi=[128, 128], vf=[128, 128]))"
