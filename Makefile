@@ -20,7 +20,7 @@ demo: $(STAMP)
 	$(BIN)/impact-gym demo --out results/demo
 
 test: $(STAMP)
-	$(BIN)/ruff check impact_gym baselines agents tests benchmarks
+	$(BIN)/ruff check impact_gym baselines agents tests benchmarks docs
 	$(BIN)/python -m pytest -n 2 tests
 
 bench: $(STAMP)
@@ -29,7 +29,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_training.py
 
 lint: $(STAMP)
-	$(BIN)/ruff check impact_gym baselines agents tests benchmarks
+	$(BIN)/ruff check impact_gym baselines agents tests benchmarks docs
 
 clean:
 	rm -rf $(VENV) results .pytest_cache
