@@ -58,7 +58,7 @@ from typing import Any
 PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("agents.cli", "add_train_parser"),)
 
 DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-optimal", "hpc", "hpc-analog", "passive",
-                                     "passive-tuned", "pretrained", "pretrained-residual")
+                                     "passive-tuned", "pretrained", "pretrained-ppo")
 
 
 def _demo_controllers() -> tuple[str, ...]:

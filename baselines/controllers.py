@@ -11,15 +11,15 @@
 | ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle`` |
 | ``oracle-reactive`` | the same, reacting to a bounced object II's return (no anticipation) | ``baselines.oracle`` |
 | ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``    |
-| ``pretrained``  | ``agents/pretrained/model.zip``                                 | ``agents.policy``    |
-| ``pretrained-residual`` | ``agents/pretrained_residual/model.zip`` (corrects EPPC)  | ``agents.policy``    |
+| ``pretrained``  | ``agents/pretrained/model.zip``: PPO correcting EPPC (residual) | ``agents.policy``    |
+| ``pretrained-ppo`` | ``agents/pretrained_ppo/model.zip``: PPO alone               | ``agents.policy``    |
 
 Every controller is built for the env it will run in (valve range, control period, nominal absorber; the
 oracle also keeps the env to read its true state) and is called through the same SB3-style
 ``predict(obs, state, episode_start, deterministic)``, scripted or learned.
 
 SB3 models (``PATH.zip``, a run directory holding ``model.zip``, the shipped agents ``pretrained`` and
-``pretrained-residual``) are loaded by ``agents.policy.AgentController.load``, the one loader of the project: with
+``pretrained-ppo``) are loaded by ``agents.policy.AgentController.load``, the one loader of the project: with
 an ``agent.json`` beside the zip (a run directory of ``agents.train``, or ``agents/pretrained/``: ``model.zip``,
 ``vecnormalize.pkl``, ``agent.json``) it rebuilds the training preprocessing (features, valve map, frame stack,
 normalisation), with the control period of the env it is built for (an ``eppc`` feature or ``eppc-residual`` map
@@ -44,7 +44,7 @@ _AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
 #: The shipped agents by controller name (the Agents section of the README).
 PRETRAINED: dict[str, Path] = {
     "pretrained": _AGENTS_DIR / "pretrained" / "model.zip",
-    "pretrained-residual": _AGENTS_DIR / "pretrained_residual" / "model.zip",
+    "pretrained-ppo": _AGENTS_DIR / "pretrained_ppo" / "model.zip",
 }
 SB3_ALGOS: tuple[str, ...] = ("PPO", "SAC", "TD3", "TQC")
 

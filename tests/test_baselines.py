@@ -172,12 +172,12 @@ def test_registry_errors(env: gym.Env, tmp_path: Path) -> None:
         make_controller(str(bad), env)
 
 
-def test_shipped_pretrained_agent_stops_the_paper_single_impacts(env: gym.Env) -> None:
-    """The agent in agents/pretrained loads by name and stops the paper's single impacts within the stroke,
+def test_shipped_ppo_agent_stops_the_paper_single_impacts(env: gym.Env) -> None:
+    """The pure PPO agent in agents/pretrained_ppo loads by name and stops the paper's single impacts within the stroke,
     with a peak force between the realisable optimum and 1.3x it (measured 1.09-1.19, README)."""
     from baselines.evaluate import oracle_peak_force, run_episode
 
-    agent = make_controller("pretrained", env)
+    agent = make_controller("pretrained-ppo", env)
     for name in ("single-nominal", "single-elastic", "single-viscous"):
         rec = run_episode(env, agent, name).record
         assert not rec["bottomed_out"]
@@ -186,16 +186,16 @@ def test_shipped_pretrained_agent_stops_the_paper_single_impacts(env: gym.Env) -
 
 
 def test_shipped_residual_agent_corrects_eppc(env: gym.Env) -> None:
-    """The EPPC-residual agent in agents/pretrained_residual loads by name with its map and features, and on the
+    """The EPPC-residual agent in agents/pretrained (``pretrained``) loads by name with its map and features, and on the
     paper's single impacts and a double impact stays near EPPC: within the stroke, its peak force within 10 %
     of EPPC's (measured 1.00-1.03x, README), and not equal to it everywhere (the policy does act)."""
     from baselines.eppc import EPPC
     from baselines.evaluate import run_episode
 
-    agent = make_controller("pretrained-residual", env)
+    agent = make_controller("pretrained", env)
     assert (agent.valve_action, agent.feature_set) == ("eppc-residual", "eppc")
     slow = gym.make(impact_gym.ENV_ID, control_period_s=2e-4)
-    assert make_controller("pretrained-residual", slow).control_period_s == 2e-4  # its EPPC plans for its env
+    assert make_controller("pretrained", slow).control_period_s == 2e-4  # its EPPC plans for its env
     eppc = EPPC.from_env(env)
     travel = []
     for name in ("single-nominal", "single-elastic", "single-viscous", "double-6.8ms"):
