@@ -435,6 +435,27 @@ def test_eppc_residual_at_zero_is_eppc_and_spans_the_valve() -> None:
     assert grid[0, 0] == -1.0 and grid[-1, 0] == 1.0 and np.all(np.diff(grid[:, 0]) >= 0.0)
 
 
+def test_eppc_residual_training_run_loads_with_its_map_and_features(tmp_path: Path) -> None:
+    """A short ``eppc-residual`` run on a non-default control period: the saved agent restores the map, the
+    ``eppc`` features (frame stack 2 of 9 + 7) and the period; its first policy stays near EPPC (SB3's policy
+    head starts near 0), so on the nominal case it is within 10 % of EPPC's peak force."""
+    from baselines.eppc import EPPC
+    from baselines.evaluate import run_episode
+
+    conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"], valve_action="eppc-residual",
+                       env_kwargs={"control_period_s": 2e-4},
+                       env_wrapper=[{"agents.features.AbsorberFeatures": {"feature_set": "eppc"}}])
+    out = train("ppo", 512, seed=3, out=tmp_path / "run", conf_file=conf, eval_freq=0, progress_bar=False,
+                tensorboard=False)
+    agent = AgentController.load(out)
+    assert (agent.valve_action, agent.feature_set, agent.control_period_s) == ("eppc-residual", "eppc", 2e-4)
+    assert agent.model.observation_space.shape == (2 * 16,)
+    env = gym.make(impact_gym.ENV_ID, control_period_s=2e-4)
+    ours = run_episode(env, agent, "single-nominal").record["peak_force"]
+    theirs = run_episode(env, EPPC.from_env(env), "single-nominal").record["peak_force"]
+    assert abs(ours / theirs - 1.0) < 0.1
+
+
 def test_eppc_residual_agent_at_zero_scores_as_eppc() -> None:
     """A residual agent whose policy outputs 0 is scored by the harness exactly as EPPC (same peak force)."""
     from baselines.eppc import EPPC
