@@ -109,11 +109,21 @@ def _eppc(absorber: AbsorberParams, control_period_s: float):
     return EPPC(absorber.valve_area_max_m2, control_period_s, absorber)
 
 
+#: The last ``eppc_opening`` call's key and result. Each step of a residual agent asks twice for the same
+#: observations (the ``eppc`` feature, then the ``eppc-residual`` map, in training and at evaluation); EPPC is
+#: the costly part of both (about 7 us per row), so the second call reuses the first's exact float64 result.
+_last_opening: list = [None, None]
+
+
 def eppc_opening(raw_obs: np.ndarray, absorber: AbsorberParams,
                  control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> np.ndarray:
     """EPPC's opening as a fraction of ``A_max`` ``(n,)`` for raw observations ``(n, 9)`` (the residual's base)."""
     si = np.asarray(raw_obs, dtype=np.float64).reshape(-1, OBS_SCALES.shape[0]) * OBS_SCALES
-    return np.clip(_eppc(absorber, float(control_period_s)).areas(si) / absorber.valve_area_max_m2, 0.0, 1.0)
+    key = (absorber, float(control_period_s), si.tobytes())
+    if _last_opening[0] != key:
+        opening = _eppc(absorber, float(control_period_s)).areas(si) / absorber.valve_area_max_m2
+        _last_opening[:] = [key, np.clip(opening, 0.0, 1.0)]
+    return _last_opening[1].copy()
 
 
 def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None,
