@@ -4,6 +4,7 @@
 |-----------------|-----------------------------------------------------------------|----------------------|
 | ``eppc``        | EPPC, sub-optimal analytical strategy (paper section 4)         | ``baselines.eppc``   |
 | ``eppc-optimal``| EPPC, optimal strategy with numerical prediction (Eq. 53)       | ``baselines.eppc``   |
+| ``eppc-contact``| EPPC with a contact observer that identifies object II          | ``baselines.eppc_contact`` |
 | ``hpc``         | hybrid prediction control, digital (on/off, hysteresis)         | ``baselines.hpc``    |
 | ``hpc-analog``  | hybrid prediction control, analogue (proportional)              | ``baselines.hpc``    |
 | ``passive``     | fixed opening 7.3 mm^2                                          | ``baselines.passive``|
@@ -38,8 +39,8 @@ from typing import Any
 
 import numpy as np
 
-SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "hpc", "hpc-analog", "passive", "passive-tuned", "oracle",
-                             "oracle-reactive")
+SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "eppc-contact", "hpc", "hpc-analog", "passive",
+                             "passive-tuned", "oracle", "oracle-reactive")
 _AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
 #: The shipped agents by controller name (the Agents section of the README).
 PRETRAINED: dict[str, Path] = {
@@ -61,6 +62,10 @@ def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
         except ImportError as exc:  # the EPPC module is written separately
             raise ValueError(f"controller {name!r} is not available: baselines.eppc failed to import ({exc})") from exc
         return (EPPC if name == "eppc" else EPPCOptimal).from_env(env, **kwargs)
+    if name == "eppc-contact":
+        from .eppc_contact import EPPCContact
+
+        return EPPCContact.from_env(env, **kwargs)
     if name == "hpc":
         from .hpc import HPC
 

@@ -1,0 +1,155 @@
+"""EPPC with a contact observer (baselines/eppc_contact.py): the contact fit, the identification in the env, and
+the issue's 1.15 bound on every double-impact preset."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import impact_gym
+from baselines.eppc import EPPC
+from baselines.eppc_contact import EPPCContact, fit_contact
+from baselines.evaluate import oracle_peak_force, run_episode
+from impact_gym.scenario import PRESETS, Scenario
+
+DOUBLES = [name for name, sc in PRESETS.items() if sc.has_second_impact]
+
+
+@pytest.fixture(scope="module")
+def env() -> gym.Env:
+    e = gym.make(impact_gym.ENV_ID)
+    yield e
+    e.close()
+
+
+def _synthetic_contact(m1: float, m2: float, v1: float, v2: float, k: float, c: float, f_p: float,
+                       dt: float = 1e-4, n: int = 30, lead: float = 0.3) -> np.ndarray:
+    """Samples ``(t, u, v, F_c, I1, I2)`` of object I (pneumatic force ``f_p`` [N] against it) hit by a free object II
+    through a unilateral spring-damper; object II touches ``lead * dt`` after the reference sample. Integrated with
+    a 1000-times finer explicit step, the integrals from the exact momentum."""
+    h = dt / 1000.0
+    u1, w1, u2, w2 = 0.0, v1, -v2 * lead * dt + v1 * lead * dt, v2  # u2 - u1 = -(v2 - v1) lead dt at t = 0
+    t, i1, i2 = 0.0, 0.0, 0.0
+    rows = [(0.0, 0.0, v1, 0.0, 0.0, 0.0)]
+    for _ in range(n):
+        for _ in range(1000):
+            delta = u2 - u1
+            fc = max(0.0, k * delta + c * (w2 - w1)) if delta >= 0.0 else 0.0
+            i2 += i1 * h + 0.5 * fc * h * h
+            i1 += fc * h
+            w1 += (fc - f_p) / m1 * h
+            w2 -= fc / m2 * h
+            u1 += w1 * h
+            u2 += w2 * h
+            t += h
+        delta = u2 - u1
+        fc = max(0.0, k * delta + c * (w2 - w1)) if delta >= 0.0 else 0.0
+        rows.append((t, u1, w1, fc, i1, i2))
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("c", [150.0, 1000.0])
+def test_fit_contact_recovers_a_known_object(c: float) -> None:
+    """Object II of 2 kg arriving at 5 m/s on object I (4 kg at 3.5 m/s): the lifted least squares gives its mass
+    and velocity back, for a bouncing (150 N s/m) and a well damped (1000) contact."""
+    samples = _synthetic_contact(4.0, 2.0, 3.5, 5.0, 1e6, c, 600.0)
+    assert samples[1:, 3].max() > 500.0  # a real contact in the window
+    fit = fit_contact(samples, 0.05, (0.05, 100.0))
+    assert fit is not None
+    mass, velocity = fit
+    assert mass == pytest.approx(2.0, rel=0.01)
+    assert velocity == pytest.approx(5.0, rel=0.01)
+
+
+def test_fit_contact_rejects_what_the_contact_law_does_not_describe() -> None:
+    """A 'contact force' of noise has no spring-damper fit within tolerance: no estimate."""
+    samples = _synthetic_contact(4.0, 2.0, 3.5, 5.0, 1e6, 400.0, 600.0)
+    rng = np.random.default_rng(0)
+    samples[1:, 3] = rng.uniform(50.0, 1500.0, len(samples) - 1)
+    assert fit_contact(samples, 0.05, (0.05, 100.0)) is None
+
+
+@pytest.mark.parametrize("scenario", ["single-nominal", "single-elastic", "single-viscous"])
+def test_single_impacts_are_eppc_to_the_bit(env: gym.Env, scenario: str) -> None:
+    """No second object, no contact: the same openings as EPPC at every step, and no estimate."""
+    a = run_episode(env, EPPC.from_env(env), scenario)
+    ctrl = EPPCContact.from_env(env)
+    b = run_episode(env, ctrl, scenario)
+    np.testing.assert_array_equal(a.trace["valve_area"], b.trace["valve_area"])
+    assert a.record["peak_force"] == b.record["peak_force"]
+    assert ctrl.memory(0)["contact_detected"] is False
+    assert math.isnan(ctrl.memory(0)["second_mass_estimate"])
+
+
+@pytest.mark.parametrize("scenario", ["double-10.4ms", "double-10.4ms-contact-low", "double-elastic-contact-low",
+                                      "double-viscous"])
+def test_identifies_the_second_object(env: gym.Env, scenario: str) -> None:
+    """Object II of Table 3 (2 kg at 5 m/s) identified from object I's observation within 4 % and 1 %, whether it
+    is carried (perfectly inelastic) or bounces, with or without a disturbance; object I's mass within 1 %."""
+    ctrl = EPPCContact.from_env(env)
+    run_episode(env, ctrl, scenario)
+    mem = ctrl.memory(0)
+    assert mem["contact_detected"] is True
+    assert mem["second_mass_estimate"] == pytest.approx(2.0, rel=0.04)
+    assert mem["second_velocity_estimate"] == pytest.approx(5.0, rel=0.01)
+    assert mem["object_mass_estimate"] == pytest.approx(4.0, rel=0.01)
+
+
+def test_bonded_objects_are_identified_too(env: gym.Env) -> None:
+    """Joined objects oscillating against each other (``contact_bonded``): the same estimates, and the peak within
+    1.15 of the oracle where EPPC is at 1.43 (README contact study)."""
+    sc = Scenario(mass=4.0, velocity=4.5, second_mass=2.0, second_velocity=5.0, second_time=10.4e-3,
+                  contact_damping=400.0, contact_bonded=True)
+    ctrl = EPPCContact.from_env(env)
+    ref = oracle_peak_force(sc)
+    rec = run_episode(env, ctrl, sc, oracle_peak_force=ref).record
+    assert ctrl.memory(0)["second_mass_estimate"] == pytest.approx(2.0, rel=0.04)
+    assert not rec["bottomed_out"]
+    assert rec["peak_force_ratio"] <= 1.15
+    assert run_episode(env, EPPC.from_env(env), sc, oracle_peak_force=ref).record["peak_force_ratio"] > 1.3
+
+
+@pytest.mark.parametrize("scenario", DOUBLES)
+def test_within_115_of_the_oracle_on_every_double_preset(env: gym.Env, scenario: str) -> None:
+    """Issue 3's bound: every double-impact preset within 1.15 of the oracle's peak, within the stroke (measured
+    0.96-1.05, README)."""
+    rec = run_episode(env, EPPCContact.from_env(env), scenario, oracle_peak_force=oracle_peak_force(scenario)).record
+    assert not rec["bottomed_out"]
+    assert rec["peak_force_ratio"] <= 1.15, rec["peak_force_ratio"]
+
+
+def test_memory_is_per_episode_and_per_sub_env(env: gym.Env) -> None:
+    """A batch of two sub-envs keeps two observers; a new episode starts a new one."""
+    ctrl = EPPCContact.from_env(env)
+    run_episode(env, ctrl, "double-10.4ms-contact-low")
+    assert ctrl.memory(0)["contact_detected"] is True
+    run_episode(env, ctrl, "single-nominal")
+    assert ctrl.memory(0)["contact_detected"] is False
+    vec = gym.make_vec(impact_gym.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    obs, _ = vec.reset(seed=0, options={"scenarios": [PRESETS["double-10.4ms-contact-low"], PRESETS["single-nominal"]]})
+    single = EPPCContact.from_env(env)
+    sobs, _ = env.reset(seed=0, options={"scenario": PRESETS["double-10.4ms-contact-low"]})
+    state = single_state = None
+    for step in range(200):
+        action, state = ctrl.predict(obs, state=state, episode_start=np.full(2, step == 0))
+        saction, single_state = single.predict(sobs, state=single_state, episode_start=np.array([step == 0]))
+        np.testing.assert_array_equal(action[0], saction.reshape(-1))
+        obs, *_ = vec.step(action)
+        sobs, *_ = env.step(saction)
+    assert ctrl.memory(0)["contact_detected"] is True
+    assert ctrl.memory(1)["contact_detected"] is False
+    vec.close()
+
+
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [({"contact_threshold_n": 0.0}, "contact_threshold_n"), ({"fit_tolerance": 1.5}, "fit_tolerance"),
+     ({"identification_window_s": -1e-3}, "identification_window_s"), ({"min_contact_steps": 3}, "min_contact_steps"),
+     ({"mass_range_kg": (5.0, 1.0)}, "mass_range_kg"), ({"horizon_steps": 0.5}, "horizon_steps")],
+)
+def test_bad_parameters_name_the_field(env: gym.Env, kwargs: dict, field: str) -> None:
+    with pytest.raises(ValueError, match=field):
+        EPPCContact.from_env(env, **kwargs)
