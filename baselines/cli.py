@@ -57,8 +57,8 @@ from typing import Any
 #: (module, function) pairs that add subcommands when importable (``train`` from the agents package).
 PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("agents.cli", "add_train_parser"),)
 
-DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-optimal", "hpc", "hpc-analog", "passive",
-                                     "passive-tuned", "pretrained", "pretrained-ppo")
+DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-contact", "eppc-optimal", "hpc", "hpc-analog",
+                                     "passive", "passive-tuned", "pretrained", "pretrained-ppo")
 
 
 def _demo_controllers() -> tuple[str, ...]:

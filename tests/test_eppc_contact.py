@@ -59,9 +59,20 @@ def test_fit_contact_recovers_a_known_object(c: float) -> None:
     assert samples[1:, 3].max() > 500.0  # a real contact in the window
     fit = fit_contact(samples, 0.05, (0.05, 100.0))
     assert fit is not None
-    mass, velocity = fit
+    mass, velocity, rel_error = fit
+    assert 0.0 <= rel_error < 0.01
     assert mass == pytest.approx(2.0, rel=0.01)
     assert velocity == pytest.approx(5.0, rel=0.01)
+
+
+def test_fit_contact_declines_when_noise_leaves_the_mass_loose() -> None:
+    """The same contact observed through a position sensor with 20 um noise (the ``lab`` profile's): the fit's
+    standard error is far above 5 %, so no estimate, instead of a wrong one."""
+    samples = _synthetic_contact(4.0, 2.0, 3.5, 5.0, 1e6, 400.0, 600.0, n=20)
+    assert fit_contact(samples, 0.05, (0.05, 100.0)) is not None
+    noisy = samples.copy()
+    noisy[1:, 1] += np.random.default_rng(1).normal(0.0, 2e-5, len(samples) - 1)
+    assert fit_contact(noisy, 0.05, (0.05, 100.0)) is None
 
 
 def test_fit_contact_rejects_what_the_contact_law_does_not_describe() -> None:
@@ -153,3 +164,17 @@ def test_memory_is_per_episode_and_per_sub_env(env: gym.Env) -> None:
 def test_bad_parameters_name_the_field(env: gym.Env, kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
         EPPCContact.from_env(env, **kwargs)
+
+
+@pytest.mark.parametrize("scenario", ["double-10.4ms", "double-10.4ms-contact-low"])
+def test_with_lab_sensors_it_falls_back_to_eppc(scenario: str) -> None:
+    """Under the ``lab`` realism profile (noise, delay, a low-passed accelerometer) no fit is tight enough: the
+    observer detects the contact but makes no estimate, and the valve follows EPPC's to the bit (README)."""
+    lab = gym.make(impact_gym.ENV_ID, realism="lab")
+    a = run_episode(lab, EPPC.from_env(lab), scenario, seed=1)
+    ctrl = EPPCContact.from_env(lab)
+    b = run_episode(lab, ctrl, scenario, seed=1)
+    assert ctrl.memory(0)["contact_detected"] is True
+    assert math.isnan(ctrl.memory(0)["second_mass_estimate"])
+    np.testing.assert_array_equal(a.trace["valve_area"], b.trace["valve_area"])
+    lab.close()

@@ -1,8 +1,8 @@
 """Can a different identification or constraint bring EPPC within 1.15 of the oracle on the soft-contact presets?
 
-The study behind README "Bouncing second objects are the open problem": EPPC's variants on the paper presets and
-a random suite of the default randomization, as mean peak-force ratios to the oracle. None of them ships; the
-``eppc`` controller is the paper's method (Eq. 36 every step).
+The study behind README "Bouncing second objects": EPPC's variants on the paper presets and a random suite of the
+default randomization, as mean peak-force ratios to the oracle. The filters do not ship; the ``eppc`` controller
+is the paper's method (Eq. 36 every step), and the contact observer ships as the ``eppc-contact`` controller.
 
 | variant                 | what changes                                                                        |
 |-------------------------|-------------------------------------------------------------------------------------|
@@ -12,6 +12,8 @@ a random suite of the default randomization, as mean peak-force ratios to the or
 | ``ema-T``               | ``1 / M_eq`` low-passed with time constant ``T`` [ms] from the first step           |
 | ``collision-ema-T``     | the same, switched on once object I is pushed (``a >= 0`` under pneumatic force)   |
 | ``collision-window-T``  | from then on ``1 / M_eq = -dv / integral F_p dt`` over the last ``T`` [ms]          |
+| ``contact-observer``    | ``eppc-contact`` (``baselines/eppc_contact.py``): object II identified from the     |
+|                         | contact force on object I, the pair's stopping force tracked                        |
 
 The filters feed EPPC the acceleration ``a = -F_p / M_filtered``, so its own Eq. 36 returns the filtered mass and
 everything else (target, prediction, constraints, termination) is unchanged.
@@ -30,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from baselines.eppc import EPPC
+from baselines.eppc_contact import EPPCContact
 from baselines.evaluate import make_env, oracle_peak_force, random_suite, run_episode
 from impact_gym.scenario import PRESETS
 
@@ -97,6 +100,7 @@ def variants() -> dict[str, Callable[[Any], EPPC]]:
         out[f"collision-ema-{t}"] = lambda env, t=t: FilteredEPPC.from_env(env, mode="ema", time_s=t * 1e-3)
     for t in (2, 4, 7):
         out[f"collision-window-{t}"] = lambda env, t=t: FilteredEPPC.from_env(env, mode="window", time_s=t * 1e-3)
+    out["contact-observer"] = lambda env: EPPCContact.from_env(env)
     return out
 
 
