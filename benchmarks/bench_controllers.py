@@ -2,9 +2,10 @@
 
     python benchmarks/bench_controllers.py [--repeats 5] [--controllers eppc,hpc,...] [--out FILE]
 
-For each controller (default: eppc, eppc-optimal, hpc, hpc-analog, passive, oracle) full episodes of every paper
-preset (``baselines.evaluate.paper_suite``, each with its suite seed) are played in the single-env loop of the
-harness (``gym.make`` env, ``predict(obs, state, episode_start, deterministic=True)`` then ``env.step``). Every
+For each controller (default: eppc, eppc-contact, eppc-optimal, hpc, hpc-analog, passive, oracle) full episodes
+of every paper preset (``baselines.evaluate.paper_suite``, each with its suite seed) are played in the single-env
+loop of the harness (``gym.make`` env, ``predict(obs, state, episode_start, deterministic=True)`` then
+``env.step``). Every
 ``predict`` call and every ``env.step`` call is timed on its own (``time.perf_counter_ns``), so a controller's
 decision time and the env step time come from the same episodes under the same machine load. Before timing,
 each controller plays two untimed episodes (``single-nominal`` and ``double-10.4ms``: numba compilation or
@@ -39,7 +40,7 @@ import numpy as np  # noqa: E402
 from baselines.controllers import make_controller  # noqa: E402
 from baselines.evaluate import atomic_write, make_env, paper_suite  # noqa: E402
 
-CONTROLLERS: tuple[str, ...] = ("eppc", "eppc-optimal", "hpc", "hpc-analog", "passive", "oracle")
+CONTROLLERS: tuple[str, ...] = ("eppc", "eppc-contact", "eppc-optimal", "hpc", "hpc-analog", "passive", "oracle")
 TARGET_CONTROLLER = "eppc"
 TARGET_DECISION_S = 50e-6
 WARM_UP_SCENARIOS: tuple[str, ...] = ("single-nominal", "double-10.4ms")
