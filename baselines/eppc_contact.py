@@ -70,6 +70,10 @@ _FREE_SCALE = np.array([1e-2, 1e2, 1.0, 1.0])
 NOISE_FACTOR = 6.0
 #: Once object II is identified, the fit is refined at every this many steps in contact (it costs 0.1-0.2 ms).
 REFIT_EVERY = 8
+#: Object I's model leaves out the last this many steps (a slowly rising contact may be in them).
+RECENT_STEPS = 6
+#: A step is quiet (no contact) when its contact-force estimate is within this many times the model's noise.
+QUIET_FACTOR = 3.0
 #: A fit needs a contact force of at least this many times the threshold among its steps.
 CONTACT_PEAK_FACTOR = 5.0
 
@@ -85,10 +89,10 @@ class ContactObserverState:
     free_steps: int = 0
     residual_n: float = 0.0  # rms residual of object I's fit [N]: the sensors' noise as the observer sees it
     object_model: np.ndarray | None = None  # (M_I, k, c, F_0) in _FREE_SCALE units
-    reference: tuple[float, float, float] | None = None  # (t, u, v) of the last step before the contact
+    recent: list[tuple[float, float, float, float, float]] = field(default_factory=list)  # (t, u, v, a, F_p)
     contact: tuple[float, float, float] | None = None  # (t0, u0, v0): the reference step, once in contact
     last_time_s: float = math.nan
-    integrals: tuple[float, float, float] = (0.0, 0.0, math.nan)  # (P, Q, F_p + F_dist at the last step)
+    integrals: tuple[float, float, float] = (0.0, 0.0, 0.0)  # (P, Q, F_p + F_dist at the last step)
     # Row 0: the reference (t0, u0, v0, 0, 0, 0); then the samples in contact (t, u, v, F_c, I1, I2).
     fit_rows: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     n_fit: int = 0
@@ -394,26 +398,44 @@ class EPPCContact(EPPC):
         return max(self.contact_threshold_n, NOISE_FACTOR * st.residual_n)
 
     def _detect(self, st: ContactObserverState, f_p: float, acc: float, u: float, v: float, t: float) -> bool:
-        """Step 2 (and step 1 while there is no contact): True at the first step of a contact."""
+        """Steps 1 and 2: True at the step a contact is detected (the contact's first steps then replayed).
+
+        Object I's model is fitted on the steps older than ``RECENT_STEPS``: a contact whose force rises slowly
+        (object II barely faster than object I) stays below the threshold for a few steps, and those steps
+        must neither bias the model nor be missing from the contact's impulse. At detection the reference is the
+        last recent step whose contact-force estimate is quiet (within ``QUIET_FACTOR`` times the model's noise,
+        at least 10 % of ``contact_threshold_n``); the steps after it are the contact's first samples.
+        """
         if st.object_model is not None:
-            f_c = st.object_mass_kg() * acc + f_p + st.disturbance_n(u, v)
-            if f_c > self._threshold_n(st) + self.contact_threshold_rel * abs(f_p):
-                st.contact = st.reference if st.reference is not None else (t, u, v)
-                st.last_time_s = st.contact[0]
+            m_i = st.object_mass_kg()
+            if m_i * acc + f_p + st.disturbance_n(u, v) > self._threshold_n(st) + self.contact_threshold_rel * abs(f_p):
+                quiet = max(QUIET_FACTOR * st.residual_n, 0.1 * self.contact_threshold_n)
+                forces = [m_i * r[3] + r[4] + st.disturbance_n(r[1], r[2]) for r in st.recent]
+                first = next((i for i in range(len(forces) - 1, -1, -1) if forces[i] <= quiet), 0)
+                t0, u0, v0, _, f_p0 = st.recent[first] if st.recent else (t, u, v, acc, f_p)
+                st.contact = (t0, u0, v0)
+                st.last_time_s = t0
+                st.integrals = (0.0, 0.0, f_p0 + st.disturbance_n(u0, v0))
                 st.fit_rows = np.zeros((round(self.identification_window_s / self.control_period_s) + 2, 6))
                 st.fit_rows[0, :3] = st.contact
                 st.n_fit = 1
+                for i in range(first + 1, len(st.recent)):
+                    ti, ui, vi, ai, fpi = st.recent[i]
+                    g = fpi + st.disturbance_n(ui, vi)
+                    self._record_contact(st, g, m_i * ai + g, ti, ui, vi, m_i)
                 return True
-        row = np.array([acc, u, v, 1.0]) * _FREE_SCALE
-        st.gram += np.outer(row, row)
-        st.moment -= f_p * row
-        st.sum_squares += f_p * f_p
-        st.free_steps += 1
-        if st.free_steps >= self.min_free_steps:
-            st.object_model = fit_object_model(st.gram, st.moment)
-            ss = max(st.sum_squares - float(st.object_model @ st.moment), 0.0)
-            st.residual_n = math.sqrt(ss / (st.free_steps - 4))
-        st.reference = (t, u, v)
+        st.recent.append((t, u, v, acc, f_p))
+        if len(st.recent) > RECENT_STEPS:
+            t_old, u_old, v_old, a_old, f_p_old = st.recent.pop(0)
+            row = np.array([a_old, u_old, v_old, 1.0]) * _FREE_SCALE
+            st.gram += np.outer(row, row)
+            st.moment -= f_p_old * row
+            st.sum_squares += f_p_old * f_p_old
+            st.free_steps += 1
+            if st.free_steps >= self.min_free_steps:
+                st.object_model = fit_object_model(st.gram, st.moment)
+                ss = max(st.sum_squares - float(st.object_model @ st.moment), 0.0)
+                st.residual_n = math.sqrt(ss / (st.free_steps - 4))
         return False
 
     def _record_contact(self, st: ContactObserverState, g: float, f_c: float, t: float, u: float, v: float,
@@ -421,8 +443,6 @@ class EPPCContact(EPPC):
         """A contact sample: impulse integrals from object I's momentum, a refit while in contact; returns ``I1``."""
         assert st.contact is not None
         p_old, q_old, g_old = st.integrals
-        if math.isnan(g_old):
-            g_old = g  # the first contact step: the (smooth) force of the step before is taken as this one's
         dt = t - st.last_time_s
         st.last_time_s = t
         p_new = p_old + 0.5 * (g + g_old) * dt
