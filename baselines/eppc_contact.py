@@ -28,10 +28,14 @@ the simulator's state):
    leaves the least residual (variable projection, ``fit_contact``), then ``v_II = v0 + v_rel``. It is used
    when the rms residual is within ``fit_tolerance`` (5 %) of the largest contact force, ``k_c > 0``,
    ``v_rel > 0``, the relative standard errors of ``M_II`` and ``v_II`` (from the residual) within
-   ``max_rel_error`` (5 %), and two consecutive fits agree within ``agreement`` (2 %). Refits with more samples
+   ``max_rel_error`` (5 %), two consecutive fits agree within ``agreement`` (2 %), and it is at most
+   ``engage_window_s`` (6 ms) after the contact began (later, object II may be back with little stroke left,
+   and a late switch of target does more harm than good: with slightly noisy sensors the first contact's fits
+   fail the gates and only the return's would pass). Refits with more samples
    (every ``REFIT_EVERY`` steps in contact) replace it when they agree with the previous refit and their
-   standard error is no larger. With ideal sensors object
-   II is identified within 0.1 % during its first contact, 1-4 ms after it arrives (the 13 presets).
+   standard error is no larger. With ideal sensors, on the ten
+   double presets, the first estimate is used 1.1-4.5 ms after object II arrives, within 3 %, and refits bring
+   it within 0.05 %.
 4. *Target*: object II's velocity now is ``v_II - I1 / M_II`` (its momentum less the impulse it has given
    object I, every later contact included), the pair's centre-of-mass velocity
    ``v_c = (M_I v + M_II v_II(t)) / (M_I + M_II)``, the total force that stops the pair at the stroke end
@@ -46,8 +50,9 @@ the contact, are EPPC's. If no fit ever counts (no contact, or one the model doe
 Limits. The contact law is the model's assumption: a contact of another form (Hertzian, plastic) fits worse,
 and then the observer leaves EPPC alone, or, if the fit passes, steers by a biased estimate. The estimates come
 from object I's acceleration and position over a few milliseconds, so they need clean sensors: under the
-``lab`` and ``harsh`` realism profiles (noise, a low-passed accelerometer, delay) they degrade (README,
-"Real sensors and valves").
+``lab`` and ``harsh`` realism profiles (noise, a low-passed accelerometer, delay) no fit passes the gates and
+the controller is EPPC to the bit (README, "Real sensors and valves"). A second impact within the first
+``min_free_steps + RECENT_STEPS`` steps (1.6 ms) comes before object I's model and is not observed.
 
 ``memory`` holds EPPC's entries plus ``second_mass_estimate`` [kg] and ``second_velocity_estimate`` [m/s]
 (``nan`` until identified), ``contact_detected`` and ``object_mass_estimate`` [kg] (``M_I`` of step 1).
@@ -308,7 +313,8 @@ class EPPCContact(EPPC):
     """EPPC with a contact observer for object II (module docstring).
 
     Parameters beyond ``EPPC``'s (SI units): ``contact_threshold_n`` and ``contact_threshold_rel`` (detection,
-    20 N + 2 % of ``F_p``), ``identification_window_s`` (15 ms of steps in contact at most), ``fit_tolerance``
+    20 N + 2 % of ``F_p``), ``identification_window_s`` (15 ms of steps in contact at most), ``engage_window_s``
+    (a first estimate at most 6 ms after the contact began), ``fit_tolerance``
     (rms residual over peak contact force, 0.05), ``agreement`` (consecutive fits, 0.02), ``min_free_steps``
     (steps of object I's regression before detection starts, 10), ``min_contact_steps`` (steps in contact
     before a fit, 8) and ``mass_range_kg`` (the plausible ``M_II``, (0.05, 100) kg).
@@ -325,6 +331,7 @@ class EPPCContact(EPPC):
         contact_threshold_n: float = 20.0,
         contact_threshold_rel: float = 0.02,
         identification_window_s: float = 15e-3,
+        engage_window_s: float = 6e-3,
         agreement: float = 0.02,
         max_rel_error: float = 0.05,
         fit_tolerance: float = 0.05,
@@ -337,6 +344,7 @@ class EPPCContact(EPPC):
             ("contact_threshold_n", contact_threshold_n, contact_threshold_n > 0.0, "> 0 N"),
             ("contact_threshold_rel", contact_threshold_rel, 0.0 <= contact_threshold_rel < 1.0, "in [0, 1)"),
             ("identification_window_s", identification_window_s, identification_window_s > 0.0, "> 0 s"),
+            ("engage_window_s", engage_window_s, engage_window_s > 0.0, "> 0 s"),
             ("agreement", agreement, 0.0 < agreement < 1.0, "in (0, 1)"),
             ("max_rel_error", max_rel_error, 0.0 < max_rel_error < 1.0, "in (0, 1)"),
             ("fit_tolerance", fit_tolerance, 0.0 < fit_tolerance < 1.0, "in (0, 1)"),
@@ -352,6 +360,7 @@ class EPPCContact(EPPC):
         self.contact_threshold_n = float(contact_threshold_n)
         self.contact_threshold_rel = float(contact_threshold_rel)
         self.identification_window_s = float(identification_window_s)
+        self.engage_window_s = float(engage_window_s)
         self.agreement = float(agreement)
         self.max_rel_error = float(max_rel_error)
         self.fit_tolerance = float(fit_tolerance)
@@ -463,8 +472,11 @@ class EPPCContact(EPPC):
                 # Used once two consecutive fits agree; a refit replaces it only if it is no less certain. (A
                 # model error, e.g. of object I's disturbance deep in a long contact, shows as a larger residual;
                 # without this rule it can carry the estimate away.)
+                # A first estimate only within ``engage_window_s`` of the contact: later, object II may already be
+                # back with little stroke left, and a switch of target then does more harm than good.
+                in_time = st.second is not None or t - t0 <= self.engage_window_s
                 if (fit is not None and st.candidate is not None and _agree(fit, st.candidate, self.agreement)
-                        and (st.second is None or fit[2] <= st.second[2])):
+                        and (st.second is None or fit[2] <= st.second[2]) and in_time):
                     st.second = fit
                 st.candidate = fit
         return i1

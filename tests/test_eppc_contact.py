@@ -159,7 +159,9 @@ def test_memory_is_per_episode_and_per_sub_env(env: gym.Env) -> None:
     "kwargs, field",
     [({"contact_threshold_n": 0.0}, "contact_threshold_n"), ({"fit_tolerance": 1.5}, "fit_tolerance"),
      ({"identification_window_s": -1e-3}, "identification_window_s"), ({"min_contact_steps": 3}, "min_contact_steps"),
-     ({"mass_range_kg": (5.0, 1.0)}, "mass_range_kg"), ({"horizon_steps": 0.5}, "horizon_steps")],
+     ({"mass_range_kg": (5.0, 1.0)}, "mass_range_kg"), ({"horizon_steps": 0.5}, "horizon_steps"),
+     ({"engage_window_s": 0.0}, "engage_window_s"), ({"max_rel_error": 0.0}, "max_rel_error"),
+     ({"agreement": 1.0}, "agreement")],
 )
 def test_bad_parameters_name_the_field(env: gym.Env, kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
@@ -167,14 +169,25 @@ def test_bad_parameters_name_the_field(env: gym.Env, kwargs: dict, field: str) -
 
 
 @pytest.mark.parametrize("scenario", ["double-10.4ms", "double-10.4ms-contact-low"])
-def test_with_lab_sensors_it_falls_back_to_eppc(scenario: str) -> None:
-    """Under the ``lab`` realism profile (noise, delay, a low-passed accelerometer) no fit is tight enough: the
-    observer detects the contact but makes no estimate, and the valve follows EPPC's to the bit (README)."""
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_with_lab_sensors_it_falls_back_to_eppc(scenario: str, seed: int) -> None:
+    """Under the ``lab`` realism profile (noise, delay, a low-passed accelerometer) no fit passes the gates in
+    time: the observer detects the contact but makes no estimate, and the valve follows EPPC's to the bit."""
     lab = gym.make(impact_gym.ENV_ID, realism="lab")
-    a = run_episode(lab, EPPC.from_env(lab), scenario, seed=1)
+    a = run_episode(lab, EPPC.from_env(lab), scenario, seed=seed)
     ctrl = EPPCContact.from_env(lab)
-    b = run_episode(lab, ctrl, scenario, seed=1)
+    b = run_episode(lab, ctrl, scenario, seed=seed)
     assert ctrl.memory(0)["contact_detected"] is True
     assert math.isnan(ctrl.memory(0)["second_mass_estimate"])
     np.testing.assert_array_equal(a.trace["valve_area"], b.trace["valve_area"])
     lab.close()
+
+
+def test_no_first_estimate_after_the_engage_window(env: gym.Env) -> None:
+    """With a window shorter than the fits need (0.5 ms) the observer never steers: EPPC's openings to the bit."""
+    a = run_episode(env, EPPC.from_env(env), "double-10.4ms-contact-low")
+    ctrl = EPPCContact.from_env(env, engage_window_s=5e-4)
+    b = run_episode(env, ctrl, "double-10.4ms-contact-low")
+    assert ctrl.memory(0)["contact_detected"] is True
+    assert math.isnan(ctrl.memory(0)["second_mass_estimate"])
+    np.testing.assert_array_equal(a.trace["valve_area"], b.trace["valve_area"])
