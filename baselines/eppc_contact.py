@@ -369,6 +369,11 @@ class EPPCContact(EPPC):
         self.mass_range_kg = (lo, hi)
         super().__init__(valve_area_max_m2, control_period_s, absorber, **eppc_kwargs)
 
+    def _warm_up(self) -> None:
+        """EPPC's warm-up, and the contact fit compiled (or loaded from numba's cache) now, not at the first contact."""
+        super()._warm_up()
+        _fit_contact(np.zeros((8, 6)), self.fit_tolerance, 0.0, 1.0, self.max_rel_error)
+
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Valve area [m^2]: EPPC, with the pair's target once object II is identified (module docstring)."""
         m = measurement
