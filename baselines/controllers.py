@@ -4,7 +4,7 @@
 |-----------------|-----------------------------------------------------------------|----------------------|
 | ``eppc``        | EPPC, sub-optimal analytical strategy (paper section 4)         | ``baselines.eppc``   |
 | ``eppc-optimal``| EPPC, optimal strategy with numerical prediction (Eq. 53)       | ``baselines.eppc``   |
-| ``eppc-contact``| EPPC with a contact observer that identifies object II          | ``baselines.eppc_contact`` |
+| ``eppc-contact``| EPPC with a contact observer that identifies object II          | ``baselines.eppc_contact``|
 | ``hpc``         | hybrid prediction control, digital (on/off, hysteresis)         | ``baselines.hpc``    |
 | ``hpc-analog``  | hybrid prediction control, analogue (proportional)              | ``baselines.hpc``    |
 | ``passive``     | fixed opening 7.3 mm^2                                          | ``baselines.passive``|

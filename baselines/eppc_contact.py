@@ -52,10 +52,15 @@ and then the observer leaves EPPC alone, or, if the fit passes, steers by a bias
 from object I's acceleration and position over a few milliseconds, so they need clean sensors: under the
 ``lab`` and ``harsh`` realism profiles (noise, a low-passed accelerometer, delay) no fit passes the gates and
 the controller is EPPC to the bit (README, "Real sensors and valves"). A second impact within the first
-``min_free_steps + RECENT_STEPS`` steps (1.6 ms) comes before object I's model and is not observed.
+``min_free_steps + RECENT_STEPS`` steps (1.6 ms at 0.1 ms) comes before object I's model and is not observed.
+The step counts assume a fine control period: at 0.1 and 0.2 ms object II is identified on all ten double
+presets; at 0.5 ms a short contact gives too few samples before ``engage_window_s`` (6 of 10); at 1 ms none, and
+the controller is EPPC to the bit.
 
 ``memory`` holds EPPC's entries plus ``second_mass_estimate`` [kg] and ``second_velocity_estimate`` [m/s]
-(``nan`` until identified), ``contact_detected`` and ``object_mass_estimate`` [kg] (``M_I`` of step 1).
+(``nan`` until identified), ``contact_detected`` and ``object_mass_estimate`` [kg] (``M_I`` of step 1). While the
+observer steers, ``equivalent_mass`` stays Eq. 36 of the measurement and ``equivalent_mass_used`` is the pair's
+effective mass ``1 / mu`` that EPPC was handed.
 """
 
 from __future__ import annotations
@@ -67,14 +72,16 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from .eppc import C_F_MIN, C_V_STOP, EPPC
+from .eppc import C_F_MIN, C_STROKE, C_V_STOP, EPPC
 
 #: Column scales of object I's regression rows ``(a, u, v, 1)``: entries of order one for the paper's absorber.
 _FREE_SCALE = np.array([1e-2, 1e2, 1.0, 1.0])
 #: Contact means a contact-force estimate above this many times the noise of object I's fit (rms residual).
 NOISE_FACTOR = 6.0
-#: Once object II is identified, the fit is refined at every this many steps in contact (it costs 0.1-0.2 ms).
+#: Once object II is identified, the fit is refined at every this many steps in contact (30-50 us a fit).
 REFIT_EVERY = 8
+#: The smallest pneumatic target handed to EPPC [N] (EPPC's force threshold may be 0).
+MIN_TARGET_N = 1e-3
 #: Object I's model leaves out the last this many steps (a slowly rising contact may be in them).
 RECENT_STEPS = 6
 #: A step is quiet (no contact) when its contact-force estimate is within this many times the model's noise.
@@ -92,12 +99,14 @@ class ContactObserverState:
     moment: np.ndarray = field(default_factory=lambda: np.zeros(4))
     sum_squares: float = 0.0  # of -F_p [N^2]
     free_steps: int = 0
+    last_seen_s: float = -math.inf  # the observation time of the last decision [s]
     residual_n: float = 0.0  # rms residual of object I's fit [N]: the sensors' noise as the observer sees it
     object_model: np.ndarray | None = None  # (M_I, k, c, F_0) in _FREE_SCALE units
     recent: list[tuple[float, float, float, float, float]] = field(default_factory=list)  # (t, u, v, a, F_p)
     contact: tuple[float, float, float] | None = None  # (t0, u0, v0): the reference step, once in contact
     last_time_s: float = math.nan
-    integrals: tuple[float, float, float] = (0.0, 0.0, 0.0)  # (P, Q, F_p + F_dist at the last step)
+    # (P, Q, g): P = integral g dt and Q = integral P dt since t0 of g = F_p + F_dist [N], and g at the last step.
+    integrals: tuple[float, float, float] = (0.0, 0.0, 0.0)
     # Row 0: the reference (t0, u0, v0, 0, 0, 0); then the samples in contact (t, u, v, F_c, I1, I2).
     fit_rows: np.ndarray = field(default_factory=lambda: np.zeros((0, 6)))
     n_fit: int = 0
@@ -118,9 +127,12 @@ class ContactObserverState:
 def fit_object_model(gram: np.ndarray, moment: np.ndarray) -> np.ndarray:
     """Least-squares ``(M_I, k, c, F_0)`` (in ``_FREE_SCALE`` units) from the normal equations of module step 1.
 
-    The minimum-norm solution where the steps so far do not tell the terms apart (a constant deceleration
-    looks like a mass as much as like a constant force).
+    Compiled elimination on the equilibrated system; where the steps so far do not tell the terms apart (a
+    constant deceleration looks like a mass as much as like a constant force) the minimum-norm solution.
     """
+    out = np.empty(4)
+    if _equilibrated_solve4(gram, moment, out):
+        return out
     return np.linalg.lstsq(gram, moment, rcond=None)[0]
 
 
@@ -154,6 +166,28 @@ def _solve4(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> bool:
         for k in range(col + 1, 4):
             acc -= m[col, k] * out[k]
         out[col] = acc / m[col, col]
+    return True
+
+
+@njit(cache=True)
+def _equilibrated_solve4(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> bool:
+    """``a x = b`` for a symmetric positive semi-definite 4x4 ``a``, scaled to a unit diagonal first; False if
+    (near) singular."""
+    d = np.empty(4)
+    for i in range(4):
+        if not a[i, i] > 0.0:
+            return False
+        d[i] = math.sqrt(a[i, i])
+    scaled = np.empty((4, 4))
+    rhs = np.empty(4)
+    for i in range(4):
+        rhs[i] = b[i] / d[i]
+        for j in range(4):
+            scaled[i, j] = a[i, j] / (d[i] * d[j])
+    if not _solve4(scaled, rhs, out):
+        return False
+    for i in range(4):
+        out[i] /= d[i]
     return True
 
 
@@ -278,10 +312,13 @@ def _fit_contact(samples: np.ndarray, fit_tolerance: float, log_lo: float, log_h
     var_a, var_k, cov_ak = s2 * c0[0] / (d[0] * d[0]), s2 * c2[2] / (d[2] * d[2]), s2 * c2[0] / (d[0] * d[2])
     rel2 = var_a / theta[0] ** 2 + var_k / k_c**2 - 2.0 * cov_ak / (theta[0] * k_c)
     # The velocity's error relative to v_II (what the target uses), not to the small v_rel.
-    rel_error = max(math.sqrt(2.0 * s2 / curvature), math.sqrt(max(rel2, 0.0)) * v_rel / (v0 + v_rel))
+    v_ii = v0 + v_rel
+    if not v_ii > 0.0:  # object II moving away from the absorber: not the impact the target is for
+        return False, math.nan, math.nan, math.nan
+    rel_error = max(math.sqrt(2.0 * s2 / curvature), math.sqrt(max(rel2, 0.0)) * v_rel / v_ii)
     if not rel_error <= max_rel_error:
         return False, math.nan, math.nan, math.nan
-    return True, math.exp(log_mass), v0 + v_rel, rel_error
+    return True, math.exp(log_mass), v_ii, rel_error
 
 
 def fit_contact(samples: np.ndarray, fit_tolerance: float, mass_range_kg: tuple[float, float],
@@ -298,9 +335,11 @@ def fit_contact(samples: np.ndarray, fit_tolerance: float, mass_range_kg: tuple[
     have a relative standard error (from the residual: ``var(log M_II) = 2 s^2 / RSS''``) within
     ``max_rel_error``. Compiled (numba): 10-30 us for a contact of 10-150 steps.
     """
-    lo = math.log(mass_range_kg[0]) if mass_range_kg[0] > 0.0 else math.log(1e-3)
+    lo, hi = mass_range_kg
+    if not 0.0 < lo < hi:
+        raise ValueError(f"mass_range_kg must be (low, high) kg with 0 < low < high, got {mass_range_kg!r}")
     ok, mass, velocity, rel_error = _fit_contact(np.ascontiguousarray(samples, dtype=np.float64), fit_tolerance,
-                                                 lo, math.log(mass_range_kg[1]), max_rel_error)
+                                                 math.log(lo), math.log(hi), max_rel_error)
     return (mass, velocity, rel_error) if ok else None
 
 
@@ -348,15 +387,20 @@ class EPPCContact(EPPC):
             ("agreement", agreement, 0.0 < agreement < 1.0, "in (0, 1)"),
             ("max_rel_error", max_rel_error, 0.0 < max_rel_error < 1.0, "in (0, 1)"),
             ("fit_tolerance", fit_tolerance, 0.0 < fit_tolerance < 1.0, "in (0, 1)"),
-            ("min_free_steps", min_free_steps, min_free_steps >= 4, "an integer >= 4"),
-            ("min_contact_steps", min_contact_steps, min_contact_steps >= 7, "an integer >= 7"),
         )
         for label, value, ok, rule in checks:
             if not (math.isfinite(value) and ok):
                 raise ValueError(f"{label} must be {rule}, got {value!r}")
-        lo, hi = (float(x) for x in mass_range_kg)
-        if not (0.0 <= lo < hi and math.isfinite(hi)):
-            raise ValueError(f"mass_range_kg must be (low, high) kg with 0 <= low < high, got {mass_range_kg!r}")
+        # Object I's model has 4 unknowns and its noise estimate divides by (steps - 4); the contact fit has 5.
+        for label, value, low in (("min_free_steps", min_free_steps, 5), ("min_contact_steps", min_contact_steps, 7)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+                raise ValueError(f"{label} must be an integer >= {low}, got {value!r}")
+        try:
+            lo, hi = (float(x) for x in mass_range_kg)
+        except (TypeError, ValueError):
+            raise ValueError(f"mass_range_kg must be a (low, high) pair in kg, got {mass_range_kg!r}") from None
+        if not (0.0 < lo < hi and math.isfinite(hi)):
+            raise ValueError(f"mass_range_kg must be (low, high) kg with 0 < low < high, got {mass_range_kg!r}")
         self.contact_threshold_n = float(contact_threshold_n)
         self.contact_threshold_rel = float(contact_threshold_rel)
         self.identification_window_s = float(identification_window_s)
@@ -369,9 +413,14 @@ class EPPCContact(EPPC):
         self.mass_range_kg = (lo, hi)
         super().__init__(valve_area_max_m2, control_period_s, absorber, **eppc_kwargs)
 
+    def areas(self, si: np.ndarray) -> np.ndarray:
+        """Not available: unlike EPPC, this controller keeps state between steps (the observer)."""
+        raise NotImplementedError("eppc-contact keeps an observer state per episode; use predict() or decide()")
+
     def _warm_up(self) -> None:
         """EPPC's warm-up, and the contact fit compiled (or loaded from numba's cache) now, not at the first contact."""
         super()._warm_up()
+        fit_object_model(np.eye(4), np.zeros(4))
         _fit_contact(np.zeros((8, 6)), self.fit_tolerance, 0.0, 1.0, self.max_rel_error)
 
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
@@ -380,6 +429,9 @@ class EPPCContact(EPPC):
         f_p = self.absorber.piston_area_m2 * (m["pressure_bottom_pa"] - m["pressure_top_pa"])
         acc, v, u, t = m["acceleration_m_s2"], m["velocity_m_s"], m["displacement_m"], m["time_s"]
         st: ContactObserverState = memory.setdefault("contact_observer", ContactObserverState())
+        if t < st.last_seen_s:  # a new episode without ``episode_start`` (the clock restarts): a new observer
+            st = memory["contact_observer"] = ContactObserverState()
+        st.last_seen_s = t
         if st.contact is None and not self._detect(st, f_p, acc, u, v, t):
             return self._eppc(m, memory, st)
         f_dist = st.disturbance_n(u, v)
@@ -390,16 +442,24 @@ class EPPCContact(EPPC):
         m_ii, v_ii0, _ = st.second
         total = m_i + m_ii
         v_c = (m_i * v + m_ii * (v_ii0 - i1 / m_ii)) / total
-        remaining = self.absorber.stroke_m - u
-        # Where EPPC decides without a target (stopped, no pneumatic force yet) it keeps its own rules.
+        remaining = self._c[C_STROKE] - u  # EPPC's target stroke end (d less its stroke margin)
+        # Where EPPC decides without a target (stopped, no pneumatic force yet) it keeps its own rules. Where the
+        # disturbance alone would stop the pair, the target is a vanishing force (EPPC then opens).
         if v > self._c[C_V_STOP] and f_p > self._c[C_F_MIN] and v_c > 0.0 and remaining > 0.0:
-            f_star = max(total * v_c * v_c / (2.0 * remaining) - f_dist, self._c[C_F_MIN])
+            f_star = max(total * v_c * v_c / (2.0 * remaining) - f_dist, self._c[C_F_MIN], MIN_TARGET_N)
             mu = max(v * v / (2.0 * remaining * f_star), 1.0 / self.equivalent_mass_cap_kg)
-            m = {**m, "acceleration_m_s2": -f_p * mu}
+            return self._eppc({**m, "acceleration_m_s2": -f_p * mu}, memory, st, measured_acc=acc)
         return self._eppc(m, memory, st)
 
-    def _eppc(self, m: dict[str, float], memory: dict[str, Any], st: ContactObserverState) -> float:
+    def _eppc(self, m: dict[str, float], memory: dict[str, Any], st: ContactObserverState,
+              measured_acc: float | None = None) -> float:
         area = super().decide(m, memory)
+        if measured_acc is not None:
+            # EPPC recorded the M_eq of the acceleration it was handed; keep Eq. 36 of the measurement instead,
+            # and the pair's effective mass (1 / mu, from the target) as "equivalent_mass_used".
+            f_p = self.absorber.piston_area_m2 * (m["pressure_bottom_pa"] - m["pressure_top_pa"])
+            memory["equivalent_mass"] = (-f_p / measured_acc if measured_acc != 0.0
+                                         else (math.copysign(math.inf, f_p) if f_p != 0.0 else math.nan))
         memory["contact_detected"] = st.contact is not None
         memory["object_mass_estimate"] = st.object_mass_kg()
         memory["second_mass_estimate"] = math.nan if st.second is None else st.second[0]

@@ -4,6 +4,7 @@ the issue's 1.15 bound on every double-impact preset."""
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 
 import gymnasium as gym
 import numpy as np
@@ -19,7 +20,7 @@ DOUBLES = [name for name, sc in PRESETS.items() if sc.has_second_impact]
 
 
 @pytest.fixture(scope="module")
-def env() -> gym.Env:
+def env() -> Iterator[gym.Env]:
     e = gym.make(impact_gym.ENV_ID)
     yield e
     e.close()
@@ -126,7 +127,7 @@ def test_bonded_objects_are_identified_too(env: gym.Env) -> None:
 @pytest.mark.parametrize("scenario", DOUBLES)
 def test_within_115_of_the_oracle_on_every_double_preset(env: gym.Env, scenario: str) -> None:
     """Issue 3's bound: every double-impact preset within 1.15 of the oracle's peak, within the stroke (measured
-    0.96-1.05, README)."""
+    1.003-1.019, README)."""
     rec = run_episode(env, EPPCContact.from_env(env), scenario, oracle_peak_force=oracle_peak_force(scenario)).record
     assert not rec["bottomed_out"]
     assert rec["peak_force_ratio"] <= 1.15, rec["peak_force_ratio"]
@@ -155,13 +156,78 @@ def test_memory_is_per_episode_and_per_sub_env(env: gym.Env) -> None:
     vec.close()
 
 
+def test_no_nan_when_the_disturbance_alone_stops_the_pair(env: gym.Env) -> None:
+    """A stiff spring (the disturbance alone stops the objects near the end) with EPPC's force threshold at 0 N:
+    the pair's target would be <= 0 N; the controller hands EPPC a small positive one and every action is finite
+    (the env raises on a NaN action)."""
+    sc = Scenario(mass=4.0, velocity=4.5, stiffness=2e4, second_mass=2.0, second_velocity=5.0, second_time=10.4e-3,
+                  contact_damping=150.0)
+    rec = run_episode(env, EPPCContact.from_env(env, force_threshold_n=0.0), sc).record
+    assert math.isfinite(rec["peak_force"]) and rec["valve_travel"] >= 0.0
+
+
+def test_a_new_episode_without_episode_start_gets_a_new_observer(env: gym.Env) -> None:
+    """``predict`` without ``episode_start`` across two episodes: the clock restarts, and the second episode is
+    what a fresh controller does (no observer state carried over from the first one's contact)."""
+    def play(ctrl: EPPCContact, name: str) -> np.ndarray:
+        obs, _ = env.reset(seed=0, options={"scenario": name})
+        areas = []
+        while True:
+            action, _ = ctrl.predict(obs)
+            obs, _, terminated, truncated, info = env.step(action)
+            areas.append(info["valve_area"])
+            if terminated or truncated:
+                return np.array(areas)
+
+    reused = EPPCContact.from_env(env)
+    play(reused, "double-10.4ms-contact-low")
+    assert reused.memory(0)["contact_detected"] is True
+    again = play(reused, "double-10.4ms")
+    np.testing.assert_array_equal(again, play(EPPCContact.from_env(env), "double-10.4ms"))
+
+
+def test_memory_keeps_the_measured_equivalent_mass(env: gym.Env) -> None:
+    """Once the observer steers, ``memory["equivalent_mass"]`` is still Eq. 36 of the measurement (the joint 6 kg
+    of the carried object II late in ``double-10.4ms``), not the effective mass handed to EPPC."""
+    ctrl = EPPCContact.from_env(env)
+    obs, _ = env.reset(seed=0, options={"scenario": "double-10.4ms"})
+    masses = []
+    for _ in range(250):
+        action, _ = ctrl.predict(obs)
+        obs, *_ = env.step(action)
+        mem = ctrl.memory(0)
+        if not math.isnan(mem["second_mass_estimate"]):
+            masses.append(mem["equivalent_mass"])
+    assert masses and masses[-1] == pytest.approx(6.0, rel=0.02)
+
+
+def test_a_coarse_control_period_leaves_it_eppc() -> None:
+    """At a 1 ms control period a contact gives too few samples for a fit: no estimate, EPPC's openings to the bit
+    (README: it needs 0.2 ms or less)."""
+    slow = gym.make(impact_gym.ENV_ID, control_period_s=1e-3)
+    a = run_episode(slow, EPPC.from_env(slow), "double-10.4ms-contact-low")
+    ctrl = EPPCContact.from_env(slow)
+    b = run_episode(slow, ctrl, "double-10.4ms-contact-low")
+    assert math.isnan(ctrl.memory(0)["second_mass_estimate"])
+    np.testing.assert_array_equal(a.trace["valve_area"], b.trace["valve_area"])
+    slow.close()
+
+
+def test_batch_areas_are_refused(env: gym.Env) -> None:
+    """EPPC's stateless batch call would silently drop the observer: it raises instead."""
+    with pytest.raises(NotImplementedError, match="observer"):
+        EPPCContact.from_env(env).areas(np.zeros((2, 9)))
+
+
 @pytest.mark.parametrize(
     "kwargs, field",
     [({"contact_threshold_n": 0.0}, "contact_threshold_n"), ({"fit_tolerance": 1.5}, "fit_tolerance"),
      ({"identification_window_s": -1e-3}, "identification_window_s"), ({"min_contact_steps": 3}, "min_contact_steps"),
      ({"mass_range_kg": (5.0, 1.0)}, "mass_range_kg"), ({"horizon_steps": 0.5}, "horizon_steps"),
      ({"engage_window_s": 0.0}, "engage_window_s"), ({"max_rel_error": 0.0}, "max_rel_error"),
-     ({"agreement": 1.0}, "agreement")],
+     ({"agreement": 1.0}, "agreement"), ({"min_free_steps": 4}, "min_free_steps"),
+     ({"min_free_steps": 10.7}, "min_free_steps"), ({"mass_range_kg": (0.0, 100.0)}, "mass_range_kg"),
+     ({"mass_range_kg": (1.0, 2.0, 3.0)}, "mass_range_kg")],
 )
 def test_bad_parameters_name_the_field(env: gym.Env, kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 from pathlib import Path
+from types import ModuleType
 
 import pytest
 
@@ -32,7 +33,7 @@ def test_eppc_identification_study_runs_and_its_filters_act(capsys) -> None:
         study.main(["--variants", "kalman"])
 
 
-def _load_path(name: str):
+def _load_path(name: str) -> ModuleType:
     path = STUDY.parent / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
@@ -41,7 +42,7 @@ def _load_path(name: str):
 
 
 def test_contact_observer_row_is_within_the_issue_bound() -> None:
-    """The study's contact-observer variant keeps the soft-contact preset within 1.15 where EPPC is at 1.20."""
+    """The study's contact-observer variant keeps the soft-contact preset within 1.15 where EPPC is at 2.49."""
     study = _load()
     rows = {r["variant"]: r for r in study.study(["eppc", "contact-observer"], ["double-10.4ms-contact-low"],
                                                  episodes=0, seed=0)}

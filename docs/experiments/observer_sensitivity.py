@@ -16,7 +16,7 @@ the share of episodes in which object II was identified, the mean peak-force rat
 | ``valve``        | ``lab``'s valve lag (0.15-0.25 ms) and leak (0.05-0.2 mm^2)                         |
 | ``lab``          | all of them                                                                         |
 
-    python docs/experiments/observer_sensitivity.py                 # all conditions, 3 seeds (about 1 min)
+    python docs/experiments/observer_sensitivity.py                 # all conditions, 3 seeds (about 10 s)
     python docs/experiments/observer_sensitivity.py --conditions noise-0.1,delay --seeds 1
 """
 
