@@ -354,7 +354,8 @@ class EPPCContact(EPPC):
     Parameters beyond ``EPPC``'s (SI units): ``contact_threshold_n`` and ``contact_threshold_rel`` (detection,
     20 N + 2 % of ``F_p``), ``identification_window_s`` (15 ms of steps in contact at most), ``engage_window_s``
     (a first estimate at most 6 ms after the contact began), ``fit_tolerance``
-    (rms residual over peak contact force, 0.05), ``agreement`` (consecutive fits, 0.02), ``min_free_steps``
+    (rms residual over peak contact force, 0.05), ``max_rel_error`` (relative standard error of ``M_II`` and
+    ``v_II``, 0.05), ``agreement`` (consecutive fits, 0.02), ``min_free_steps``
     (steps of object I's regression before detection starts, 10), ``min_contact_steps`` (steps in contact
     before a fit, 8) and ``mass_range_kg`` (the plausible ``M_II``, (0.05, 100) kg).
     """
