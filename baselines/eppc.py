@@ -262,6 +262,14 @@ def _beta_at_area_end(
     return 0.5 * (lo + hi)
 
 
+@njit(cache=True, inline="always")
+def measured_equivalent_mass(f_p: float, acc: float) -> float:
+    """Eq. (36) as measured, ``M_eq = -F_p / a`` [kg]: ``+-inf`` (the sign of ``F_p``) at ``a = 0``, nan for 0 / 0."""
+    if acc != 0.0:
+        return -f_p / acc
+    return math.nan if f_p == 0.0 else math.copysign(math.inf, f_p)
+
+
 @njit(cache=True)
 def _identify(
     u: float, v: float, acc: float, p1: float, p2: float, c: np.ndarray
@@ -273,9 +281,7 @@ def _identify(
     force threshold), ``PH_END`` fully open (stopped, or at the target stroke end).
     """
     f0 = c[C_AREA] * (p2 - p1)
-    m_raw = math.nan if f0 == 0.0 else math.copysign(math.inf, f0)  # a = 0: M_eq passes through infinity
-    if acc != 0.0:
-        m_raw = -f0 / acc
+    m_raw = measured_equivalent_mass(f0, acc)  # at a = 0 M_eq passes through infinity
     remaining = c[C_STROKE] - u
     if v <= c[C_V_STOP] or remaining <= 0.0:
         return f0, 0.0, m_raw, 0.0, PH_END

@@ -72,7 +72,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from .eppc import C_F_MIN, C_STROKE, C_V_STOP, EPPC
+from .eppc import C_F_MIN, C_STROKE, C_V_STOP, EPPC, measured_equivalent_mass
 
 #: Column scales of object I's regression rows ``(a, u, v, 1)``: entries of order one for the paper's absorber.
 _FREE_SCALE = np.array([1e-2, 1e2, 1.0, 1.0])
@@ -101,7 +101,7 @@ class ContactObserverState:
     free_steps: int = 0
     last_seen_s: float = -math.inf  # the observation time of the last decision [s]
     residual_n: float = 0.0  # rms residual of object I's fit [N]: the sensors' noise as the observer sees it
-    object_model: np.ndarray | None = None  # (M_I, k, c, F_0) in _FREE_SCALE units
+    object_model: np.ndarray | None = None  # (M_I [kg], k [N/m], c [N s/m], F_0 [N])
     recent: list[tuple[float, float, float, float, float]] = field(default_factory=list)  # (t, u, v, a, F_p)
     contact: tuple[float, float, float] | None = None  # (t0, u0, v0): the reference step, once in contact
     last_time_s: float = math.nan
@@ -114,18 +114,23 @@ class ContactObserverState:
     second: tuple[float, float, float] | None = None  # (M_II [kg], v_II [m/s], relative standard error)
 
     def object_mass_kg(self) -> float:
-        return math.nan if self.object_model is None else float(self.object_model[0] * _FREE_SCALE[0])
+        return math.nan if self.object_model is None else float(self.object_model[0])
 
     def disturbance_n(self, u: float, v: float) -> float:
         """``k u + c v + F_0`` [N] of object I's model (opposing the motion; 0 without a model)."""
         if self.object_model is None:
             return 0.0
-        m = self.object_model * _FREE_SCALE
+        m = self.object_model
         return float(m[1] * u + m[2] * v + m[3])
+
+    def contact_force_n(self, acc: float, f_p: float, u: float, v: float) -> float:
+        """The contact-force estimate ``M_I a + F_p + F_dist(u, v)`` [N] of module step 2 (needs the model)."""
+        return self.object_mass_kg() * acc + f_p + self.disturbance_n(u, v)
 
 
 def fit_object_model(gram: np.ndarray, moment: np.ndarray) -> np.ndarray:
-    """Least-squares ``(M_I, k, c, F_0)`` (in ``_FREE_SCALE`` units) from the normal equations of module step 1.
+    """Least-squares ``(M_I, k, c, F_0)`` (in ``_FREE_SCALE`` units: times ``_FREE_SCALE`` gives SI) from the normal
+    equations of module step 1.
 
     Compiled elimination on the equilibrated system; where the steps so far do not tell the terms apart (a
     constant deceleration looks like a mass as much as like a constant force) the minimum-norm solution.
@@ -435,11 +440,11 @@ class EPPCContact(EPPC):
         st.last_seen_s = t
         if st.contact is None and not self._detect(st, f_p, acc, u, v, t):
             return self._eppc(m, memory, st)
-        f_dist = st.disturbance_n(u, v)
+        i1 = self._record_contact(st, t, u, v, acc, f_p)
         m_i = st.object_mass_kg()
-        i1 = self._record_contact(st, f_p + f_dist, m_i * acc + f_p + f_dist, t, u, v, m_i)
         if st.second is None or not m_i > 0.0:
             return self._eppc(m, memory, st)
+        f_dist = st.disturbance_n(u, v)
         m_ii, v_ii0, _ = st.second
         total = m_i + m_ii
         v_c = (m_i * v + m_ii * (v_ii0 - i1 / m_ii)) / total
@@ -449,18 +454,15 @@ class EPPCContact(EPPC):
         if v > self._c[C_V_STOP] and f_p > self._c[C_F_MIN] and v_c > 0.0 and remaining > 0.0:
             f_star = max(total * v_c * v_c / (2.0 * remaining) - f_dist, self._c[C_F_MIN], MIN_TARGET_N)
             mu = max(v * v / (2.0 * remaining * f_star), 1.0 / self.equivalent_mass_cap_kg)
-            return self._eppc({**m, "acceleration_m_s2": -f_p * mu}, memory, st, measured_acc=acc)
+            area = self._eppc({**m, "acceleration_m_s2": -f_p * mu}, memory, st)
+            # EPPC recorded the M_eq of the acceleration it was handed; keep Eq. 36 of the measurement instead
+            # (the pair's effective mass 1 / mu stays in "equivalent_mass_used").
+            memory["equivalent_mass"] = measured_equivalent_mass(f_p, acc)
+            return area
         return self._eppc(m, memory, st)
 
-    def _eppc(self, m: dict[str, float], memory: dict[str, Any], st: ContactObserverState,
-              measured_acc: float | None = None) -> float:
+    def _eppc(self, m: dict[str, float], memory: dict[str, Any], st: ContactObserverState) -> float:
         area = super().decide(m, memory)
-        if measured_acc is not None:
-            # EPPC recorded the M_eq of the acceleration it was handed; keep Eq. 36 of the measurement instead,
-            # and the pair's effective mass (1 / mu, from the target) as "equivalent_mass_used".
-            f_p = self.absorber.piston_area_m2 * (m["pressure_bottom_pa"] - m["pressure_top_pa"])
-            memory["equivalent_mass"] = (-f_p / measured_acc if measured_acc != 0.0
-                                         else (math.copysign(math.inf, f_p) if f_p != 0.0 else math.nan))
         memory["contact_detected"] = st.contact is not None
         memory["object_mass_estimate"] = st.object_mass_kg()
         memory["second_mass_estimate"] = math.nan if st.second is None else st.second[0]
@@ -481,24 +483,21 @@ class EPPCContact(EPPC):
         last recent step whose contact-force estimate is quiet (within ``QUIET_FACTOR`` times the model's noise,
         at least 10 % of ``contact_threshold_n``); the steps after it are the contact's first samples.
         """
-        if st.object_model is not None:
-            m_i = st.object_mass_kg()
-            if m_i * acc + f_p + st.disturbance_n(u, v) > self._threshold_n(st) + self.contact_threshold_rel * abs(f_p):
-                quiet = max(QUIET_FACTOR * st.residual_n, 0.1 * self.contact_threshold_n)
-                forces = [m_i * r[3] + r[4] + st.disturbance_n(r[1], r[2]) for r in st.recent]
-                first = next((i for i in range(len(forces) - 1, -1, -1) if forces[i] <= quiet), 0)
-                t0, u0, v0, _, f_p0 = st.recent[first] if st.recent else (t, u, v, acc, f_p)
-                st.contact = (t0, u0, v0)
-                st.last_time_s = t0
-                st.integrals = (0.0, 0.0, f_p0 + st.disturbance_n(u0, v0))
-                st.fit_rows = np.zeros((round(self.identification_window_s / self.control_period_s) + 2, 6))
-                st.fit_rows[0, :3] = st.contact
-                st.n_fit = 1
-                for i in range(first + 1, len(st.recent)):
-                    ti, ui, vi, ai, fpi = st.recent[i]
-                    g = fpi + st.disturbance_n(ui, vi)
-                    self._record_contact(st, g, m_i * ai + g, ti, ui, vi, m_i)
-                return True
+        threshold = self._threshold_n(st) + self.contact_threshold_rel * abs(f_p)
+        if st.object_model is not None and st.contact_force_n(acc, f_p, u, v) > threshold:
+            quiet = max(QUIET_FACTOR * st.residual_n, 0.1 * self.contact_threshold_n)
+            forces = [st.contact_force_n(r[3], r[4], r[1], r[2]) for r in st.recent]
+            first = next((i for i in range(len(forces) - 1, -1, -1) if forces[i] <= quiet), 0)
+            t0, u0, v0, _, f_p0 = st.recent[first] if st.recent else (t, u, v, acc, f_p)
+            st.contact = (t0, u0, v0)
+            st.last_time_s = t0
+            st.integrals = (0.0, 0.0, f_p0 + st.disturbance_n(u0, v0))
+            st.fit_rows = np.zeros((round(self.identification_window_s / self.control_period_s) + 2, 6))
+            st.fit_rows[0, :3] = st.contact
+            st.n_fit = 1
+            for ti, ui, vi, ai, fpi in st.recent[first + 1:]:
+                self._record_contact(st, ti, ui, vi, ai, fpi)
+            return True
         st.recent.append((t, u, v, acc, f_p))
         if len(st.recent) > RECENT_STEPS:
             t_old, u_old, v_old, a_old, f_p_old = st.recent.pop(0)
@@ -508,15 +507,18 @@ class EPPCContact(EPPC):
             st.sum_squares += f_p_old * f_p_old
             st.free_steps += 1
             if st.free_steps >= self.min_free_steps:
-                st.object_model = fit_object_model(st.gram, st.moment)
-                ss = max(st.sum_squares - float(st.object_model @ st.moment), 0.0)
+                fit = fit_object_model(st.gram, st.moment)
+                ss = max(st.sum_squares - float(fit @ st.moment), 0.0)
                 st.residual_n = math.sqrt(ss / (st.free_steps - 4))
+                st.object_model = fit * _FREE_SCALE
         return False
 
-    def _record_contact(self, st: ContactObserverState, g: float, f_c: float, t: float, u: float, v: float,
-                        m_i: float) -> float:
+    def _record_contact(self, st: ContactObserverState, t: float, u: float, v: float, acc: float, f_p: float) -> float:
         """A contact sample: impulse integrals from object I's momentum, a refit while in contact; returns ``I1``."""
         assert st.contact is not None
+        m_i = st.object_mass_kg()
+        g = f_p + st.disturbance_n(u, v)
+        f_c = st.contact_force_n(acc, f_p, u, v)
         p_old, q_old, g_old = st.integrals
         dt = t - st.last_time_s
         st.last_time_s = t
