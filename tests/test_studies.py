@@ -11,11 +11,17 @@ import pytest
 STUDY = Path(__file__).resolve().parent.parent / "docs" / "experiments" / "eppc_identification.py"
 
 
-def _load():
-    spec = importlib.util.spec_from_file_location("eppc_identification", STUDY)
+def _load_path(name: str) -> ModuleType:
+    """A study script of docs/experiments, loaded as a module."""
+    path = STUDY.parent / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
+
+
+def _load() -> ModuleType:
+    return _load_path(STUDY.stem)
 
 
 def test_eppc_identification_study_runs_and_its_filters_act(capsys) -> None:
@@ -31,14 +37,6 @@ def test_eppc_identification_study_runs_and_its_filters_act(capsys) -> None:
     assert out.count("\n| eppc |") == 1 and "random single" in out
     with pytest.raises(SystemExit):
         study.main(["--variants", "kalman"])
-
-
-def _load_path(name: str) -> ModuleType:
-    path = STUDY.parent / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_contact_observer_row_is_within_the_issue_bound() -> None:
