@@ -1,7 +1,8 @@
 """Agent-side valve actions: the policy moves the valve, scales the hold opening or corrects EPPC.
 
 Optional action maps, each part of the agent's pipeline like its observation features (the env and its
-action space are unchanged; ``agents.policy`` applies the same map at evaluation). The policy's action ``b`` in
+action space are unchanged; ``impact_gym.agents.policy`` applies the same map at evaluation). The policy's action ``b``
+in
 [-1, 1] becomes the env action of the opening:
 
 - ``valve_increment = s`` (a fraction of ``A_max`` per control step): ``clip(A_prev / A_max + s b, 0, 1)``,
@@ -9,7 +10,7 @@ action space are unchanged; ``agents.policy`` applies the same map at evaluation
   force needs a smoothly varying opening; as increments, that is a small, nearly constant action with feedback
   around it, which an MLP policy learns more precisely than the absolute opening.
 - ``valve_action = "hold"``: piecewise linear through the opening ``A_hold`` that holds the pneumatic force
-  where it is (``agents.features.hold_area``, from the sensors and the nominal gas model, in [0, A_max]):
+  where it is (``impact_gym.agents.features.hold_area``, from the sensors and the nominal gas model, in [0, A_max]):
   ``b <= 0`` closes the valve, ``b`` in [0, 1/2] gives ``2 b A_hold`` (from closed to holding), ``b`` in
   [1/2, 1] gives ``A_hold + (2 b - 1) (A_max - A_hold)`` (from holding to fully open). Since the force rate is
   linear in the flow, ``1 - 2b`` on the lower half is the force rate as a fraction of the closed valve's: the
@@ -20,18 +21,20 @@ action space are unchanged; ``agents.policy`` applies the same map at evaluation
   ``b`` holds only below ``A_max``.
 - ``valve_action = "rate"``: ``b`` sets the rate of the pneumatic force on the scale of the force itself,
   ``dF_p/dt = (1 - 2 b) F_s / tau`` for ``b >= 0`` with ``F_s = max(F_p, F*, 100 N)`` (``F*`` the Eq. 37
-  target of ``agents.features``) and ``tau = RATE_TIME_S``; ``b`` from 0 to -1 raises the rate on to the closed
+  target of ``impact_gym.agents.features``) and ``tau = RATE_TIME_S``; ``b`` from 0 to -1 raises the rate on to the
+  closed
   valve's ``R_c = kappa A^2 v (p2 / V2 + p1 / V1)``, so ``b = -1`` always closes. In the gas model the rate is
   linear in the opening, ``dF_p/dt = R_c (1 - A / A_hold)``, which gives the opening. Unlike the "hold" map,
   whose unit of ``b`` is a fraction of ``R_c``, the sensitivity does not grow as the bottom chamber shrinks
   (``R_c`` grows as ``1 / V2`` towards the stroke end). Without a rate to scale (the piston not moving into the
   absorber, the top chamber upstream) it falls back to the "hold" map.
 - ``valve_action = "eppc-residual"``: a learned correction of EPPC (residual policy learning, Silver et al.
-  2018; Johannink et al. 2019). ``baselines.eppc.EPPC`` (its defaults, the agent's nominal absorber and control
+  2018; Johannink et al. 2019). ``impact_gym.baselines.eppc.EPPC`` (its defaults, the agent's nominal absorber and
+  control
   period) decides from the same observation, and the policy adds to its opening as a fraction of ``A_max``:
   ``clip(A_eppc / A_max + b, 0, 1)``. ``b = 0`` is EPPC itself, ``b = -1`` always closes and ``b = 1`` always
   opens, so the agent has the valve's full range; it starts as EPPC (SB3's policy head starts near 0) and
-  learns where EPPC's identification misleads it (the bounce of a second object, ``baselines.eppc``). EPPC is
+  learns where EPPC's identification misleads it (the bounce of a second object, ``impact_gym.baselines.eppc``). EPPC is
   a prior model here, not the simulator: it sees the observation only.
 """
 

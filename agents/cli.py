@@ -32,7 +32,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def add_train_parser(subparsers: Any) -> None:
-    """Register ``train`` on the ``impact-gym`` CLI (``baselines.cli.PLUGIN_PARSERS``)."""
+    """Register ``train`` on the ``impact-gym`` CLI (``impact_gym.baselines.cli.PLUGIN_PARSERS``)."""
     p = subparsers.add_parser("train", help="train a stable-baselines3 agent on the optimal-path reward",
                               description="Train a stable-baselines3 agent (PPO, SAC, TD3, TQC) on the env.")
     add_arguments(p)

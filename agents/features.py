@@ -26,16 +26,18 @@ realism profile's parasitic leak is not subtracted); ``A_max`` at equal pressure
 e.g. at first contact), 0 while the piston does not move into the absorber or the top chamber is upstream,
 limited to [0, A_max], and given as the action that
 applies it, ``2 A / A_max - 1`` (bounded, so the observation normalisation is not dominated by the near-infinite
-openings of equal pressures). It is what EPPC's predictive model computes at ``beta = 0`` (``baselines.eppc``),
+openings of equal pressures). It is what EPPC's predictive model computes at ``beta = 0``
+(``impact_gym.baselines.eppc``),
 a sensor-only quantity that an MLP cannot easily form.
 
 The ``eppc`` feature set (``feature_set="eppc"``) appends, after the model set's, EPPC's own decision on the
-same observation, as an action in [-1, 1] (``baselines.eppc.EPPC`` with its defaults, the nominal absorber and
+same observation, as an action in [-1, 1] (``impact_gym.baselines.eppc.EPPC`` with its defaults, the nominal absorber
+and
 the agent's control period): the prior controller's answer, for an agent that corrects it
-(``agents.actions``, ``valve_action = "eppc-residual"``) or learns when to follow it.
+(``impact_gym.agents.actions``, ``valve_action = "eppc-residual"``) or learns when to follow it.
 
 One function, ``absorber_features``, serves training (``AbsorberFeatures`` for single envs and rl-zoo3's
-``env_wrapper``, ``VecAbsorberFeatures`` for the native vector env) and evaluation (``agents.policy``).
+``env_wrapper``, ``VecAbsorberFeatures`` for the native vector env) and evaluation (``impact_gym.agents.policy``).
 """
 
 from __future__ import annotations
@@ -104,7 +106,7 @@ def hold_area(si: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
 def _eppc(absorber: AbsorberParams, control_period_s: float):
     # The agents sit beside the controllers (README layout): EPPC is the agents' prior model here, imported on
     # first use so the other feature sets do not load it.
-    from baselines.eppc import EPPC
+    from impact_gym.baselines.eppc import EPPC
 
     return EPPC(absorber.valve_area_max_m2, control_period_s, absorber)
 
@@ -157,7 +159,7 @@ def _feature_space(feature_set: str) -> spaces.Box:
 
 class AbsorberFeatures(gym.ObservationWrapper):
     """Single-env wrapper appending ``absorber_features`` (usable as rl-zoo3's ``env_wrapper``, with
-    ``{agents.features.AbsorberFeatures: {feature_set: model}}`` for the model set)."""
+    ``{impact_gym.agents.features.AbsorberFeatures: {feature_set: model}}`` for the model set)."""
 
     def __init__(self, env: gym.Env, feature_set: str = "basic") -> None:
         super().__init__(env)

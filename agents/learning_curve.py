@@ -1,6 +1,6 @@
 """Learning-curve figure of a training run: return and peak-force ratio vs. env steps, EPPC beside it.
 
-    python -m agents.learning_curve RUN_DIR [RUN_DIR ...] --out curve.png
+    python -m impact_gym.agents.learning_curve RUN_DIR [RUN_DIR ...] --out curve.png
 
 Reads each run's ``learning_curve.json`` (written by ``SuiteEvalCallback``: the policy and EPPC on the same
 fixed-seed suite of the default randomization).

@@ -1,6 +1,6 @@
 """A trained agent as a controller: the SB3 model with the preprocessing it was trained with.
 
-A run directory (``agents.train``) holds ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and
+A run directory (``impact_gym.agents.train``) holds ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and
 ``agent.json`` (algorithm, frame stack, feature set, valve map, env settings: absorber and control period).
 ``AgentController.load(path)`` accepts the directory or the zip inside it and rebuilds, for raw env
 observations, exactly the training pipeline ``features -> frame stack -> normalisation -> policy -> valve map``,
@@ -63,7 +63,7 @@ class AgentController:
         self.feature_set: str | None = ("basic" if features is True else None if features is False
                                         else check_feature_set(str(features)))
         self.absorber, self.control_period_s = _config_of(meta)
-        self.valve_increment = float(meta.get("valve_increment", 0.0))  # agents.actions
+        self.valve_increment = float(meta.get("valve_increment", 0.0))  # impact_gym.agents.actions
         self.valve_action = check_valve_action(str(meta.get("valve_action", "absolute")))
         self.obs_rms = obs_rms
         self.clip_obs = clip_obs

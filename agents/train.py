@@ -1,4 +1,6 @@
-"""Train a stable-baselines3 agent on the optimal-path reward: ``impact-gym train`` / ``python -m agents.train``.
+"""Train a stable-baselines3 agent on the optimal-path reward (``impact-gym train``).
+
+Also ``python -m impact_gym.agents.train``.
 
 Hyperparameters come from rl-zoo3-format YAML under ``agents/hyperparams/`` (top-level key the env id;
 ``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``normalize``, ``frame_stack``, ``env_wrapper`` and
@@ -278,7 +280,7 @@ def run_from_args(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None) -> int:
     from .cli import add_arguments
 
-    parser = argparse.ArgumentParser(prog="python -m agents.train", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python -m impact_gym.agents.train", description=__doc__.splitlines()[0])
     add_arguments(parser)
     return run_from_args(parser.parse_args(argv))
 

@@ -1,5 +1,5 @@
-"""``python -m baselines``: the ``impact-gym`` command line."""
+"""``python -m impact_gym.baselines``: the ``impact-gym`` command line."""
 
-from baselines.cli import main
+from impact_gym.baselines.cli import main
 
 raise SystemExit(main())

@@ -1,4 +1,4 @@
-"""The ``impact-gym`` command line (also ``python -m baselines``).
+"""The ``impact-gym`` command line (also ``python -m impact_gym.baselines``).
 
 Subcommands:
 
@@ -12,23 +12,24 @@ Subcommands:
   ``[rl]`` extra) on the paper suite and a random
   suite (50 episodes, seed 0), writing ``table.md`` (markdown, for the README), ``table.txt``, ``run.json`` +
   ``run.npz``, ``run.csv`` and ``figures/`` (every paper scenario, the first random ones) to ``DIR``.
-- ``train``: registered by the agents package when importable (``agents.cli.add_train_parser``).
+- ``train``: registered by the agents package when importable (``impact_gym.agents.cli.add_train_parser``).
 
 Suite options (``eval``, ``compare``): ``--suite {paper,random,paper+random}``, ``--episodes N`` and ``--seed S``
 (random suite: scenario ``i`` is the draw of ``env.reset(seed=S + i)``), ``--scenarios FILE.json`` (a JSON list
 of scenario dicts, each optionally with a ``"name"``; overrides ``--suite``), ``--control-period S`` [s],
 ``--realism PROFILE|JSON`` (the controllers' env; the oracle reference stays ideal). Every scenario of a suite is
-played with its own ``env.reset`` seed (``baselines.evaluate.SuiteEntry.seed``: its index in the paper suite or
+played with its own ``env.reset`` seed (``impact_gym.baselines.evaluate.SuiteEntry.seed``: its index in the paper suite
+or
 the file, ``S + i`` for random scenario ``i``), so under ``--realism`` each scenario gets its own sensor noise,
 valve and fault draws, the same on every run and for every controller.
 Outputs: ``--out FILE.json`` (records + companion ``.npz`` traces), ``--csv FILE.csv``, ``--plots DIR``. Every
 results file (JSON, npz, CSV, markdown, the demo's tables) is written atomically (a temporary file in the same
-directory renamed over the target: ``baselines.evaluate.atomic_write``), so an interrupted run never leaves a
+directory renamed over the target: ``impact_gym.baselines.evaluate.atomic_write``), so an interrupted run never leaves a
 torn file.
 
 Resuming (``eval``/``compare`` with ``--out FILE.json``, ``demo``): while the run goes on, every finished episode
 is appended to the journal ``FILE.json.partial.jsonl`` (``DIR/run.json.partial.jsonl`` for ``demo``; format in
-``baselines.evaluate``: a header line saying what the run is, then one line per episode with its record and
+``impact_gym.baselines.evaluate``: a header line saying what the run is, then one line per episode with its record and
 its trace), fsynced per episode. After an interruption (Ctrl-C, a crash, a killed job) the same command with
 ``--resume`` skips the (controller, scenario, seed) episodes the journal holds and plays the rest; it refuses
 a journal written for another suite, other controllers, another control period or realism. Once the final
@@ -55,7 +56,7 @@ from pathlib import Path
 from typing import Any
 
 #: (module, function) pairs that add subcommands when importable (``train`` from the agents package).
-PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("agents.cli", "add_train_parser"),)
+PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("impact_gym.agents.cli", "add_train_parser"),)
 
 DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-contact", "eppc-optimal", "hpc", "hpc-analog",
                                      "passive", "passive-tuned", "pretrained", "pretrained-ppo")
@@ -325,7 +326,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
           "(1.0 = the realisable optimum). Bottom-outs: episodes that reached the stroke end with more than "
           "2 % of the impact energy; the env ends an episode at the stroke end, so the peak force of a "
           "bottomed-out episode leaves out the end-stop impact: read its ratio together with the bottom-outs. "
-          "Hold force spread: std / mean of the total force while it is held (baselines.evaluate).", "",
+          "Hold force spread: std / mean of the total force while it is held (impact_gym.baselines.evaluate).", "",
           summary_markdown(rows)]
     with atomic_write(out / "table.md") as fh:
         fh.write("\n".join(md))

@@ -1,27 +1,28 @@
 """Controller registry: ``make_controller(name_or_path, env)`` for the harness and the CLI.
 
-| name            | controller                                                      | module               |
+| name            | controller                                                      | module (``impact_gym.*``)|
 |-----------------|-----------------------------------------------------------------|----------------------|
-| ``eppc``        | EPPC, sub-optimal analytical strategy (paper section 4)         | ``baselines.eppc``   |
-| ``eppc-optimal``| EPPC, optimal strategy with numerical prediction (Eq. 53)       | ``baselines.eppc``   |
+| ``eppc``        | EPPC, sub-optimal analytical strategy (paper section 4)         | ``baselines.eppc``|
+| ``eppc-optimal``| EPPC, optimal strategy with numerical prediction (Eq. 53)       | ``baselines.eppc``|
 | ``eppc-contact``| EPPC with a contact observer that identifies object II          | ``baselines.eppc_contact``|
-| ``hpc``         | hybrid prediction control, digital (on/off, hysteresis)         | ``baselines.hpc``    |
-| ``hpc-analog``  | hybrid prediction control, analogue (proportional)              | ``baselines.hpc``    |
+| ``hpc``         | hybrid prediction control, digital (on/off, hysteresis)         | ``baselines.hpc``|
+| ``hpc-analog``  | hybrid prediction control, analogue (proportional)              | ``baselines.hpc``|
 | ``passive``     | fixed opening 7.3 mm^2                                          | ``baselines.passive``|
 | ``passive-tuned``| fixed opening with the lowest nominal peak force (cached search)| ``baselines.passive``|
-| ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle`` |
-| ``oracle-reactive`` | the same, reacting to a bounced object II's return (no anticipation) | ``baselines.oracle`` |
-| ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``    |
-| ``pretrained``  | ``agents/pretrained/model.zip``: PPO correcting EPPC (residual) | ``agents.policy``    |
-| ``pretrained-ppo`` | ``agents/pretrained_ppo/model.zip``: PPO alone               | ``agents.policy``    |
+| ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle``|
+| ``oracle-reactive`` | the same, reacting to a bounced object II's return (no anticipation) | ``baselines.oracle``|
+| ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``|
+| ``pretrained``  | ``agents/pretrained/model.zip``: PPO correcting EPPC (residual) | ``agents.policy``|
+| ``pretrained-ppo`` | ``agents/pretrained_ppo/model.zip``: PPO alone               | ``agents.policy``|
 
 Every controller is built for the env it will run in (valve range, control period, nominal absorber; the
 oracle also keeps the env to read its true state) and is called through the same SB3-style
 ``predict(obs, state, episode_start, deterministic)``, scripted or learned.
 
 SB3 models (``PATH.zip``, a run directory holding ``model.zip``, the shipped agents ``pretrained`` and
-``pretrained-ppo``) are loaded by ``agents.policy.AgentController.load``, the one loader of the project: with
-an ``agent.json`` beside the zip (a run directory of ``agents.train``, or ``agents/pretrained/``: ``model.zip``,
+``pretrained-ppo``) are loaded by ``impact_gym.agents.policy.AgentController.load``, the one loader of the project: with
+an ``agent.json`` beside the zip (a run directory of ``impact_gym.agents.train``, or ``agents/pretrained/``:
+``model.zip``,
 ``vecnormalize.pkl``, ``agent.json``) it rebuilds the training preprocessing (features, valve map, frame stack,
 normalisation), with the control period of the env it is built for (an ``eppc`` feature or ``eppc-residual`` map
 runs EPPC for that env, as the ``eppc`` controller would); a bare zip is taken as a policy
@@ -60,7 +61,8 @@ def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
         try:
             from .eppc import EPPC, EPPCOptimal
         except ImportError as exc:  # the EPPC module is written separately
-            raise ValueError(f"controller {name!r} is not available: baselines.eppc failed to import ({exc})") from exc
+            raise ValueError(f"controller {name!r} is not available: impact_gym.baselines.eppc failed to import "
+                             f"({exc})") from exc
         return (EPPC if name == "eppc" else EPPCOptimal).from_env(env, **kwargs)
     if name == "eppc-contact":
         from .eppc_contact import EPPCContact
@@ -113,7 +115,8 @@ def make_controller(name_or_path: str | Path, env: Any, **kwargs: Any) -> Any:
 def load_sb3_controller(path: str | Path, env: Any) -> Any:
     """An SB3 model file (or a run directory holding ``model.zip``) as a controller for ``env``.
 
-    ``agents.policy.AgentController.load`` (module docstring); its errors are turned into clear ``ValueError``s.
+    ``impact_gym.agents.policy.AgentController.load`` (module docstring); its errors are turned into clear
+    ``ValueError``s.
     """
     path = Path(path)
     zip_path = path / "model.zip" if path.is_dir() else path
@@ -126,7 +129,7 @@ def load_sb3_controller(path: str | Path, env: Any) -> Any:
     act_shape = tuple(getattr(base, "single_action_space", base.action_space).shape)
     needs = f"{zip_path}: loading an SB3 model needs the agents package and stable-baselines3 (pip install -e '.[rl]')"
     try:
-        from agents.policy import AgentController
+        from impact_gym.agents.policy import AgentController
     except ImportError as exc:
         raise ValueError(f"{needs}: {exc}") from exc
     meta_path, norm_path = zip_path.parent / "agent.json", zip_path.parent / "vecnormalize.pkl"

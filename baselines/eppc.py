@@ -103,6 +103,8 @@ import math
 from typing import Any
 
 import numpy as np
+
+# The njit(cache=True) functions of this module are cached under its import name, impact_gym.baselines.
 from numba import njit
 
 from impact_gym.observation import OBS_FIELDS

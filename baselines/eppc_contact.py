@@ -6,7 +6,8 @@ force, and object II returns late, with little stroke left: 1.2-2.6x the oracle'
 presets (README). Yet object I's own motion while object II touches it carries what is missing: the
 contact force on object I is observable, and its time course is set by object II's mass and velocity.
 
-What it adds to ``EPPC`` (``baselines.eppc``), from the observation only (a prior *model* of the objects, never
+What it adds to ``EPPC`` (``impact_gym.baselines.eppc``), from the observation only (a prior *model* of the objects,
+never
 the simulator's state):
 
 1. *Object I's model*, before any contact: least squares over every step so far of

@@ -58,7 +58,7 @@ lag, faults, leakage): different for every entry of a suite, the same on every r
 
 Run files (``save_run``/``load_run``): ``FILE.json`` holds ``{"meta": ..., "records": [...]}`` and, when traces
 are kept, the companion ``FILE.npz`` beside it holds the traces, array ``"{trace_index:05d}/{field}"`` for the
-record whose ``trace_index`` it is (``baselines.plots`` reads both).
+record whose ``trace_index`` it is (``impact_gym.baselines.plots`` reads both).
 
 Atomic writes: every results file (run JSON, its npz, CSV, the CLI's markdown and text tables) is written with
 ``atomic_write``: to a temporary file in the target's directory, flushed and fsynced, then renamed over the
@@ -290,8 +290,8 @@ def make_env(control_period_s: float | None = None, **env_kwargs: Any) -> gym.En
 
 
 def _controller_memory(controller: Any) -> dict[str, Any]:
-    # Scripted controllers (``baselines.base.Controller``) keep one memory dict per sub-env; the harness reads
-    # sub-env 0's (read-only) for the identified equivalent mass. SB3 models have none.
+    # Scripted controllers (``impact_gym.baselines.base.Controller``) keep one memory dict per sub-env; the harness
+    # reads sub-env 0's (read-only) for the identified equivalent mass. SB3 models have none.
     memory = getattr(controller, "memory", None)
     return memory(0) if callable(memory) else {}
 
@@ -749,7 +749,7 @@ def evaluate(
     ``env_kwargs`` go to ``gym.make`` (e.g. ``{"realism": "harsh"}``); the oracle is always evaluated on the
     ideal absorber (it is the reference). ``suites_for`` optionally restricts a controller to some scenario
     groups (``{"eppc-optimal": {"paper-single", ...}}``); controllers are built with
-    ``baselines.controllers.make_controller`` (names or model paths), all of them before the first episode
+    ``impact_gym.baselines.controllers.make_controller`` (names or model paths), all of them before the first episode
     (a bad name fails at once).
 
     Seeds: every episode of an entry is reset with the entry's ``seed`` (its index in ``scenarios`` when it has

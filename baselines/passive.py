@@ -13,7 +13,8 @@ orifice tuned for one mass is too small or too large for another.
     J(A) = peak_force(A)                         if the object stops within the stroke (below),
     J(A) = BOTTOM_OUT_COST_N + 1e3 * A[mm^2]     otherwise (growing with A, so the search turns back),
 
-each evaluation one closed-loop episode of ``Passive`` at that opening (``baselines.evaluate.run_episode``, one
+each evaluation one closed-loop episode of ``Passive`` at that opening (``impact_gym.baselines.evaluate.run_episode``,
+one
 env for the whole search); the result is the best *feasible*
 opening evaluated. "Stops within the stroke" means the object comes to rest (``v <= 0``) before the stroke end
 ``d - end_margin``, or the kinetic energy left when the episode ends (at the stroke end or at the time limit)

@@ -3,7 +3,8 @@
     python benchmarks/bench_controllers.py [--repeats 5] [--controllers eppc,hpc,...] [--out FILE]
 
 For each controller (default: eppc, eppc-contact, eppc-optimal, hpc, hpc-analog, passive, oracle) full episodes
-of every paper preset (``baselines.evaluate.paper_suite``, each with its suite seed) are played in the single-env
+of every paper preset (``impact_gym.baselines.evaluate.paper_suite``, each with its suite seed) are played in the
+single-env
 loop of the harness (``gym.make`` env, ``predict(obs, state, episode_start, deterministic=True)`` then
 ``env.step``). Every
 ``predict`` call and every ``env.step`` call is timed on its own (``time.perf_counter_ns``), so a controller's
@@ -37,8 +38,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from baselines.controllers import make_controller  # noqa: E402
-from baselines.evaluate import atomic_write, make_env, paper_suite  # noqa: E402
+from impact_gym.baselines.controllers import make_controller  # noqa: E402
+from impact_gym.baselines.evaluate import atomic_write, make_env, paper_suite  # noqa: E402
 
 CONTROLLERS: tuple[str, ...] = ("eppc", "eppc-contact", "eppc-optimal", "hpc", "hpc-analog", "passive", "oracle")
 TARGET_CONTROLLER = "eppc"

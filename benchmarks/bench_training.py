@@ -22,8 +22,8 @@ def measure(algo: str, vec: str, steps: int, n_envs: int) -> float:
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from agents.policy import algo_class
-    from agents.train import _policy_kwargs, algo_kwargs_from, load_hyperparams, make_vec_env
+    from impact_gym.agents.policy import algo_class
+    from impact_gym.agents.train import _policy_kwargs, algo_kwargs_from, load_hyperparams, make_vec_env
 
     torch.set_num_threads(1)
     hp = load_hyperparams(algo)
@@ -49,7 +49,7 @@ def main() -> int:
     args = p.parse_args()
     rows = []
     for algo, steps in (("ppo", args.ppo_steps), ("sac", args.sac_steps)):
-        from agents.train import load_hyperparams
+        from impact_gym.agents.train import load_hyperparams
 
         n_envs = int(load_hyperparams(algo).get("n_envs", 1))
         native = measure(algo, "native", steps, n_envs)

@@ -14,9 +14,9 @@ import pytest
 import yaml
 
 import impact_gym
-from agents.policy import AgentController
-from agents.train import HYPERPARAMS_DIR, load_hyperparams, train
-from agents.vec_adapter import NativeVecEnv
+from impact_gym.agents.policy import AgentController
+from impact_gym.agents.train import HYPERPARAMS_DIR, load_hyperparams, train
+from impact_gym.agents.vec_adapter import NativeVecEnv
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 REPO = Path(__file__).resolve().parents[1]
@@ -185,8 +185,8 @@ def test_suite_eval_callback_logs_agent_and_eppc_scores(tmp_path: Path) -> None:
     assert last["eppc_bottomed_out"] == 0.0
     assert np.isfinite(last["mean_return"])
     # EPPC's logged score is EPPC's on the documented fixed suite (the harness' random suite of EVAL_SUITE_SEED)
-    from agents.callbacks import EVAL_SUITE_SEED
-    from baselines.evaluate import evaluate, random_suite
+    from impact_gym.agents.callbacks import EVAL_SUITE_SEED
+    from impact_gym.baselines.evaluate import evaluate, random_suite
 
     run = evaluate(["eppc"], random_suite(3, seed=EVAL_SUITE_SEED), progress=False, keep_traces=False)
     assert last["eppc_mean_return"] == pytest.approx(np.mean([r["return"] for r in run.records]), rel=1e-12)
@@ -196,7 +196,7 @@ def test_suite_eval_callback_logs_agent_and_eppc_scores(tmp_path: Path) -> None:
 
 
 def test_impact_gym_train_subcommand_end_to_end(tmp_path: Path) -> None:
-    from baselines.cli import main
+    from impact_gym.baselines.cli import main
 
     conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"])
     status = main(["train", "--algo", "ppo", "--timesteps", "512", "--seed", "5", "--out", str(tmp_path / "run"),
@@ -220,7 +220,7 @@ def _scenario_file(tmp_path: Path) -> Path:
 def test_incremental_valve_agent_moves_the_valve_by_bounded_steps(tmp_path: Path) -> None:
     """With ``valve_increment`` the policy's action moves the opening by at most that fraction of A_max per step,
     in training (the vec wrapper) and at evaluation (AgentController), which replays the same rule."""
-    from agents.actions import absolute_action
+    from impact_gym.agents.actions import absolute_action
 
     obs = np.zeros((2, 9), dtype=np.float32)
     obs[:, 7] = 1.0  # 10 mm^2 open last step
@@ -249,7 +249,7 @@ def test_incremental_valve_agent_moves_the_valve_by_bounded_steps(tmp_path: Path
 
 def _eppc_hold_states(n_steps: int = 150) -> tuple[gym.Env, list[np.ndarray], list[float]]:
     """Observations of EPPC's run on the nominal case and the opening it applied after each of them."""
-    from baselines.controllers import make_controller
+    from impact_gym.baselines.controllers import make_controller
 
     env = gym.make(impact_gym.ENV_ID)
     ctl = make_controller("eppc", env)
@@ -266,7 +266,7 @@ def _eppc_hold_states(n_steps: int = 150) -> tuple[gym.Env, list[np.ndarray], li
 def test_model_features_hold_opening_is_what_holds_the_force() -> None:
     """The "model" feature set's hold opening equals EPPC's applied opening in its hold phase (EPPC holds the
     force constant there), and applying it for one step from a held state keeps the pneumatic force."""
-    from agents.features import FEATURE_SETS, absorber_features, feature_width, hold_area
+    from impact_gym.agents.features import FEATURE_SETS, absorber_features, feature_width, hold_area
     from impact_gym.observation import OBS_SCALES
 
     env, observations, areas = _eppc_hold_states()
@@ -301,8 +301,8 @@ def test_model_features_hold_opening_is_what_holds_the_force() -> None:
 def test_hold_relative_actions_scale_the_hold_opening(tmp_path: Path) -> None:
     """``valve_action: hold``: b <= 0 closes, b = 1/2 applies the hold opening, b = 1 opens fully, in
     training (the vec wrapper) and at evaluation (AgentController), which replays the same rule."""
-    from agents.actions import hold_relative_action
-    from agents.features import hold_area
+    from impact_gym.agents.actions import hold_relative_action
+    from impact_gym.agents.features import hold_area
     from impact_gym.observation import OBS_SCALES
 
     env, observations, _ = _eppc_hold_states(130)
@@ -323,7 +323,7 @@ def test_hold_relative_actions_scale_the_hold_opening(tmp_path: Path) -> None:
               progress_bar=False, tensorboard=False)
 
     conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"], valve_action="hold",
-                       env_wrapper=[{"agents.features.AbsorberFeatures": {"feature_set": "model"}}])
+                       env_wrapper=[{"impact_gym.agents.features.AbsorberFeatures": {"feature_set": "model"}}])
     out = train("ppo", 512, seed=6, out=tmp_path / "run", conf_file=conf, eval_freq=0, progress_bar=False,
                 tensorboard=False)
     agent = AgentController.load(out)
@@ -354,20 +354,21 @@ def test_hold_relative_actions_scale_the_hold_opening(tmp_path: Path) -> None:
 
 
 def test_feature_set_comes_from_the_rl_zoo_env_wrapper_entry() -> None:
-    from agents.train import feature_set_of
+    from impact_gym.agents.train import feature_set_of
 
     assert feature_set_of({}) == "basic"
-    assert feature_set_of({"env_wrapper": "agents.features.AbsorberFeatures"}) == "basic"
-    assert feature_set_of({"env_wrapper": [{"agents.features.AbsorberFeatures": {"feature_set": "model"}}]}) == "model"
+    assert feature_set_of({"env_wrapper": "impact_gym.agents.features.AbsorberFeatures"}) == "basic"
+    wrapper = "impact_gym.agents.features.AbsorberFeatures"
+    assert feature_set_of({"env_wrapper": [{wrapper: {"feature_set": "model"}}]}) == "model"
     with pytest.raises(ValueError, match="feature_set must be one of"):
-        feature_set_of({"env_wrapper": [{"agents.features.AbsorberFeatures": {"feature_set": "fancy"}}]})
+        feature_set_of({"env_wrapper": [{"impact_gym.agents.features.AbsorberFeatures": {"feature_set": "fancy"}}]})
 
 
 @pytest.mark.parametrize("path", sorted((HYPERPARAMS_DIR / "experiments").glob("*.yml")), ids=lambda p: p.stem)
 def test_experiment_configs_parse(path: Path) -> None:
     """The README's experiment configs load, and their feature set and valve action are known ones."""
-    from agents.actions import check_valve_action
-    from agents.train import algo_kwargs_from, feature_set_of
+    from impact_gym.agents.actions import check_valve_action
+    from impact_gym.agents.train import algo_kwargs_from, feature_set_of
 
     hp = load_hyperparams(path.stem.split("_")[0], path)
     assert feature_set_of(hp) in ("model", "eppc")
@@ -379,8 +380,8 @@ def test_rate_actions_set_the_force_rate_on_the_force_scale() -> None:
     """``valve_action: rate``: from a held state of EPPC's nominal run, b = 1/2 holds the pneumatic force,
     b = 0.4 raises it at 0.2 F_s / tau and b = 0.6 lowers it at that rate (over a 10 us step);
     b = -1 closes the valve; the map is monotone in b."""
-    from agents.actions import RATE_TIME_S, rate_action
-    from agents.features import absorber_features
+    from impact_gym.agents.actions import RATE_TIME_S, rate_action
+    from impact_gym.agents.features import absorber_features
 
     _, _, areas = _eppc_hold_states(130)
     # A 10 us control period: the rate is the instantaneous one (the gas relaxes the force towards the held
@@ -411,9 +412,9 @@ def test_eppc_residual_at_zero_is_eppc_and_spans_the_valve() -> None:
     """``valve_action: eppc-residual``: with b = 0 the agent's env actions are EPPC's own, step by step through a
     double impact (so the residual's base is exactly the baseline it corrects); the ``eppc`` feature set's last
     column is the same action; b = -1 closes and b = 1 opens from any state; the map is monotone in b."""
-    from agents.actions import eppc_residual_action
-    from agents.features import absorber_features
-    from baselines.eppc import EPPC
+    from impact_gym.agents.actions import eppc_residual_action
+    from impact_gym.agents.features import absorber_features
+    from impact_gym.baselines.eppc import EPPC
 
     env = gym.make(impact_gym.ENV_ID)
     absorber = env.unwrapped.absorber
@@ -439,12 +440,12 @@ def test_eppc_residual_training_run_loads_with_its_map_and_features(tmp_path: Pa
     """A short ``eppc-residual`` run on a non-default control period: the saved agent restores the map, the
     ``eppc`` features (frame stack 2 of 9 + 7) and the period; its first policy stays near EPPC (SB3's policy
     head starts near 0), so on the nominal case it is within 10 % of EPPC's peak force."""
-    from baselines.eppc import EPPC
-    from baselines.evaluate import run_episode
+    from impact_gym.baselines.eppc import EPPC
+    from impact_gym.baselines.evaluate import run_episode
 
     conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"], valve_action="eppc-residual",
                        env_kwargs={"control_period_s": 2e-4},
-                       env_wrapper=[{"agents.features.AbsorberFeatures": {"feature_set": "eppc"}}])
+                       env_wrapper=[{"impact_gym.agents.features.AbsorberFeatures": {"feature_set": "eppc"}}])
     out = train("ppo", 512, seed=3, out=tmp_path / "run", conf_file=conf, eval_freq=0, progress_bar=False,
                 tensorboard=False)
     agent = AgentController.load(out)
@@ -458,8 +459,8 @@ def test_eppc_residual_training_run_loads_with_its_map_and_features(tmp_path: Pa
 
 def test_eppc_residual_agent_at_zero_scores_as_eppc() -> None:
     """A residual agent whose policy outputs 0 is scored by the harness exactly as EPPC (same peak force)."""
-    from baselines.eppc import EPPC
-    from baselines.evaluate import run_episode
+    from impact_gym.baselines.eppc import EPPC
+    from impact_gym.baselines.evaluate import run_episode
 
     class Zero:
         observation_space = None
@@ -483,7 +484,7 @@ def test_valve_maps_are_the_same_in_training_and_evaluation(valve_action: str) -
     episode's first observation after an autoreset)."""
     from stable_baselines3.common.vec_env import VecEnvWrapper
 
-    from agents.actions import VecValveMap
+    from impact_gym.agents.actions import VecValveMap
 
     class Capture(VecEnvWrapper):
         def reset(self):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from baselines.cli import build_parser, main
+from impact_gym.baselines.cli import build_parser, main
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -113,16 +113,16 @@ def test_python_dash_m_baselines(tmp_path: Path, scenarios: Path) -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
     out = tmp_path / "sub.json"
     proc = subprocess.run(
-        [sys.executable, "-m", "baselines", "eval", "--controller", "passive-tuned", "--scenarios", str(scenarios),
-         "--out", str(out), "--no-progress"],
+        [sys.executable, "-m", "impact_gym.baselines", "eval", "--controller", "passive-tuned", "--scenarios",
+         str(scenarios), "--out", str(out), "--no-progress"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
     assert "passive-tuned" in proc.stdout and out.is_file()
     bad = tmp_path / "bad.json"
     bad.write_text('[{"mass": 0, "velocity": 5}]')
-    proc = subprocess.run([sys.executable, "-m", "baselines", "eval", "--controller", "passive", "--scenarios",
-                           str(bad)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "-m", "impact_gym.baselines", "eval", "--controller", "passive",
+                           "--scenarios", str(bad)], cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and "entry 0" in proc.stderr and "mass" in proc.stderr
 
 
@@ -131,9 +131,9 @@ def test_eval_realism_profile_degrades_against_the_ideal_oracle(tmp_path) -> Non
     import gymnasium as gym
 
     import impact_gym
-    from baselines.cli import main
-    from baselines.evaluate import _ORACLE_PEAKS, run_episode
-    from baselines.oracle import Oracle
+    from impact_gym.baselines.cli import main
+    from impact_gym.baselines.evaluate import _ORACLE_PEAKS, run_episode
+    from impact_gym.baselines.oracle import Oracle
     from impact_gym.scenario import Scenario
 
     out_ideal, out_harsh = tmp_path / "ideal.json", tmp_path / "harsh.json"
@@ -174,7 +174,7 @@ def test_eval_realism_profile_degrades_against_the_ideal_oracle(tmp_path) -> Non
 
 
 def test_eval_realism_bad_value_is_a_clear_error(tmp_path, capsys) -> None:
-    from baselines.cli import main
+    from impact_gym.baselines.cli import main
 
     status = main(["eval", "--controller", "eppc", "--suite", "paper", "--realism", "martian", "--no-progress"])
     assert status == 2
@@ -200,8 +200,8 @@ class _CtrlC:
 
 
 def test_interrupted_compare_finishes_with_resume(tmp_path: Path, scenarios: Path, monkeypatch, capsys) -> None:
-    import baselines.controllers
-    import baselines.evaluate
+    import impact_gym.baselines.controllers
+    import impact_gym.baselines.evaluate
 
     common = ["compare", "--controllers", "passive,eppc", "--scenarios", str(scenarios), "--no-progress"]
     ref = tmp_path / "ref.json"
@@ -209,9 +209,9 @@ def test_interrupted_compare_finishes_with_resume(tmp_path: Path, scenarios: Pat
     assert not (tmp_path / "ref.json.partial.jsonl").exists()
     out, journal = tmp_path / "run.json", tmp_path / "run.json.partial.jsonl"
     args = [*common, "--out", str(out), "--csv", str(tmp_path / "run.csv")]
-    real = baselines.controllers.make_controller
+    real = impact_gym.baselines.controllers.make_controller
     with monkeypatch.context() as m:
-        m.setattr(baselines.controllers, "make_controller",
+        m.setattr(impact_gym.baselines.controllers, "make_controller",
                   lambda name, env, **kw: _CtrlC(real(name, env, **kw), 3) if name == "eppc" else real(name, env, **kw))
         capsys.readouterr()
         assert main(args) == 130
@@ -227,11 +227,11 @@ def test_interrupted_compare_finishes_with_resume(tmp_path: Path, scenarios: Pat
     assert "--resume needs --out" in capsys.readouterr().err
     # Resume: only EPPC's second scenario is played, the result is the uninterrupted run's, the journal is gone.
     played = []
-    run_episode = baselines.evaluate.run_episode
-    monkeypatch.setattr(baselines.evaluate, "run_episode",
+    run_episode = impact_gym.baselines.evaluate.run_episode
+    monkeypatch.setattr(impact_gym.baselines.evaluate, "run_episode",
                         lambda *a, **kw: played.append((kw["controller_name"], kw["scenario_name"])) or run_episode(
                             *a, **kw))
-    baselines.evaluate._ORACLE_PEAKS.clear()
+    impact_gym.baselines.evaluate._ORACLE_PEAKS.clear()
     assert main([*args, "--resume"]) == 0
     assert "resumed: 3 episode(s)" in capsys.readouterr().out
     assert played == [("eppc", "heavy-damped")]

@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 import impact_gym
-from baselines.eppc import EPPC, EPPCOptimal
 from impact_gym import decode_observation
+from impact_gym.baselines.eppc import EPPC, EPPCOptimal
 from impact_gym.physics import kernel as K
 from impact_gym.physics.params import (
     P_DAMP,
@@ -167,7 +167,7 @@ def test_double_impact_mass_tends_to_sum_without_bottoming() -> None:
     late = u > 0.07
     assert late.sum() > 50
     assert np.all(np.abs(m[late] - 6.0) < 0.1)  # M_I + M_II (Eq. 73 without disturbance)
-    from baselines.oracle import Oracle
+    from impact_gym.baselines.oracle import Oracle
 
     env = _env()
     oracle = Oracle.from_env(env)

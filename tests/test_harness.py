@@ -12,10 +12,11 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-import baselines.controllers
-import baselines.evaluate
 import impact_gym
-from baselines.evaluate import (
+import impact_gym.baselines.controllers
+import impact_gym.baselines.evaluate
+from impact_gym import PRESETS
+from impact_gym.baselines.evaluate import (
     _ORACLE_PEAKS,
     TRACE_FIELDS,
     RunResult,
@@ -37,9 +38,8 @@ from baselines.evaluate import (
     summarize,
     summary_markdown,
 )
-from baselines.oracle import Oracle
-from baselines.passive import Passive
-from impact_gym import PRESETS
+from impact_gym.baselines.oracle import Oracle
+from impact_gym.baselines.passive import Passive
 from impact_gym.physics.params import AbsorberParams
 from impact_gym.realism import RealismParams
 
@@ -254,7 +254,7 @@ def test_scenario_file_missing(tmp_path: Path) -> None:
 
 
 def test_run_files_round_trip(tmp_path: Path, passive_nominal) -> None:
-    from baselines.evaluate import RunResult
+    from impact_gym.baselines.evaluate import RunResult
 
     rec = dict(passive_nominal.record)
     run = RunResult([rec, dict(rec, controller="other")], [passive_nominal.trace, None], {"note": "x"})
@@ -355,24 +355,24 @@ class _Interrupting:
 
 
 def _interrupt(monkeypatch, controller: str, at_episode: int) -> None:
-    real = baselines.controllers.make_controller
+    real = impact_gym.baselines.controllers.make_controller
 
     def make(name, env, **kwargs):
         ctrl = real(name, env, **kwargs)
         return _Interrupting(ctrl, at_episode) if name == controller else ctrl
 
-    monkeypatch.setattr(baselines.controllers, "make_controller", make)
+    monkeypatch.setattr(impact_gym.baselines.controllers, "make_controller", make)
 
 
 def _count_episodes(monkeypatch) -> list[tuple[str, str]]:
     played: list[tuple[str, str]] = []
-    real = baselines.evaluate.run_episode
+    real = impact_gym.baselines.evaluate.run_episode
 
     def counted(*args, **kwargs):
         played.append((kwargs.get("controller_name"), kwargs.get("scenario_name")))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(baselines.evaluate, "run_episode", counted)
+    monkeypatch.setattr(impact_gym.baselines.evaluate, "run_episode", counted)
     return played
 
 

@@ -6,7 +6,7 @@ ImpactGym/PneumaticAbsorber-v0:
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   frame_stack: 2
-  env_wrapper: agents.features.AbsorberFeatures
+  env_wrapper: impact_gym.agents.features.AbsorberFeatures
   n_steps: 256
   batch_size: 2048
   n_epochs: 10

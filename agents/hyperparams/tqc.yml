@@ -7,7 +7,7 @@ ImpactGym/PneumaticAbsorber-v0:
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': False}"
-  env_wrapper: agents.features.AbsorberFeatures
+  env_wrapper: impact_gym.agents.features.AbsorberFeatures
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256

@@ -8,7 +8,7 @@ ImpactGym/PneumaticAbsorber-v0:
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   frame_stack: 2
   env_wrapper:
-    - agents.features.AbsorberFeatures:
+    - impact_gym.agents.features.AbsorberFeatures:
         feature_set: model
   n_steps: 256
   batch_size: 2048

@@ -10,7 +10,7 @@ ImpactGym/PneumaticAbsorber-v0:
   frame_stack: 2
   valve_action: rate
   env_wrapper:
-    - agents.features.AbsorberFeatures:
+    - impact_gym.agents.features.AbsorberFeatures:
         feature_set: model
   n_steps: 256
   batch_size: 2048

@@ -9,7 +9,7 @@ ImpactGym/PneumaticAbsorber-v0:
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   valve_action: hold
   env_wrapper:
-    - agents.features.AbsorberFeatures:
+    - impact_gym.agents.features.AbsorberFeatures:
         feature_set: model
   learning_rate: !!float 3e-4
   buffer_size: 300000
