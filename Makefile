@@ -10,10 +10,11 @@ export MPLBACKEND ?= Agg
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+# constraints.txt pins the exact builds of this set-up (torch: the CPU wheel); pyproject.toml only has floors.
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --upgrade pip
-	$(BIN)/python -m pip install -e ".[rl,dev]"
+	$(BIN)/python -m pip install -c constraints.txt -e ".[rl,dev]"
 	touch $(STAMP)
 
 demo: $(STAMP)

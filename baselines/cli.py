@@ -142,6 +142,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="impact-gym",
         description="Evaluate controllers of the pneumatic shock absorber testbed (impact-gym).",
     )
+    from impact_gym import __version__
+
+    parser.add_argument("--version", action="version", version=f"impact-gym {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
 

@@ -865,7 +865,7 @@ def evaluate(
         "control_period_s": control_period,
         "realism": _json_safe(env_kwargs.get("realism")),
         "wall_time_s": time.perf_counter() - t_start,
-        "impact_gym_version": getattr(impact_gym, "__version__", "0.1.0"),
+        "impact_gym_version": impact_gym.__version__,
     }
     if jr is not None:
         meta["resumed_episodes"] = n_resumed

@@ -13,7 +13,10 @@ def machine_info(load_before: tuple[float, ...], load_after: tuple[float, ...], 
     import numba
     import numpy as np
 
+    import impact_gym
+
     return {
+        "impact_gym": impact_gym.__version__,
         "cpu_count": os.cpu_count(),
         **extra,
         "load_average_before": load_before,

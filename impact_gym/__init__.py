@@ -5,6 +5,9 @@
 
 from __future__ import annotations
 
+from importlib.metadata import PackageNotFoundError
+from importlib.metadata import version as _dist_version
+
 from gymnasium.envs.registration import register, registry
 
 from .observation import OBS_FIELDS, decode_observation, encode_observation
@@ -12,6 +15,11 @@ from .physics.params import AbsorberParams
 from .realism import REALISM_PROFILES, RealismParams
 from .reward import RewardParams
 from .scenario import PRESETS, SCENARIO_KEYS, RandomizationSpec, Scenario, resolve_scenario
+
+try:
+    __version__: str = _dist_version("impact-gym")  # one source: pyproject.toml's version, via the installed metadata
+except PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "0+unknown"
 
 ENV_ID = "ImpactGym/PneumaticAbsorber-v0"
 
@@ -24,6 +32,7 @@ if ENV_ID not in registry:
 
 __all__ = [
     "ENV_ID",
+    "__version__",
     "OBS_FIELDS",
     "PRESETS",
     "REALISM_PROFILES",

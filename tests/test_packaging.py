@@ -63,3 +63,40 @@ def test_the_console_script_runs_outside_the_repository(tmp_path: Path) -> None:
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
     assert "train" in res.stdout  # the agents' subcommand is found through impact_gym.agents
+
+
+def test_version_comes_from_the_package_metadata(capsys) -> None:
+    import importlib.metadata
+
+    import pytest
+
+    import impact_gym
+    from impact_gym.baselines.cli import main
+
+    assert impact_gym.__version__ == importlib.metadata.version("impact-gym")
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"impact-gym {impact_gym.__version__}"
+
+
+def test_run_files_record_the_installed_version() -> None:
+    import impact_gym
+    from impact_gym.baselines.evaluate import evaluate, paper_suite
+
+    run = evaluate(["passive"], paper_suite()[:1], progress=False, keep_traces=False)
+    assert run.meta["impact_gym_version"] == impact_gym.__version__
+
+
+def test_distribution_metadata() -> None:
+    """SPDX license, typed, classifiers, and torch as a floor (the exact build is in constraints.txt)."""
+    import importlib.metadata
+
+    md = importlib.metadata.metadata("impact-gym")
+    assert md["License-Expression"] == "MIT"
+    assert "Typing :: Typed" in md.get_all("Classifier")
+    assert (REPO / "impact_gym" / "py.typed").is_file()
+    torch = [r.split(";")[0] for r in importlib.metadata.requires("impact-gym") if r.startswith("torch")]
+    assert torch and all("==" not in r and ">=" in r for r in torch), torch
+    assert "torch==" in (REPO / "constraints.txt").read_text()
+    assert "-c constraints.txt" in (REPO / "Makefile").read_text()
