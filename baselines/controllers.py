@@ -11,6 +11,7 @@
 | ``passive-tuned``| fixed opening with the lowest nominal peak force (cached search)| ``baselines.passive``|
 | ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle``|
 | ``oracle-reactive`` | the same, reacting to a bounced object II's return (no anticipation) | ``baselines.oracle``|
+| ``oracle-realism`` | the oracle through the episode's own valve and leak (track reference) | ``baselines.oracle_realism``|
 | ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``|
 | ``pretrained``  | ``agents/pretrained/model.zip``: PPO correcting EPPC (residual) | ``agents.policy``|
 | ``pretrained-ppo`` | ``agents/pretrained_ppo/model.zip``: PPO alone               | ``agents.policy``|
@@ -41,7 +42,7 @@ from typing import Any
 import numpy as np
 
 SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "eppc-contact", "hpc", "hpc-analog", "passive",
-                             "passive-tuned", "oracle", "oracle-reactive")
+                             "passive-tuned", "oracle", "oracle-reactive", "oracle-realism")
 _AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
 #: The shipped agents by controller name (the Agents section of the README).
 PRETRAINED: dict[str, Path] = {
@@ -88,6 +89,10 @@ def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
         from .oracle import Oracle
 
         return Oracle.from_env(env, anticipate=name == "oracle", **kwargs)
+    if name == "oracle-realism":
+        from .oracle_realism import RealismOracle
+
+        return RealismOracle.from_env(env, **kwargs)
     raise AssertionError(name)
 
 

@@ -79,6 +79,7 @@ from impact_gym.physics.params import (
     S_V1,
     S_V2,
 )
+from impact_gym.valve import FAULT_NONE, valve_advance
 
 from .base import Controller
 
@@ -108,39 +109,74 @@ def target_force(state: np.ndarray, prm: np.ndarray, anticipate: bool = True) ->
     return m * vc * vc / (2.0 * remaining) + prm[P_F_EXT], m
 
 
+# The valve the planner predicts with (``planned_area``): ``V_*`` entries of a float64 vector, the parameters of
+# ``impact_gym.valve.valve_advance``. ``IDEAL_VALVE`` is the paper's valve (the opening is the command).
+V_TAU, V_RATE, V_AREA_MIN, V_FAULT_KIND, V_FAULT_TIME, V_FAULT_FRAC = range(6)
+IDEAL_VALVE = np.array([0.0, 0.0, 0.0, float(FAULT_NONE), math.inf, 1.0])
+NO_PENDING = np.zeros(0)
+
+
 @njit(cache=True)
-def _gap(area_m2: float, state: np.ndarray, prm: np.ndarray, dt: float, work: np.ndarray, out: np.ndarray,
-         anticipate: bool) -> float:
-    """Predicted end-of-step ``F_abs - F_target`` for a constant opening (on a copy of ``state``)."""
-    work[:] = state
-    step_one(work, prm, area_m2, dt, out)
+def _valve_mean(x: float, command: float, time_s: float, dt: float, area_max: float,
+                valve: np.ndarray) -> tuple[float, float]:
+    """``(opening at the end, mean opening)`` [m^2] of the predicted valve over one step (``valve_advance``)."""
+    return valve_advance(x, command, time_s, dt, area_max, valve[V_TAU], valve[V_RATE], valve[V_AREA_MIN],
+                         int(valve[V_FAULT_KIND]), valve[V_FAULT_TIME], valve[V_FAULT_FRAC])
+
+
+@njit(cache=True)
+def _gap(command_m2: float, base: np.ndarray, opening_m2: float, prm: np.ndarray, dt: float, area_max_m2: float,
+         valve: np.ndarray, work: np.ndarray, out: np.ndarray, anticipate: bool) -> float:
+    """Predicted end-of-step ``F_abs - F_target`` for a command acting on the valve now (on a copy of ``base``)."""
+    work[:] = base
+    _, mean = _valve_mean(opening_m2, command_m2, base[S_TIME], dt, area_max_m2, valve)
+    step_one(work, prm, mean, dt, out)
     f_target, _ = target_force(work, prm, anticipate)
     return out[O_FORCE_ABS] - f_target
+
+
+@njit(cache=True)
+def planned_area(
+    state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float, anticipate: bool,
+    opening_m2: float, pending: np.ndarray, valve: np.ndarray,
+) -> tuple[float, int, bool]:
+    """``(command [m^2], phase, saturated)``: the oracle's rule through a valve model.
+
+    The valve starts at ``opening_m2``; ``pending`` are the commands already issued that act before this one
+    (its dead time, oldest first); ``valve`` its ``V_*`` parameters. The prediction plays the pending commands
+    on a copy of the state, then the rule of the module docstring picks the command of the step after them.
+    """
+    second_pending = prm[P_MASS2] > 0.0 and state[S_SECOND_ACTIVE] < 0.5 and state[S_TIME] < prm[P_T_CONTACT]
+    second_moving = state[S_SECOND_ACTIVE] > 0.5 and state[S_V2] > 0.0
+    if state[S_V1] <= 0.0 and not second_pending and not second_moving:
+        return area_max_m2, PH_OPEN, False
+    base = state.copy()
+    work = np.empty(N_STATE)
+    out = np.empty(N_OUT)
+    x = opening_m2
+    for j in range(pending.shape[0]):
+        x, mean = _valve_mean(x, pending[j], base[S_TIME], dt, area_max_m2, valve)
+        step_one(base, prm, mean, dt, out)
+    if _gap(0.0, base, x, prm, dt, area_max_m2, valve, work, out, anticipate) <= 0.0:
+        return 0.0, PH_BUILD, False
+    if _gap(area_max_m2, base, x, prm, dt, area_max_m2, valve, work, out, anticipate) >= 0.0:
+        return area_max_m2, PH_HOLD, True
+    lo, hi = 0.0, area_max_m2  # g(lo) > 0 > g(hi)
+    while hi - lo > tol_m2:
+        mid = 0.5 * (lo + hi)
+        if _gap(mid, base, x, prm, dt, area_max_m2, valve, work, out, anticipate) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi), PH_HOLD, False
 
 
 @njit(cache=True)
 def oracle_area(
     state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float, anticipate: bool = True
 ) -> tuple[float, int, bool]:
-    """``(opening [m^2], phase, saturated)`` for the coming step (rule of the module docstring)."""
-    second_pending = prm[P_MASS2] > 0.0 and state[S_SECOND_ACTIVE] < 0.5 and state[S_TIME] < prm[P_T_CONTACT]
-    second_moving = state[S_SECOND_ACTIVE] > 0.5 and state[S_V2] > 0.0
-    if state[S_V1] <= 0.0 and not second_pending and not second_moving:
-        return area_max_m2, PH_OPEN, False
-    work = np.empty(N_STATE)
-    out = np.empty(N_OUT)
-    if _gap(0.0, state, prm, dt, work, out, anticipate) <= 0.0:
-        return 0.0, PH_BUILD, False
-    if _gap(area_max_m2, state, prm, dt, work, out, anticipate) >= 0.0:
-        return area_max_m2, PH_HOLD, True
-    lo, hi = 0.0, area_max_m2  # g(lo) > 0 > g(hi)
-    while hi - lo > tol_m2:
-        mid = 0.5 * (lo + hi)
-        if _gap(mid, state, prm, dt, work, out, anticipate) > 0.0:
-            lo = mid
-        else:
-            hi = mid
-    return 0.5 * (lo + hi), PH_HOLD, False
+    """``(opening [m^2], phase, saturated)`` for the coming step on the ideal valve (module docstring)."""
+    return planned_area(state, prm, dt, area_max_m2, tol_m2, anticipate, 0.0, NO_PENDING, IDEAL_VALVE)
 
 
 class Oracle(Controller):
@@ -185,13 +221,16 @@ class Oracle(Controller):
         base = env.unwrapped if hasattr(env, "unwrapped") else env
         return cls(base.valve_area_max, base.control_period_s, base.absorber, env=base, **kwargs)
 
+    def _plan(self, sim: Any, state: np.ndarray, prm: np.ndarray) -> tuple[float, int, bool]:
+        """``(command [m^2], phase, saturated)`` for the coming step (the ideal valve)."""
+        return oracle_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2, self.anticipate)
+
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Opening [m^2] from the true state (the measurement is not used)."""
         sim = self._base_env.simulator
         state = np.ascontiguousarray(sim.state[self.env_index])
         prm = np.ascontiguousarray(sim.prm[self.env_index])
-        area, phase, saturated = oracle_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2,
-                                             self.anticipate)
+        area, phase, saturated = self._plan(sim, state, prm)
         f_target, mass = target_force(state, prm, self.anticipate)
         memory["target_force"] = f_target
         memory["phase"] = PHASES[phase]

@@ -66,6 +66,34 @@ def _advance(x: float, target: float, tau: float, rate: float, dt: float) -> tup
 
 
 @njit(cache=True)
+def valve_advance(
+    x: float,
+    target: float,
+    time_s: float,
+    dt: float,
+    area_max: float,
+    tau: float,
+    rate: float,
+    area_min: float,
+    fault_kind: int,
+    fault_time: float,
+    fault_frac: float,
+) -> tuple[float, float]:
+    """One valve over one step from opening ``x`` [m^2] for the target acting now (after the dead time):
+    ``(opening at the end, mean opening over the step)`` [m^2], with the fault and minimum opening (steps 2-4).
+
+    Also what a privileged planner predicts the valve with (``baselines.oracle_realism``).
+    """
+    faulty = fault_kind != FAULT_NONE and time_s >= fault_time
+    if faulty and fault_kind == FAULT_STUCK:
+        return x, x
+    if faulty and fault_kind == FAULT_REDUCED:
+        target = min(target, fault_frac * area_max)
+    target = max(target, area_min)
+    return _advance(x, target, tau, rate, dt)
+
+
+@njit(cache=True)
 def valve_step(
     command: np.ndarray,
     time_s: np.ndarray,
@@ -90,14 +118,8 @@ def valve_step(
         queue[i, h % length] = command[i]
         target = queue[i, (h - dead[i] + length) % length]
         head[i] = h + 1
-        faulty = fault_kind[i] != FAULT_NONE and time_s[i] >= fault_time[i]
-        if faulty and fault_kind[i] == FAULT_STUCK:
-            applied[i] = opening[i]
-            continue
-        if faulty and fault_kind[i] == FAULT_REDUCED:
-            target = min(target, fault_frac[i] * area_max)
-        target = max(target, area_min[i])
-        x_end, mean = _advance(opening[i], target, tau[i], rate[i], dt)
+        x_end, mean = valve_advance(opening[i], target, time_s[i], dt, area_max, tau[i], rate[i], area_min[i],
+                                    fault_kind[i], fault_time[i], fault_frac[i])
         opening[i] = x_end
         applied[i] = mean
 
