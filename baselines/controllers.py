@@ -11,7 +11,7 @@
 | ``passive-tuned``| fixed opening with the lowest nominal peak force (cached search)| ``baselines.passive``|
 | ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle``|
 | ``oracle-reactive`` | the same, reacting to a bounced object II's return (no anticipation) | ``baselines.oracle``|
-| ``oracle-realism`` | the oracle through the episode's own valve and leak (track reference) | ``baselines.oracle_realism``|
+| ``oracle-realism`` | the oracle through the episode's own valve and leak | ``baselines.oracle_realism``|
 | ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``|
 | ``pretrained``  | ``agents/pretrained/model.zip``: PPO correcting EPPC (residual) | ``agents.policy``|
 | ``pretrained-ppo`` | ``agents/pretrained_ppo/model.zip``: PPO alone               | ``agents.policy``|
