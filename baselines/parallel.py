@@ -1,0 +1,235 @@
+"""Where the work runs: one function mapped over a list of items, in this process, on a local process pool or
+on a Ray cluster, with the results handed back as they finish and collected in the order of the items.
+
+    backend = make_backend(workers=2)            # or make_backend(ray="local"), make_backend(ray="HOST:6379")
+    try:
+        results = ordered_map(fn, items, backend, on_result=lambda i, r: ...)
+    finally:
+        backend.close()
+
+``fn`` must be a module-level function (the process pool pickles it by name, Ray by reference) and the items
+and results picklable. ``on_result(index, result)`` runs in the calling process, in completion order, as soon as
+a result arrives (the harness writes its journal and advances its progress bar there); ``ordered_map`` returns
+the results in the order of ``items`` whatever the backend, so a parallel run writes exactly what a serial one
+does.
+
+Backends (``make_backend``):
+
+- ``SerialBackend``: in this process, in order (``workers=1``);
+- ``ProcessBackend(workers)``: a ``concurrent.futures.ProcessPoolExecutor`` of ``workers`` processes, started
+  at once: forked from a process that has one thread (no imports or numba loading again: a worker is ready in
+  milliseconds), else from a ``forkserver`` (forking a threaded process can deadlock). Scripts that use it
+  need the usual ``if __name__ == "__main__":`` guard. Workers ignore SIGINT, so Ctrl-C reaches the calling
+  process only, which stops the pool and keeps what has finished;
+- ``RayBackend(address)``: every item a Ray task (``num_cpus=1``). ``address="local"`` starts a Ray instance on
+  this machine (``num_cpus=workers`` when given) and shuts it down on ``close``; any other address joins that
+  cluster (``ray.init(address=...)``: ``HOST:6379``, ``ray://HOST:10001``, ``auto``); when Ray is already
+  initialised in this process it is used as it is. Ray is the optional ``[ray]`` extra, imported only here.
+
+At most ``window`` items are in flight at once (default 4 per worker), so a run of 100 000 episodes holds a
+few dozen pending results, not 100 000. A task that raises stops the map: the exception (a Ray task's
+original exception, not Ray's wrapper) is raised in the caller once the backend has stopped.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing as mp
+import os
+import signal
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any, Protocol, TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+RAY_MISSING = "--ray needs the optional Ray extra: pip install 'impact-gym[ray]' (ray is not installed here)"
+
+
+def default_workers() -> int:
+    """The cores this process may run on (``os.sched_getaffinity``; ``os.cpu_count`` where there is none)."""
+    try:
+        return max(len(os.sched_getaffinity(0)), 1)
+    except AttributeError:  # not on Linux
+        return max(os.cpu_count() or 1, 1)
+
+
+def check_workers(workers: Any) -> int:
+    """``workers`` as an integer >= 1; ``ValueError`` naming the field otherwise."""
+    if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
+        raise ValueError(f"--workers must be an integer >= 1, got {workers!r}")
+    return workers
+
+
+class Backend(Protocol):
+    """Runs ``fn`` on every item; yields ``(index, result)`` in completion order."""
+
+    workers: int
+
+    def imap_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]: ...
+
+    def close(self) -> None: ...
+
+
+class SerialBackend:
+    """Every item in this process, in order."""
+
+    workers = 1
+
+    def imap_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]:
+        for i, item in enumerate(items):
+            yield i, fn(item)
+
+    def close(self) -> None:
+        pass
+
+
+def _worker_init() -> None:
+    # Ctrl-C goes to the whole process group: only the parent handles it (it stops the pool, keeps the results).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+
+def _context(preload: Sequence[str]) -> Any:
+    """``fork`` from a process with one thread (the workers start at once, with everything imported), else
+    ``forkserver`` with ``preload`` imported in the server (forking a threaded process can deadlock), else
+    ``spawn``."""
+    methods = mp.get_all_start_methods()
+    if "fork" in methods and threading.active_count() == 1:
+        return mp.get_context("fork")
+    if "forkserver" in methods:
+        ctx = mp.get_context("forkserver")
+        if preload:
+            ctx.set_forkserver_preload(list(preload))
+        return ctx
+    return mp.get_context("spawn")
+
+
+class ProcessBackend:
+    """A pool of ``workers`` local processes (module docstring)."""
+
+    def __init__(self, workers: int, window: int | None = None, preload: Sequence[str] = ()) -> None:
+        self.workers = check_workers(workers)
+        self.window = window or 4 * self.workers
+        self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=_context(preload),
+                                            initializer=_worker_init)
+        # Start the workers now (a forked pool starts them all at its first task), before the caller starts
+        # threads of its own (a progress bar).
+        for fut in [self._pool.submit(os.getpid) for _ in range(self.workers)]:
+            fut.result()
+
+    def imap_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]:
+        pending: dict[cf.Future, int] = {}
+        todo = iter(enumerate(items))
+        try:
+            while True:
+                for i, item in todo:
+                    pending[self._pool.submit(fn, item)] = i
+                    if len(pending) >= self.window:
+                        break
+                if not pending:
+                    return
+                done, _ = cf.wait(pending, return_when=cf.FIRST_COMPLETED)
+                for fut in done:
+                    yield pending.pop(fut), fut.result()
+        except BaseException:
+            self.close(kill=True)
+            raise
+
+    def close(self, kill: bool = False) -> None:
+        """Stop the pool; ``kill``: without waiting for the episodes in progress (an interruption)."""
+        if kill:
+            # The executor has no public way to stop running tasks; their results are not wanted any more.
+            for proc in list(getattr(self._pool, "_processes", {}).values()):
+                proc.terminate()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def import_ray() -> Any:
+    """The ``ray`` module, or a ``ValueError`` with the one-line install hint when the extra is missing."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise ValueError(RAY_MISSING) from exc
+    return ray
+
+
+def _call(fn: Callable[[T], R], item: T) -> R:
+    return fn(item)
+
+
+class RayBackend:
+    """Every item a Ray task (module docstring)."""
+
+    def __init__(self, address: str = "local", workers: int | None = None, window: int | None = None) -> None:
+        ray = import_ray()
+        self._ray = ray
+        self._owns = not ray.is_initialized()
+        if self._owns:
+            import logging
+
+            kwargs: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING,
+                                      "log_to_driver": False}
+            if address == "local":
+                # A fresh instance on this machine, never one that happens to be running.
+                ray.init(address="local", num_cpus=check_workers(workers) if workers is not None else None,
+                         **kwargs)
+            else:
+                ray.init(address=address, **kwargs)
+        self.workers = max(int(ray.cluster_resources().get("CPU", 1)), 1)
+        self.window = window or 4 * self.workers
+        self._task = ray.remote(num_cpus=1, max_retries=0)(_call)
+
+    def imap_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]:
+        ray = self._ray
+        fn_ref = ray.put(fn)
+        pending: dict[Any, int] = {}
+        todo = iter(enumerate(items))
+        try:
+            while True:
+                for i, item in todo:
+                    pending[self._task.remote(fn_ref, item)] = i
+                    if len(pending) >= self.window:
+                        break
+                if not pending:
+                    return
+                done, _ = ray.wait(list(pending), num_returns=1)
+                for ref in done:
+                    i = pending.pop(ref)
+                    try:
+                        result = ray.get(ref)
+                    except ray.exceptions.RayTaskError as exc:
+                        cause = getattr(exc, "cause", None)
+                        raise (cause if isinstance(cause, BaseException) else exc) from None
+                    yield i, result
+        finally:
+            for ref in pending:
+                ray.cancel(ref, force=True)
+
+    def close(self) -> None:
+        if self._owns and self._ray.is_initialized():
+            self._ray.shutdown()
+
+
+def make_backend(workers: int | None = None, ray: str | None = None, preload: Sequence[str] = ()) -> Backend:
+    """``ray`` an address (or ``"local"``): a ``RayBackend``; else ``workers`` processes (default: the cores),
+    ``SerialBackend`` for one. ``preload``: modules the process pool's workers import at start."""
+    if ray is not None:
+        if not isinstance(ray, str) or not ray.strip():
+            raise ValueError(f"--ray must be 'local' or a Ray cluster address (HOST:PORT, ray://HOST:PORT, auto), "
+                             f"got {ray!r}")
+        return RayBackend(ray.strip(), workers)
+    workers = default_workers() if workers is None else check_workers(workers)
+    return SerialBackend() if workers == 1 else ProcessBackend(workers, preload=preload)
+
+
+def ordered_map(fn: Callable[[T], R], items: Sequence[T], backend: Backend,
+                on_result: Callable[[int, R], None] | None = None) -> list[R]:
+    """``[fn(x) for x in items]`` on ``backend``; ``on_result(index, result)`` as each one finishes."""
+    out: list[Any] = [None] * len(items)
+    for i, res in backend.imap_unordered(fn, items):
+        out[i] = res
+        if on_result is not None:
+            on_result(i, res)
+    return out
