@@ -10,9 +10,9 @@ import sys
 import numpy as np
 import pytest
 
-from baselines.episode_tasks import EpisodeSpec, check_controller, play
-from baselines.evaluate import random_suite
-from baselines.parallel import (
+from impact_gym.baselines.episode_tasks import EpisodeSpec, check_controller, play
+from impact_gym.baselines.evaluate import random_suite
+from impact_gym.baselines.parallel import (
     RAY_MISSING,
     ProcessBackend,
     SerialBackend,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from baselines.seed_stats import bootstrap_ci, curve_band, iqm, seed_summary
+from impact_gym.baselines.seed_stats import bootstrap_ci, curve_band, iqm, seed_summary
 
 
 def test_iqm_is_the_mean_of_the_middle_half() -> None:
