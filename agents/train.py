@@ -35,7 +35,7 @@ HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 OFF_POLICY = ("sac", "td3", "tqc")
 ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper", "policy_kwargs",
                  "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std", "valve_increment",
-                 "valve_action")
+                 "valve_action", "realism_mix", "eval_realism", "init_from")
 
 
 def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str, Any]:
@@ -95,7 +95,8 @@ def feature_set_of(hp: dict[str, Any]) -> str:
 
 
 def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", valve_increment: float = 0.0,
-                 feature_set: str = "basic", valve_action: str = "absolute", **env_kwargs: Any):
+                 feature_set: str = "basic", valve_action: str = "absolute", realism_mix: Any = None,
+                 **env_kwargs: Any):
     """The training vec env before normalisation: native (or DummyVecEnv) -> monitor -> features -> stack."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
 
@@ -104,6 +105,10 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
 
     if vec == "native":
         native = NativeVecEnv(n_envs, seed=seed, **env_kwargs)
+        if realism_mix is not None:  # domain randomisation over realism (agents/realism_mix.py)
+            from .realism_mix import install_realism_mix
+
+            install_realism_mix(native.venv, realism_mix)
         base = native.venv.unwrapped
         venv = VecMonitor(native)
         if valve_increment:
@@ -127,6 +132,8 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
         venv.seed(seed)
     else:
         raise ValueError(f"vec must be 'native' or 'dummy', got {vec!r}")
+    if realism_mix is not None and vec != "native":
+        raise ValueError("realism_mix needs the native vector env (--vec native)")
     if frame_stack > 1:
         venv = VecFrameStack(venv, n_stack=frame_stack)
     return venv
@@ -203,8 +210,11 @@ def train(
         raise ValueError(f"valve_action {valve_action!r} needs the native vector env (--vec native) and no "
                          "valve_increment")
     feature_set = feature_set_of(hp)
+    from .realism_mix import run_realism_mix
+
+    realism_mix = run_realism_mix(hp, resume)
     venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, valve_increment=valve_increment,
-                        feature_set=feature_set, valve_action=valve_action, **env_kwargs)
+                        feature_set=feature_set, valve_action=valve_action, realism_mix=realism_mix, **env_kwargs)
     algo_kwargs = algo_kwargs_from(hp)
     cls = algo_class(algo)
     tb = str(out / "tb") if tensorboard else None
@@ -236,15 +246,23 @@ def train(
         "seed": seed,
         "n_envs": n_envs,
         "total_timesteps": total,
+        "realism_mix": realism_mix.spec if realism_mix is not None else None,
         "hyperparams": {k: (v if isinstance(v, (int, float, str, bool, type(None))) else str(v))
                         for k, v in hp.items()},
         "command": " ".join(shlex.quote(a) for a in sys.argv),
     }
+    if resume is None and hp.get("init_from"):  # fine-tuning a trained agent (agents/warm_start.py)
+        from .warm_start import warm_start
+
+        meta["init_from"] = {"path": str(hp["init_from"]),
+                             "num_timesteps": warm_start(model, venv, hp["init_from"], meta).get("num_timesteps")}
     callbacks = [CheckpointRunCallback(out, meta, every=checkpoint_freq, replay=algo in OFF_POLICY,
                                        keep=keep_checkpoints)]
     if eval_freq > 0:
+        # eval_realism: the track the best checkpoint is picked on (a realism profile name or dict).
+        eval_kwargs = {**env_kwargs, **({"realism": hp["eval_realism"]} if "eval_realism" in hp else {})}
         callbacks.append(SuiteEvalCallback(out, meta, every=eval_freq, episodes=eval_episodes,
-                                           env_kwargs=env_kwargs))
+                                           env_kwargs=eval_kwargs))
     t0 = time.time()
     if remaining > 0:
         model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress_bar,

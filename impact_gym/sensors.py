@@ -123,8 +123,8 @@ def sense_batch(
                 s += bias[i, j]
             if std[i, j] != 0.0:
                 s += std[i, j] * gaussian(keys[i], counter[i], j)
-            if quant[j] > 0.0:
-                s = quant[j] * math.floor(s / quant[j] + 0.5)
+            if quant[i, j] > 0.0:
+                s = quant[i, j] * math.floor(s / quant[i, j] + 0.5)
             meas[j] = s
         if reset:
             for k in range(length):
@@ -147,7 +147,8 @@ class SensorBatch:
     def __init__(self, n: int, control_period_s: float, quantization: np.ndarray, max_delay_steps: int) -> None:
         self.n = n
         self.dt = float(control_period_s)
-        self.quant = np.ascontiguousarray(quantization, dtype=np.float64)
+        # Per row: the rows of one batch may use different steps (a realism mix draws a profile per episode).
+        self.quant = np.tile(np.asarray(quantization, dtype=np.float64), (n, 1))
         self.accel_alpha = np.ones(n)
         self.accel_state = np.zeros(n)
         self.std = np.zeros((n, N_OBS))
