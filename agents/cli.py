@@ -12,7 +12,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--algo", choices=ALGOS, default="ppo")
     p.add_argument("--timesteps", type=int, default=None, help="total env steps (default: the YAML's n_timesteps)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="run directory (model.zip, vecnormalize.pkl, agent.json, tb/)")
+    p.add_argument("--out", required=True, help="run directory (model.zip, vecnormalize.json, agent.json, tb/)")
     p.add_argument("--conf-file", default=None, help="rl-zoo3 YAML (default agents/hyperparams/<algo>.yml)")
     p.add_argument("--resume", default=None, help="continue the run saved in this directory")
     p.add_argument("--n-envs", type=int, default=None)
@@ -23,6 +23,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-checkpoints", action="store_true", help="keep every checkpoint in DIR/checkpoints/")
     p.add_argument("--no-progress", action="store_true")
     p.add_argument("--no-tensorboard", action="store_true")
+    p.add_argument("--trust-model", action="store_true",
+                   help="with --resume: also load pickled files of the run (vecnormalize.pkl, replay_buffer.pkl); "
+                        "a pickle can run any code, use only for files you trust (docs/security.md)")
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -1,17 +1,21 @@
 """A trained agent as a controller: the SB3 model with the preprocessing it was trained with.
 
-A run directory (``impact_gym.agents.train``) holds ``model.zip``, ``vecnormalize.pkl`` (observation statistics) and
-``agent.json`` (algorithm, frame stack, feature set, valve map, env settings: absorber and control period).
+A run directory (``impact_gym.agents.train``) holds ``model.zip``, ``vecnormalize.json`` (observation statistics,
+``impact_gym.agents.normalization``) and ``agent.json`` (algorithm, frame stack, feature set, valve map, env settings:
+absorber and control period).
 ``AgentController.load(path)`` accepts the directory or the zip inside it and rebuilds, for raw env
 observations, exactly the training pipeline ``features -> frame stack -> normalisation -> policy -> valve map``,
 so the harness scores it through the same ``predict(obs, state, episode_start, deterministic)`` call as the
 scripted controllers.
+
+Loading runs no code from the files (``docs/security.md``): the zip through ``impact_gym.agents.sb3_zip`` (no pickled
+entry is unpickled), the statistics from JSON; ``trust_model=True`` also accepts pickled files (a third-party
+``vecnormalize.pkl``, a zip with entries only unpickling can read), with a warning.
 """
 
 from __future__ import annotations
 
 import json
-import pickle
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +24,9 @@ import numpy as np
 from .actions import VALVE_MAPS, absolute_action, check_valve_action
 from .cli import ALGOS
 from .features import absorber_features, check_feature_set, feature_width
+from .normalization import load_stats
+from .sb3_zip import load_model, read_data
+from .trust import UntrustedFileError
 
 
 def algo_class(name: str):
@@ -35,6 +42,13 @@ def algo_class(name: str):
     if name not in classes:
         raise ValueError(f"algo must be one of {list(ALGOS)}, got {name!r}")
     return classes[name]
+
+
+def _algos_by_policy(model_path: Path) -> list[str]:
+    """Every algorithm, the one whose policy module the zip names first (a bare zip has no agent.json)."""
+    entry = read_data(model_path).get("policy_class")
+    module = str(entry.get("__module__", "")) if isinstance(entry, dict) else ""
+    return sorted(ALGOS, key=lambda a: f".{a}." not in module)
 
 
 def _config_of(meta: dict[str, Any]):
@@ -71,8 +85,11 @@ class AgentController:
         self._stack: np.ndarray | None = None
 
     @classmethod
-    def load(cls, path: str | Path, device: str = "cpu") -> AgentController:
-        """From a run directory or its ``model.zip``; clear errors for missing or incompatible files."""
+    def load(cls, path: str | Path, device: str = "cpu", trust_model: bool = False) -> AgentController:
+        """From a run directory or its ``model.zip``; clear errors for missing or incompatible files.
+
+        ``trust_model``: also load pickled content (module docstring); only for files the user trusts.
+        """
         path = Path(path)
         run_dir = path if path.is_dir() else path.parent
         model_path = path if path.suffix == ".zip" else run_dir / "model.zip"
@@ -80,25 +97,26 @@ class AgentController:
             raise FileNotFoundError(f"no model file at {model_path} (expected a run directory or a .zip)")
         meta_path = run_dir / "agent.json"
         meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+        if not isinstance(meta, dict):
+            raise ValueError(f"{meta_path}: expected a JSON object")
         errors = []
-        candidates = [meta["algo"]] if "algo" in meta else list(ALGOS)
+        candidates = [str(meta["algo"])] if "algo" in meta else _algos_by_policy(model_path)
         model = None
         for algo in candidates:
             try:
-                model = algo_class(algo).load(str(model_path), device=device)
+                model = load_model(algo_class(algo), model_path, trust_model=trust_model, device=device)
                 meta.setdefault("algo", algo)
                 break
+            except UntrustedFileError:
+                raise
             except Exception as exc:  # noqa: BLE001 - try the next algorithm, report all at the end
-                errors.append(f"{algo}: {type(exc).__name__}: {exc}")
+                errors.append(f"{algo}: {type(exc).__name__}: {(str(exc).strip().splitlines() or [''])[0]}")
         if model is None:
             raise ValueError(f"could not load {model_path} as any of {candidates}: " + "; ".join(errors))
         obs_rms, clip_obs, eps = None, 10.0, 1e-8
-        norm_path = run_dir / "vecnormalize.pkl"
-        if norm_path.is_file():
-            with norm_path.open("rb") as fh:
-                vecnorm = pickle.load(fh)
-            if getattr(vecnorm, "norm_obs", True):
-                obs_rms, clip_obs, eps = vecnorm.obs_rms, vecnorm.clip_obs, vecnorm.epsilon
+        stats = load_stats(run_dir, trust_model=trust_model)
+        if stats is not None and stats["norm_obs"]:
+            obs_rms, clip_obs, eps = stats["obs_rms"], stats["clip_obs"], stats["epsilon"]
         agent = cls(model, meta, obs_rms, clip_obs, eps)
         expected = model.observation_space.shape
         got = (agent._width() * agent.frame_stack,)
@@ -125,11 +143,14 @@ class AgentController:
             self._stack[np.asarray(episode_start, dtype=bool).reshape(-1)] = 0.0
         self._stack = np.roll(self._stack, shift=-width, axis=-1)
         self._stack[:, -width:] = x
-        out = self._stack.copy()
-        if self.obs_rms is not None:
-            out = np.clip((out - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
-                          -self.clip_obs, self.clip_obs).astype(np.float32)
-        return out
+        return self.normalise(self._stack.copy())
+
+    def normalise(self, x: np.ndarray) -> np.ndarray:
+        """Stacked inputs to the policy's (VecNormalize's rule with the saved statistics)."""
+        if self.obs_rms is None:
+            return x
+        return np.clip((x - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon),
+                       -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:

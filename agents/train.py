@@ -10,8 +10,13 @@ The training env is the native vector env through ``NativeVecEnv`` (SB3 same-ste
 then ``VecMonitor`` (raw episode returns), the valve map if any (``VecValveMap``, ``VecIncrementalValve``),
 ``VecAbsorberFeatures``, ``VecFrameStack`` and ``VecNormalize``
 (observations only: the reward is already normalised by the scenario). Every checkpoint writes the model,
-the normalisation statistics and, for off-policy algorithms, the replay buffer, each through a temporary
-file and a rename, so an interrupted run leaves no torn file and ``--resume DIR`` continues where it stopped.
+the normalisation statistics (``vecnormalize.json``) and, for off-policy algorithms, the replay buffer
+(``replay_buffer.npz``), each through a temporary file and a rename, so an interrupted run leaves no torn file
+and ``--resume DIR`` continues where it stopped.
+
+Files are data (``docs/security.md``): the YAML's ``policy_kwargs`` and ``normalize`` strings are parsed by
+``impact_gym.agents.literal_kwargs`` (never evaluated), and ``--resume`` loads the model, statistics and buffer without
+unpickling (pickled files of older runs only with ``--trust-model``).
 """
 
 from __future__ import annotations
@@ -29,6 +34,8 @@ import numpy as np
 
 from impact_gym import ENV_ID
 
+from .literal_kwargs import parse_kwargs
+from .normalization import JSON_NAME, save_stats
 from .policy import ALGOS, AgentController, algo_class
 
 HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
@@ -36,6 +43,8 @@ OFF_POLICY = ("sac", "td3", "tqc")
 ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper", "policy_kwargs",
                  "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std", "valve_increment",
                  "valve_action", "realism_mix", "eval_realism", "init_from")
+#: Constructor arguments a resumed model takes from the YAML rather than from its zip's pickled entries.
+RESUMED_FROM_YAML = ("learning_rate", "clip_range", "clip_range_vf", "action_noise", "train_freq")
 
 
 def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str, Any]:
@@ -51,15 +60,20 @@ def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str
     return dict(data[ENV_ID])
 
 
-def _policy_kwargs(spec: Any) -> dict[str, Any]:
-    """rl-zoo3 writes policy_kwargs as a Python expression string; evaluate it with only dict/nn in scope."""
-    if spec is None:
-        return {}
-    if isinstance(spec, dict):
-        return spec
-    import torch.nn as nn
+NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
 
-    return eval(spec, {"__builtins__": {}}, {"dict": dict, "nn": nn})  # noqa: S307 - trusted project file
+
+def normalize_kwargs(spec: Any) -> dict[str, Any]:
+    """VecNormalize arguments from rl-zoo3's ``normalize`` (a bool, or a dict or dict-string of arguments);
+    ours default to observations only."""
+    kwargs = {"norm_obs": bool(spec), "norm_reward": False}
+    if isinstance(spec, (str, dict)):
+        given = parse_kwargs(spec, "normalize")
+        unknown = sorted(set(given) - set(NORMALIZE_KEYS))
+        if unknown:
+            raise ValueError(f"normalize: unknown keys {unknown}; accepted: {list(NORMALIZE_KEYS)}")
+        kwargs.update(given)
+    return kwargs
 
 
 def algo_kwargs_from(hp: dict[str, Any]) -> dict[str, Any]:
@@ -152,11 +166,14 @@ def save_run(model: Any, venv: Any, out: Path, meta: dict[str, Any], replay: boo
     tmp_model = out / "model.tmp.zip"
     model.save(str(tmp_model))
     os.replace(tmp_model, out / "model.zip")
-    _atomic_write(out / "vecnormalize.pkl", lambda p: venv.save(str(p)))
-    if replay and hasattr(model, "save_replay_buffer"):
-        tmp = out / "replay_buffer.tmp.pkl"
-        model.save_replay_buffer(str(tmp))
-        os.replace(tmp, out / "replay_buffer.pkl")
+    _atomic_write(out / JSON_NAME, lambda p: save_stats(venv, p))
+    if replay and getattr(model, "replay_buffer", None) is not None:
+        from .replay_buffer import NPZ_NAME, save_buffer
+
+        # np.savez appends ".npz" to a path without it: the temporary name keeps the suffix.
+        tmp = out / "replay_buffer.tmp.npz"
+        save_buffer(model.replay_buffer, tmp)
+        os.replace(tmp, out / NPZ_NAME)
     meta = {**meta, "num_timesteps": int(model.num_timesteps)}
     _atomic_write(out / "agent.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
 
@@ -177,12 +194,17 @@ def train(
     progress_bar: bool = True,
     tensorboard: bool = True,
     verbose: int = 0,
+    trust_model: bool = False,
 ) -> Path:
-    """Train (or resume) and save into ``out``; returns the run directory."""
+    """Train (or resume) and save into ``out``; returns the run directory.
+
+    ``trust_model``: resuming, also load the pickled files of an older run (``vecnormalize.pkl``,
+    ``replay_buffer.pkl``, zip entries only unpickling reads); only for files the user trusts."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from . import normalization
     from .callbacks import CheckpointRunCallback, SuiteEvalCallback
 
     algo = algo.lower()
@@ -195,11 +217,8 @@ def train(
     total = int(timesteps if timesteps is not None else float(hp.get("n_timesteps", 100_000)))
     frame_stack = int(hp.get("frame_stack", 1))
     env_kwargs = dict(hp.get("env_kwargs", {}) or {})
-    normalize = hp.get("normalize", True)
-    # rl-zoo3: a bool, or a dict expression of VecNormalize arguments; ours default to observations only.
-    norm_kwargs = {"norm_obs": bool(normalize), "norm_reward": False}
-    if isinstance(normalize, str):
-        norm_kwargs.update(_policy_kwargs(normalize))
+    norm_kwargs = normalize_kwargs(hp.get("normalize", True))
+    policy_kwargs = parse_kwargs(hp.get("policy_kwargs"), "policy_kwargs")
     valve_increment = float(hp.get("valve_increment", 0.0))
     if valve_increment and vec != "native":
         raise ValueError("valve_increment (incremental valve actions) needs the native vector env (--vec native)")
@@ -222,16 +241,22 @@ def train(
     previous_wall_time_s = _previous_wall_time(resume)
     if resume is not None:
         rdir = Path(resume)
-        venv = VecNormalize.load(str(rdir / "vecnormalize.pkl"), venv)
-        model = cls.load(str(rdir / "model.zip"), env=venv, device="cpu", tensorboard_log=tb)
-        if algo in OFF_POLICY and (rdir / "replay_buffer.pkl").is_file():
-            model.load_replay_buffer(str(rdir / "replay_buffer.pkl"))
+        from .replay_buffer import load_buffer
+        from .sb3_zip import load_model
+
+        venv = normalization.wrap(venv, rdir, trust_model=trust_model)
+        # The schedules, noise and training frequency are the YAML's (the zip's pickled ones are not read).
+        overrides = {k: v for k, v in algo_kwargs.items() if k in RESUMED_FROM_YAML}
+        model = load_model(cls, rdir / "model.zip", trust_model=trust_model, overrides=overrides, env=venv,
+                           device="cpu", tensorboard_log=tb)
+        if algo in OFF_POLICY:
+            load_buffer(model, rdir, trust_model=trust_model)
         remaining = max(total - model.num_timesteps, 0)
         reset_num_timesteps = False
     else:
         venv = VecNormalize(venv, gamma=float(hp.get("gamma", 0.99)), **norm_kwargs)
         model = cls(hp.get("policy", "MlpPolicy"), venv, seed=seed, device="cpu", verbose=verbose,
-                    tensorboard_log=tb, policy_kwargs=_policy_kwargs(hp.get("policy_kwargs")), **algo_kwargs)
+                    tensorboard_log=tb, policy_kwargs=policy_kwargs, **algo_kwargs)
         remaining = total
         reset_num_timesteps = True
     meta = {
@@ -255,7 +280,8 @@ def train(
         from .warm_start import warm_start
 
         meta["init_from"] = {"path": str(hp["init_from"]),
-                             "num_timesteps": warm_start(model, venv, hp["init_from"], meta).get("num_timesteps")}
+                             "num_timesteps": warm_start(model, venv, hp["init_from"], meta,
+                                                           trust_model=trust_model).get("num_timesteps")}
     callbacks = [CheckpointRunCallback(out, meta, every=checkpoint_freq, replay=algo in OFF_POLICY,
                                        keep=keep_checkpoints)]
     if eval_freq > 0:
@@ -289,7 +315,7 @@ def run_from_args(args: argparse.Namespace) -> int:
                 n_envs=args.n_envs, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
                 checkpoint_freq=args.checkpoint_freq, vec=args.vec,
                 keep_checkpoints=args.keep_checkpoints, progress_bar=not args.no_progress,
-                tensorboard=not args.no_tensorboard)
+                tensorboard=not args.no_tensorboard, trust_model=args.trust_model)
     agent = AgentController.load(out)
     print(f"saved {agent.meta['algo']} agent after {agent.model.num_timesteps} steps to {out}")
     return 0

@@ -25,12 +25,14 @@ def resolve_init_from(init_from: str | Path) -> Path:
     return path
 
 
-def warm_start(model: Any, venv: Any, init_from: str | Path, meta: dict[str, Any]) -> dict[str, Any]:
+def warm_start(model: Any, venv: Any, init_from: str | Path, meta: dict[str, Any],
+               trust_model: bool = False) -> dict[str, Any]:
     """Copy the parent's policy weights into ``model`` and its observation statistics into ``venv``
-    (a ``VecNormalize``); returns the parent's ``agent.json`` (for the run's record)."""
+    (a ``VecNormalize``); returns the parent's ``agent.json`` (for the run's record). The parent is loaded as
+    data (``trust_model``: also its pickled files, ``docs/security.md``)."""
     from .policy import AgentController
 
-    parent = AgentController.load(resolve_init_from(init_from))
+    parent = AgentController.load(resolve_init_from(init_from), trust_model=trust_model)
     pmeta = parent.meta
     differ = {k: (pmeta.get(k), meta.get(k)) for k in _SAME if pmeta.get(k) != meta.get(k)}
     if differ:

@@ -36,8 +36,12 @@ a journal written for another suite, other controllers, another control period o
 files are written the journal is deleted. Without ``--resume`` an existing journal is an error (resume, or
 delete it to start over); ``--resume`` with no journal just runs.
 
-Errors (unknown controller, bad scenario file, missing run file...) print ``impact-gym: error: ...`` and exit
-with status 2.
+Errors (unknown controller, bad scenario file, missing run file...) print one line ``impact-gym: error: ...``
+and exit with status 2.
+
+Model files are data (``docs/security.md``): ``eval``/``compare``/``demo`` load an SB3 zip without unpickling
+any of it and its normalisation from ``vecnormalize.json``; ``--trust-model`` also accepts pickled content (a
+third-party ``vecnormalize.pkl``, zip entries only unpickling reads), printing one warning line per file.
 
 Extending: another package adds a subcommand with a function ``add_<name>_parser(subparsers)`` that creates
 its parser and sets ``func`` (``args -> exit status``) with ``set_defaults``; list it in ``PLUGIN_PARSERS``
@@ -111,6 +115,13 @@ def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
     return {"realism": spec}
 
 
+def _add_trust_arg(p: Any) -> None:
+    p.add_argument("--trust-model", action="store_true",
+                   help="also load pickled content of model files (a third-party vecnormalize.pkl, zip entries only "
+                        "unpickling reads): a pickle can run any code, use only for files you trust "
+                        "(docs/security.md)")
+
+
 def _add_suite_args(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("scenarios")
     g.add_argument("--suite", default="paper", choices=["paper", "random", "paper+random"],
@@ -119,6 +130,7 @@ def _add_suite_args(p: argparse.ArgumentParser) -> None:
     g.add_argument("--seed", type=int, default=0, help="seed of the random suite (default 0)")
     g.add_argument("--scenarios", metavar="FILE.json", default=None,
                    help="JSON list of scenario dicts (keys of impact_gym.scenario, optional 'name'); overrides --suite")
+    _add_trust_arg(p)
     g.add_argument("--control-period", type=float, default=None, metavar="S",
                    help="control period [s] (default: the env's, 1e-4)")
     _add_realism_arg(g)
@@ -176,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help=f"figures for the first N random scenarios (default {DEMO_RANDOM_FIGURES})")
     p.add_argument("--control-period", type=float, default=None, metavar="S", help="control period [s]")
     _add_realism_arg(p)
+    _add_trust_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_resume_arg(p)
     p.set_defaults(func=cmd_demo)
@@ -237,7 +250,7 @@ def _run_and_report(controllers: list[str], args: argparse.Namespace, title: str
     journal = _journal(args, args.out)
     run = evaluate(controllers, suite, control_period_s=args.control_period, progress=not args.no_progress,
                    keep_traces=bool(args.out or args.plots), env_kwargs=_env_kwargs(args), journal=journal,
-                   resume=args.resume)
+                   resume=args.resume, trust_model=args.trust_model)
     if run.meta.get("resumed_episodes"):
         console.print(f"resumed: {run.meta['resumed_episodes']} episode(s) from {journal}")
     rows = summarize(run.records)
@@ -314,7 +327,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     journal = _journal(args, out / "run.json")
     run = evaluate(names, suite, control_period_s=args.control_period, progress=not args.no_progress,
-                   env_kwargs=_env_kwargs(args), journal=journal, resume=args.resume)
+                   env_kwargs=_env_kwargs(args), journal=journal, resume=args.resume, trust_model=args.trust_model)
     if run.meta.get("resumed_episodes"):
         console.print(f"resumed: {run.meta['resumed_episodes']} episode(s) from {journal}")
     run.meta["suite"] = f"paper (all {sum(e.group.startswith('paper') for e in suite)} presets) + random " \
@@ -349,16 +362,29 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def one_line(exc: BaseException | str) -> str:
+    """A message on one line (library errors, e.g. torch's, span several)."""
+    return " ".join(str(exc).split())
+
+
+def _show_warning(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+    print(f"impact-gym: warning: {one_line(message)}", file=sys.stderr)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``impact-gym`` console script; returns the exit status."""
+    import warnings
+
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MPLBACKEND", "Agg")
     parser = build_parser()
     args = parser.parse_args(list(argv) if argv is not None else None)
     try:
-        status = args.func(args)
+        with warnings.catch_warnings():
+            warnings.showwarning = _show_warning
+            status = args.func(args)
     except (CLIError, ValueError, FileNotFoundError) as exc:
-        print(f"impact-gym: error: {exc}", file=sys.stderr)
+        print(f"impact-gym: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         journal = getattr(args, "journal", None)

@@ -23,14 +23,15 @@ oracle also keeps the env to read its true state) and is called through the same
 SB3 models (``PATH.zip``, a run directory holding ``model.zip``, the shipped agents ``pretrained`` and
 ``pretrained-ppo``) are loaded by ``impact_gym.agents.policy.AgentController.load``, the one loader of the project: with
 an ``agent.json`` beside the zip (a run directory of ``impact_gym.agents.train``, or ``agents/pretrained/``:
-``model.zip``,
-``vecnormalize.pkl``, ``agent.json``) it rebuilds the training preprocessing (features, valve map, frame stack,
-normalisation), with the control period of the env it is built for (an ``eppc`` feature or ``eppc-residual`` map
-runs EPPC for that env, as the ``eppc`` controller would); a bare zip is taken as a policy
+``model.zip``, ``vecnormalize.json``, ``agent.json``) it rebuilds the training preprocessing (features, valve map,
+frame stack, normalisation), with the control period of the env it is built for (an ``eppc`` feature or
+``eppc-residual`` map runs EPPC for that env, as the ``eppc`` controller would); a bare zip is taken as a policy
 of the raw observation (no features, no frame stack), its algorithm found by trying PPO, SAC, TD3 and TQC in
-turn, normalised by a ``vecnormalize.pkl`` beside it if there is one. This module adds clear errors: no such
-file, not a loadable SB3 model, a model whose input or action shape does not fit the env (naming both
-shapes), an unreadable or mismatched ``vecnormalize.pkl``, and the missing ``[rl]`` extras.
+turn (the one its policy names first), normalised by a ``vecnormalize.json`` beside it if there is one. No code
+from these files runs (``docs/security.md``): a pickled ``vecnormalize.pkl``, or a zip entry that only
+unpickling can read, is refused unless ``trust_model=True`` (``--trust-model``). This module adds clear
+errors: no such file, not a loadable SB3 model, a model whose input or action shape does not fit the env
+(naming both shapes), an unreadable or mismatched normalisation file, and the missing ``[rl]`` extras.
 """
 
 from __future__ import annotations
@@ -96,8 +97,10 @@ def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
     raise AssertionError(name)
 
 
-def make_controller(name_or_path: str | Path, env: Any, **kwargs: Any) -> Any:
-    """A controller for ``env`` by registry name or SB3 model path (module table); clear errors otherwise."""
+def make_controller(name_or_path: str | Path, env: Any, trust_model: bool = False, **kwargs: Any) -> Any:
+    """A controller for ``env`` by registry name or SB3 model path (module table); clear errors otherwise.
+
+    ``trust_model``: a model file may also hold pickled content (module docstring; ``--trust-model``)."""
     spec = str(name_or_path)
     if spec in SCRIPTED:
         return _scripted(spec, env, **kwargs)
@@ -110,14 +113,14 @@ def make_controller(name_or_path: str | Path, env: Any, **kwargs: Any) -> Any:
         return load_sb3_controller(PRETRAINED[spec], env)
     path = Path(spec)
     if path.suffix == ".zip" or path.is_dir() or path.exists():
-        return load_sb3_controller(path, env)
+        return load_sb3_controller(path, env, trust_model=trust_model)
     raise ValueError(
         f"unknown controller {spec!r}: expected one of {available_controllers()} or the path of an SB3 model "
         "(.zip)"
     )
 
 
-def load_sb3_controller(path: str | Path, env: Any) -> Any:
+def load_sb3_controller(path: str | Path, env: Any, trust_model: bool = False) -> Any:
     """An SB3 model file (or a run directory holding ``model.zip``) as a controller for ``env``.
 
     ``impact_gym.agents.policy.AgentController.load`` (module docstring); its errors are turned into clear
@@ -137,14 +140,20 @@ def load_sb3_controller(path: str | Path, env: Any) -> Any:
         from impact_gym.agents.policy import AgentController
     except ImportError as exc:
         raise ValueError(f"{needs}: {exc}") from exc
-    meta_path, norm_path = zip_path.parent / "agent.json", zip_path.parent / "vecnormalize.pkl"
+    from impact_gym.agents.trust import UntrustedFileError
+
+    meta_path = zip_path.parent / "agent.json"
     try:
-        agent = AgentController.load(zip_path)
+        agent = AgentController.load(zip_path, trust_model=trust_model)
+    except UntrustedFileError:
+        raise
     except json.JSONDecodeError as exc:
         raise ValueError(f"{meta_path}: not valid JSON: {exc}") from exc
     except ImportError as exc:
         raise ValueError(f"{needs}: {exc}") from exc
     except ValueError as exc:
+        if str(exc).startswith(f"{zip_path} "):  # names the file already
+            raise
         msg = str(exc).removeprefix(f"{zip_path}: ")
         if msg.startswith("could not load"):  # every algorithm failed
             raise ValueError(f"{zip_path} is not a loadable SB3 model ({', '.join(SB3_ALGOS)} tried): {msg}") from exc
@@ -152,9 +161,8 @@ def load_sb3_controller(path: str | Path, env: Any) -> Any:
             raise ValueError(f"{zip_path}: incompatible model: {msg}; the env gives observations of shape "
                              f"{obs_shape}") from exc
         raise ValueError(f"{zip_path}: {msg}") from exc
-    except Exception as exc:  # noqa: BLE001 - the model loaded (errors above): unpickling vecnormalize.pkl failed
-        what = f"{norm_path}: not a readable VecNormalize file" if norm_path.is_file() else f"{zip_path}: not loadable"
-        raise ValueError(f"{what}: {type(exc).__name__}: {exc}") from exc
+    except Exception as exc:  # noqa: BLE001 - the model loaded (errors above): a trusted pickle failed
+        raise ValueError(f"{zip_path} or its vecnormalize.pkl: not loadable: {type(exc).__name__}: {exc}") from exc
     m_obs = tuple(agent.model.observation_space.shape)
     m_act = tuple(agent.model.action_space.shape)
     # Built for the env it will run in, like the scripted controllers: its EPPC prior (the ``eppc`` features and
@@ -163,6 +171,6 @@ def load_sb3_controller(path: str | Path, env: Any) -> Any:
     if m_act != act_shape:
         raise ValueError(f"{zip_path}: incompatible model: its action space has shape {m_act}, the env's {act_shape}")
     if agent.obs_rms is not None and tuple(np.shape(agent.obs_rms.mean)) != m_obs:
-        raise ValueError(f"{norm_path}: observation statistics of shape {np.shape(agent.obs_rms.mean)}, the model "
-                         f"expects observations of shape {m_obs}")
+        raise ValueError(f"{zip_path.parent}: observation statistics of shape {np.shape(agent.obs_rms.mean)}, the "
+                         f"model expects observations of shape {m_obs}")
     return agent

@@ -743,6 +743,7 @@ def evaluate(
     env_kwargs: dict[str, Any] | None = None,
     journal: str | Path | None = None,
     resume: bool = False,
+    trust_model: bool = False,
 ) -> RunResult:
     """Every controller on every scenario; records with the oracle's peak ratio (oracle run once per scenario).
 
@@ -761,7 +762,8 @@ def evaluate(
     ``journal``: append every finished episode (and oracle reference) to this file, fsynced per episode;
     ``resume``: take the episodes an earlier, interrupted run with the same arguments left there and play only
     the rest (module docstring, "Journal"; ``meta["resumed_episodes"]`` counts them). The journal is left in
-    place (``remove_journal`` once the results are saved).
+    place (``remove_journal`` once the results are saved). ``trust_model``: model files may hold pickled content
+    (``make_controller``; ``docs/security.md``).
     """
     from .controllers import make_controller
     from .oracle import Oracle
@@ -803,7 +805,7 @@ def evaluate(
         for name in names:
             if name != "oracle" and any(plan[p][0] == name for p in pending):
                 envs[name] = make_env(control_period_s, **env_kwargs)
-                ctrls[name] = make_controller(name, envs[name])
+                ctrls[name] = make_controller(name, envs[name], trust_model=trust_model)
         oracle_plan = {plan[p][1]: p for p in pending if plan[p][0] == "oracle"}  # entry index -> plan index
         ref_runs = {i for i, e in enumerate(entries)
                     if i in oracle_plan or _oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS}

@@ -22,8 +22,9 @@ def measure(algo: str, vec: str, steps: int, n_envs: int) -> float:
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from impact_gym.agents.literal_kwargs import parse_kwargs
     from impact_gym.agents.policy import algo_class
-    from impact_gym.agents.train import _policy_kwargs, algo_kwargs_from, load_hyperparams, make_vec_env
+    from impact_gym.agents.train import algo_kwargs_from, load_hyperparams, make_vec_env
 
     torch.set_num_threads(1)
     hp = load_hyperparams(algo)
@@ -32,7 +33,7 @@ def measure(algo: str, vec: str, steps: int, n_envs: int) -> float:
     if "learning_starts" in kwargs:
         kwargs["learning_starts"] = min(kwargs["learning_starts"], steps // 4)
     model = algo_class(algo)("MlpPolicy", venv, seed=0, device="cpu",
-                             policy_kwargs=_policy_kwargs(hp.get("policy_kwargs")), **kwargs)
+                             policy_kwargs=parse_kwargs(hp.get("policy_kwargs"), "policy_kwargs"), **kwargs)
     model.learn(total_timesteps=min(steps, 2000))  # warm-up: compile the kernel, allocate buffers
     t0 = time.perf_counter()
     model.learn(total_timesteps=steps, reset_num_timesteps=False)

@@ -86,8 +86,9 @@ def test_short_training_gives_a_loadable_agent(tmp_path: Path, algo: str) -> Non
     conf = _short_conf(tmp_path, algo, **SHORT[algo])
     out = train(algo, 600 if algo != "ppo" else 1024, seed=1, out=tmp_path / "run", conf_file=conf,
                 eval_freq=0, progress_bar=False, tensorboard=False)
-    for name in ("model.zip", "vecnormalize.pkl", "agent.json"):
+    for name in ("model.zip", "vecnormalize.json", "agent.json"):
         assert (out / name).is_file()
+    assert not list(out.glob("*.pkl"))  # a run of ours is data only
     meta = json.loads((out / "agent.json").read_text())
     assert meta["algo"] == algo and meta["num_timesteps"] >= 600
     agent = AgentController.load(out / "model.zip")
@@ -100,20 +101,20 @@ def test_resume_continues_the_step_count_and_replay_buffer(tmp_path: Path) -> No
     conf = _short_conf(tmp_path, "sac", **SHORT["sac"])
     first = train("sac", 400, seed=2, out=tmp_path / "a", conf_file=conf, eval_freq=0,
                   progress_bar=False, tensorboard=False)
-    assert (first / "replay_buffer.pkl").is_file()
-    from sb3_contrib import TQC  # noqa: F401 - import check of the extra
-    from stable_baselines3 import SAC
-
-    size_before = SAC.load(first / "model.zip")
-    size_before.load_replay_buffer(first / "replay_buffer.pkl")
-    n_before = size_before.replay_buffer.size()
+    assert (first / "replay_buffer.npz").is_file() and not list(first.glob("*.pkl"))
+    with np.load(first / "replay_buffer.npz", allow_pickle=False) as npz:
+        n_before = int(npz["pos"])
+        first_obs = npz["observations"][:n_before].copy()
     resumed = train("sac", 800, seed=2, out=tmp_path / "b", conf_file=conf, resume=first, eval_freq=0,
                     progress_bar=False, tensorboard=False)
     meta = json.loads((resumed / "agent.json").read_text())
     assert meta["num_timesteps"] == 800
-    model = SAC.load(resumed / "model.zip")
-    model.load_replay_buffer(resumed / "replay_buffer.pkl")
-    assert model.replay_buffer.size() > n_before  # the old transitions were kept and new ones added
+    with np.load(resumed / "replay_buffer.npz", allow_pickle=False) as npz:
+        assert int(npz["pos"]) > n_before  # the old transitions were kept and new ones added
+        np.testing.assert_array_equal(npz["observations"][:n_before], first_obs)
+    # The resumed run's normalisation continued from the first one's statistics (more observations counted).
+    count = [json.loads((d / "vecnormalize.json").read_text())["obs_rms"]["count"] for d in (first, resumed)]
+    assert count[1] > count[0]
 
 
 def test_resuming_in_place_accumulates_the_training_wall_time(tmp_path: Path) -> None:
@@ -150,7 +151,7 @@ def test_missing_or_incompatible_model_files_are_clear_errors(tmp_path: Path) ->
     bad = tmp_path / "bad"
     bad.mkdir()
     (bad / "model.zip").write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="could not load"):
+    with pytest.raises(ValueError, match="not a loadable SB3 model"):
         AgentController.load(bad)
 
 

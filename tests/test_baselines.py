@@ -8,7 +8,6 @@ the switch at about 40.5 mm and at most about 13.4 mm^2 of opening; best fixed o
 from __future__ import annotations
 
 import math
-import pickle
 from pathlib import Path
 
 import gymnasium as gym
@@ -211,6 +210,8 @@ def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: 
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
+    from impact_gym.agents.normalization import save_stats
+
     model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, policy_kwargs={"net_arch": [8]}, seed=0, device="cpu")
     run_dir = tmp_path / "run"
     run_dir.mkdir()
@@ -224,7 +225,7 @@ def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: 
     vn = VecNormalize(DummyVecEnv([lambda: gym.make(impact_gym.ENV_ID)]), norm_obs=True, norm_reward=False)
     vn.obs_rms.mean = np.full(9, 0.5)
     vn.obs_rms.var = np.full(9, 4.0)
-    vn.save(str(run_dir / "vecnormalize.pkl"))
+    save_stats(vn, run_dir / "vecnormalize.json")
     ctrl = make_controller(str(run_dir / "model.zip"), env)
     x = np.ones(9, dtype=np.float32)
     # A bare zip is a policy of the raw observation: the policy input is the normalised observation itself.
@@ -234,10 +235,18 @@ def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: 
     other.save(tmp_path / "pendulum.zip")
     with pytest.raises(ValueError, match="incompatible"):
         make_controller(str(tmp_path / "pendulum.zip"), env)
-    # A corrupt VecNormalize file is a clear error.
-    (run_dir / "vecnormalize.pkl").write_bytes(pickle.dumps({"not": "vecnormalize"})[:5])
-    with pytest.raises(ValueError, match="VecNormalize"):
+    # A corrupt normalisation file is a clear error naming it.
+    (run_dir / "vecnormalize.json").write_text('{"format": "impact-gym/vecnormalize/1", "norm_obs": 1}')
+    with pytest.raises(ValueError, match="vecnormalize.json: norm_obs must be a boolean"):
         make_controller(str(run_dir / "model.zip"), env)
+    # SB3's own pickled file is refused without trust, and with it normalises as the JSON did.
+    (run_dir / "vecnormalize.json").unlink()
+    vn.save(str(run_dir / "vecnormalize.pkl"))
+    with pytest.raises(ValueError, match="vecnormalize.pkl: a VecNormalize file is a pickle.*--trust-model"):
+        make_controller(str(run_dir / "model.zip"), env)
+    with pytest.warns(UserWarning, match="--trust-model: loading the VecNormalize file"):
+        ctrl = make_controller(str(run_dir / "model.zip"), env, trust_model=True)
+    assert np.allclose(ctrl.preprocess(x[None]), (1.0 - 0.5) / np.sqrt(4.0 + 1e-8), atol=1e-6)
 
 
 def test_reactive_oracle_equals_the_oracle_unless_object_two_bounces(env: gym.Env) -> None:
