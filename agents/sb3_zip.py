@@ -3,7 +3,8 @@
 An SB3 ``model.zip`` holds ``data`` (JSON of the algorithm's attributes; those JSON cannot hold, such as the
 spaces, the policy class and the schedules, are cloudpickled into ``":serialized:"`` entries, which SB3's
 ``load`` unpickles) and the network tensors (``*.pth``, which SB3 >= 2.4 and torch 2.13 read with
-``torch.load(weights_only=True)``: tensors and plain containers only). ``data_only_objects`` gives SB3 a
+``torch.load(weights_only=True)``: tensors and plain containers only; ``check_tensors`` reads each so
+first, whatever SB3 version is installed). ``data_only_objects`` gives SB3 a
 replacement (``custom_objects``) for *every* serialized entry, so ``json_to_data`` never reaches cloudpickle:
 
 - ``observation_space``, ``action_space``: rebuilt from the readable fields SB3 writes beside the pickle
@@ -165,6 +166,23 @@ def data_only_objects(path: Path, algo_cls: Any, overrides: dict[str, Any] | Non
     return objects
 
 
+def check_tensors(path: Path) -> None:
+    """Every ``*.pth`` of the zip readable by ``torch.load(weights_only=True)`` (tensors and plain containers),
+    whatever the installed SB3 passes to ``torch.load`` itself."""
+    import io
+
+    import torch
+
+    with zipfile.ZipFile(path) as zf:
+        for name in (n for n in zf.namelist() if n.endswith(".pth")):
+            try:
+                torch.load(io.BytesIO(zf.read(name)), map_location="cpu", weights_only=True)
+            except Exception as exc:  # noqa: BLE001 - torch raises UnpicklingError, RuntimeError, EOFError...
+                first = (str(exc).strip().splitlines() or [""])[0]
+                raise UntrustedFileError(f"{path}: {name} is not a tensor file ({type(exc).__name__}: {first}); "
+                                         f"{TRUST_HINT}") from None
+
+
 def load_model(algo_cls: Any, path: str | Path, trust_model: bool = False, overrides: dict[str, Any] | None = None,
                **kwargs: Any) -> Any:
     """``algo_cls.load(path, **kwargs)`` with no pickled entry run (or SB3's own load, with trust)."""
@@ -172,4 +190,6 @@ def load_model(algo_cls: Any, path: str | Path, trust_model: bool = False, overr
     if trust_model:
         warn_trusted(path, "the model")
         return algo_cls.load(str(path), custom_objects=overrides, **kwargs)
-    return algo_cls.load(str(path), custom_objects=data_only_objects(path, algo_cls, overrides), **kwargs)
+    objects = data_only_objects(path, algo_cls, overrides)
+    check_tensors(path)
+    return algo_cls.load(str(path), custom_objects=objects, **kwargs)

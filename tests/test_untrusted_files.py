@@ -105,7 +105,7 @@ def test_serialized_zip_entries_never_run(clean_zip: Path, marker: Path, tmp_pat
 
 def test_pickled_tensors_never_run(clean_zip: Path, marker: Path, tmp_path: Path) -> None:
     hostile = torch_zip(clean_zip, tmp_path / "hostile.zip", marker)
-    with pytest.raises(ValueError, match="could not load"):
+    with pytest.raises(UntrustedFileError, match="policy.pth is not a tensor file.*--trust-model"):
         AgentController.load(hostile)
     assert not marker.exists()
 
@@ -143,7 +143,7 @@ def test_cli_eval_of_hostile_model_files(clean_zip: Path, marker: Path, tmp_path
     torch_zip(clean_zip, run / "model.zip", marker)
     (run / "vecnormalize.pkl").unlink()
     assert main(["eval", "--controller", str(run), "--scenarios", str(scenarios), "--no-progress"]) == 2
-    _one_line_error(capsys, "model.zip")
+    _one_line_error(capsys, "model.zip", "policy.pth is not a tensor file")
     assert not marker.exists()
 
 
