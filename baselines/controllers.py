@@ -5,6 +5,7 @@
 | ``eppc``        | EPPC, sub-optimal analytical strategy (paper section 4)         | ``baselines.eppc``|
 | ``eppc-optimal``| EPPC, optimal strategy with numerical prediction (Eq. 53)       | ``baselines.eppc``|
 | ``eppc-contact``| EPPC with a contact observer that identifies object II          | ``baselines.eppc_contact``|
+| ``eppc-robust`` | EPPC on the state estimator, with the valve's lag, rate, faults | ``baselines.eppc_robust``|
 | ``hpc``         | hybrid prediction control, digital (on/off, hysteresis)         | ``baselines.hpc``|
 | ``hpc-analog``  | hybrid prediction control, analogue (proportional)              | ``baselines.hpc``|
 | ``passive``     | fixed opening 7.3 mm^2                                          | ``baselines.passive``|
@@ -42,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "eppc-contact", "hpc", "hpc-analog", "passive",
+SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "eppc-contact", "eppc-robust", "hpc", "hpc-analog", "passive",
                              "passive-tuned", "oracle", "oracle-reactive", "oracle-realism")
 _AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
 #: The shipped agents by controller name (the Agents section of the README).
@@ -70,6 +71,10 @@ def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
         from .eppc_contact import EPPCContact
 
         return EPPCContact.from_env(env, **kwargs)
+    if name == "eppc-robust":
+        from .eppc_robust import EPPCRobust
+
+        return EPPCRobust.from_env(env, **kwargs)
     if name == "hpc":
         from .hpc import HPC
 
