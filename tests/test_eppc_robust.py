@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 import impact_gym
-from baselines.controllers import make_controller
-from baselines.eppc_robust import EPPCRobust
-from baselines.estimation import EstimatorParams
-from baselines.evaluate import oracle_peak_force, run_episode
+from impact_gym.baselines.controllers import make_controller
+from impact_gym.baselines.eppc_robust import EPPCRobust
+from impact_gym.baselines.estimation import EstimatorParams
+from impact_gym.baselines.evaluate import oracle_peak_force, run_episode
 
 
 @pytest.mark.parametrize("scenario", ["single-nominal", "single-viscous", "double-10.4ms", "double-6.8ms"])

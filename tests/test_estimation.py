@@ -11,8 +11,8 @@ import pytest
 from scipy import stats
 
 import impact_gym
-from baselines.eppc import EPPC
-from baselines.estimation import EstimatorParams, StateEstimator
+from impact_gym.baselines.eppc import EPPC
+from impact_gym.baselines.estimation import EstimatorParams, StateEstimator
 from impact_gym.observation import OBS_SCALES
 
 

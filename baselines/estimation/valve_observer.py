@@ -32,12 +32,19 @@ import math
 import numpy as np
 from numba import njit
 
-from impact_gym.valve import _advance as advance_opening
+from impact_gym.valve import FAULT_NONE as VALVE_HEALTHY
+from impact_gym.valve import valve_advance
 
 FAULT_NONE, FAULT_STUCK, FAULT_REDUCED, FAULT_MISMATCH = 0, 1, 2, 3
 FAULT_NAMES = ("none", "stuck", "reduced_max", "mismatch")
 FORGET = 0.97  # forgetting factor of the bank's scores (about 30 samples of memory)
 BIAS_FORGET = 0.99
+
+
+@njit(cache=True, inline="always")
+def advance_opening(x: float, target: float, tau: float, rate: float, dt: float) -> tuple[float, float]:
+    """``(opening at the end, mean opening over the step)`` [m^2] of a healthy valve (``valve.valve_advance``)."""
+    return valve_advance(x, target, 0.0, dt, 1.0, tau, rate, 0.0, VALVE_HEALTHY, math.inf, 1.0)
 
 
 @njit(cache=True, inline="always")
