@@ -8,6 +8,7 @@
 | ``eppc-robust`` | EPPC on the state estimator, with the valve's lag, rate, faults | ``baselines.eppc_robust``|
 | ``hpc``         | hybrid prediction control, digital (on/off, hysteresis)         | ``baselines.hpc``|
 | ``hpc-analog``  | hybrid prediction control, analogue (proportional)              | ``baselines.hpc``|
+| ``hpc-robust``  | hpc-analog on the state estimator, with the valve's lag and rate | ``baselines.hpc_robust``|
 | ``passive``     | fixed opening 7.3 mm^2                                          | ``baselines.passive``|
 | ``passive-tuned``| fixed opening with the lowest nominal peak force (cached search)| ``baselines.passive``|
 | ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle``|
@@ -43,8 +44,8 @@ from typing import Any
 
 import numpy as np
 
-SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "eppc-contact", "eppc-robust", "hpc", "hpc-analog", "passive",
-                             "passive-tuned", "oracle", "oracle-reactive", "oracle-realism")
+SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "eppc-contact", "eppc-robust", "hpc", "hpc-analog",
+                             "hpc-robust", "passive", "passive-tuned", "oracle", "oracle-reactive", "oracle-realism")
 _AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
 #: The shipped agents by controller name (the Agents section of the README).
 PRETRAINED: dict[str, Path] = {
@@ -83,6 +84,10 @@ def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
         from .hpc import HPCAnalog
 
         return HPCAnalog.from_env(env, **kwargs)
+    if name == "hpc-robust":
+        from .hpc_robust import HPCAnalogRobust
+
+        return HPCAnalogRobust.from_env(env, **kwargs)
     if name == "passive":
         from .passive import Passive
 

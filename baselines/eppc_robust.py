@@ -38,7 +38,8 @@ from impact_gym.observation import OBS_FIELDS
 from impact_gym.physics.params import AbsorberParams
 
 from .eppc import C_AMAX, EPPC, eppc_step
-from .estimation import EstimatorParams, StateEstimator
+from .estimated import EstimatedMixin
+from .estimation import EstimatorParams
 from .estimation.estimator import (  # noqa: I001 - the compiled decision reads these entries
     EST_A,
     EST_AMAX,
@@ -57,7 +58,6 @@ from .estimation.estimator import (  # noqa: I001 - the compiled decision reads 
     record_command,
 )
 from .estimation.valve_observer import FAULT_NAMES, FAULT_REDUCED, invert_valve
-from .observation_si import observation_si
 
 
 @njit(cache=True)
@@ -83,7 +83,7 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
     return command, m_raw, mu, f_star, beta, phase, fault
 
 
-class EPPCRobust(EPPC):
+class EPPCRobust(EstimatedMixin, EPPC):
     """EPPC on the state estimator with the valve's constraints (module docstring)."""
 
     name = "eppc-robust"
@@ -97,60 +97,16 @@ class EPPCRobust(EPPC):
         compensate_valve: bool = True,
         **kwargs: Any,
     ) -> None:
-        if estimator is not None and not isinstance(estimator, EstimatorParams):
-            raise ValueError(f"estimator must be an EstimatorParams or None, got {type(estimator).__name__}")
-        if not isinstance(compensate_valve, bool):
-            raise ValueError(f"compensate_valve must be true or false, got {compensate_valve!r}")
-        self.estimator_params = estimator if estimator is not None else EstimatorParams()
-        self.compensate_valve = compensate_valve
-        self._estimators: dict[int, StateEstimator] = {}
+        self._init_estimation(estimator, compensate_valve)
         super().__init__(valve_area_max_m2, control_period_s, absorber, **kwargs)
-
-    @classmethod
-    def from_env(cls, env: Any, **kwargs: Any) -> EPPCRobust:
-        """Built for ``env``; the estimator tuned to the nominal values of its realism profile (not its draws)."""
-        base = env.unwrapped if hasattr(env, "unwrapped") else env
-        if "estimator" not in kwargs:
-            kwargs["estimator"] = EstimatorParams.from_realism(base.config.realism)
-        return super().from_env(env, **kwargs)  # type: ignore[return-value]
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) the whole decision now, on a throw-away estimator."""
-        z = np.array([_WARM_UP_FIRST[k] for k in OBS_FIELDS], dtype=np.float64)
+        z = np.array([WARM_UP_FIRST_CONTACT[k] for k in OBS_FIELDS], dtype=np.float64)
         self._decide_si(z, {}, -1)
         z[8] = self.control_period_s
         self._decide_si(z, {}, -1)
         self._estimators.pop(-1, None)
-
-    def _estimator_for(self, index: int) -> StateEstimator:
-        est = self._estimators.get(index)
-        if est is None:
-            est = StateEstimator(self.estimator_params, self.absorber, self.valve_area_max_m2, self.control_period_s)
-            self._estimators[index] = est
-        return est
-
-    def reset(self) -> None:
-        super().reset()
-        for est in self._estimators.values():
-            est.reset()
-
-    def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
-                deterministic: bool = True) -> tuple[np.ndarray, Any]:
-        """As ``Controller.predict``; each sub-env has its own estimator, restarted with its episode."""
-        si = observation_si(observation)
-        single = si.ndim == 1
-        batch = si[None, :] if single else si
-        starts = np.zeros(len(batch), dtype=bool)
-        if episode_start is not None:
-            starts = np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (len(batch),))
-        actions = np.empty((len(batch), 1), dtype=np.float32)
-        for i in range(len(batch)):
-            if starts[i]:
-                self._memory.pop(i, None)
-                self._estimator_for(i).reset()
-            memory = self._memory.setdefault(i, {})
-            actions[i, 0] = self.area_to_action(self._decide_si(batch[i], memory, i))
-        return (actions[0] if single else actions), state
 
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Valve command [m^2] for sub-env 0 from a decoded observation (``predict`` is the fast path)."""
@@ -166,16 +122,12 @@ class EPPCRobust(EPPC):
         memory["valve_fault"] = FAULT_NAMES[fault]
         return command
 
-    def estimate(self, index: int = 0) -> dict[str, Any]:
-        """Sub-env ``index``'s last estimate by name (``EST_NAMES``)."""
-        return self._estimator_for(index).estimate_dict()
-
     def areas(self, si: np.ndarray) -> np.ndarray:
         raise NotImplementedError("eppc-robust keeps a state per episode: call predict step by step")
 
 
 #: The first contact's sample of the nominal impact (the warm-up compiles the estimator and the tracking branch).
-_WARM_UP_FIRST: dict[str, float] = {
+WARM_UP_FIRST_CONTACT: dict[str, float] = {
     "displacement_m": 0.0,
     "velocity_m_s": 5.0,
     "acceleration_m_s2": 0.0,

@@ -1,5 +1,5 @@
-"""eppc-robust: EPPC's decisions on ideal sensors, per-sub-env estimators (vector = single), parameter checks,
-and a lab episode held near the ideal oracle."""
+"""eppc-robust (and hpc-robust): EPPC's (HPC's) decisions on ideal sensors, per-sub-env estimators (vector =
+single), parameter checks, and a lab episode held near the ideal oracle."""
 
 from __future__ import annotations
 
@@ -20,6 +20,14 @@ def test_on_ideal_sensors_it_is_eppc(scenario: str) -> None:
     env = gym.make(impact_gym.ENV_ID)
     peaks = [run_episode(env, make_controller(name, env), scenario).record["peak_force"]
              for name in ("eppc", "eppc-robust")]
+    assert peaks[1] == pytest.approx(peaks[0], rel=5e-3)
+
+
+@pytest.mark.parametrize("scenario", ["single-nominal", "double-10.4ms"])
+def test_hpc_robust_on_ideal_sensors_is_hpc_analog(scenario: str) -> None:
+    env = gym.make(impact_gym.ENV_ID)
+    peaks = [run_episode(env, make_controller(name, env), scenario).record["peak_force"]
+             for name in ("hpc-analog", "hpc-robust")]
     assert peaks[1] == pytest.approx(peaks[0], rel=5e-3)
 
 

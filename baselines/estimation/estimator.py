@@ -95,7 +95,9 @@ E_J, E_N, E_FAULT, E_FAULT_COUNT, E_STUCK, E_AMAX_EFF, E_XF, E_BEST, E_F_PREV = 
 E_LEAK, E_LEAK_STD, E_Q1_PREV, E_I1, E_IV, E_NIS, E_CHANGED, E_AV_BIAS, E_NIS_GAS, E_N_SAMPLES = (
     9, 10, 11, 12, 13, 14, 15, 16, 17, 18)
 E_NIS_SUM, E_M2_0, E_LEAK_ACC = 19, 20, 21  # E_LEAK_ACC, E_LEAK_ACC + 1: the leak's least-squares sums
-N_E = 23
+E_FORGET = 23  # samples left of re-identifying the mass after a change
+N_E = 24
+FORGET_SAMPLES = 5
 # Output ``est``: the state at the decision time (SI units).
 (EST_U, EST_V, EST_A, EST_P1, EST_P2, EST_T1, EST_T2, EST_VALVE, EST_LEAK, EST_MU, EST_D, EST_TAU, EST_DEAD,
  EST_FAULT, EST_AMAX, EST_RATE, EST_DELAY, EST_NIS, EST_BA, EST_BU, EST_BV, EST_LEAK_STD) = range(22)
@@ -161,7 +163,7 @@ def _initialise(z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, g: n
     p[X_BA, X_BA] = bvar[2] + 1e-12
     p[X_BU, X_BU] = bvar[0] + 1e-18
     p[X_BV, X_BV] = bvar[1] + 1e-12
-    nis, _ = mech_update(x, p, z[0], z[1], z[2], rvar, 1e300, 0.0, 0.0, ph)
+    nis, _ = mech_update(x, p, z[0], z[1], z[2], rvar, 1e300, 0.0, False, cfg[K_MU_MIN], ph)
     for c in range(GAS_CHANNELS):
         nominal = cfg[K_P0] if c < 2 else cfg[K_T0]
         g[c, 0] = nominal
@@ -261,7 +263,9 @@ def _sample(j: int, z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, 
     q[X_D] = cfg[K_D_WALK] ** 2
     q[X_Y] = 1e-6
     mech_predict(x, p, s[E_F_PREV], f1, dt, cfg[K_ALPHA], q, phi, tmp)
-    nis, changed = mech_update(x, p, z[0], z[1], z[2], rvar, cfg[K_GATE], (0.3 * mu_scale) ** 2, 0.0, ph)
+    nis, changed = mech_update(x, p, z[0], z[1], z[2], rvar, cfg[K_GATE], (0.3 * mu_scale) ** 2,
+                               s[E_FORGET] > 0.0, cfg[K_MU_MIN], ph)
+    s[E_FORGET] = FORGET_SAMPLES if changed else max(s[E_FORGET] - 1.0, 0.0)
     s[E_NIS] = nis
     s[E_NIS_SUM] += nis
     s[E_N_SAMPLES] += 1.0

@@ -109,19 +109,25 @@ def scalar_update(x: np.ndarray, p: np.ndarray, i0: int, i1: int, z: float, r: f
 
 @njit(cache=True)
 def mech_update(x: np.ndarray, p: np.ndarray, z_u: float, z_v: float, z_a: float, r: np.ndarray, gate: float,
-                inflate_mu: float, inflate_d: float, ph: np.ndarray) -> tuple[float, bool]:
+                inflate_mu: float, forget: bool, mu_min: float, ph: np.ndarray) -> tuple[float, bool]:
     """Update with one sample (u, v, a measured; ``r`` their variances). Returns ``(NIS, change detected)``.
 
-    Before updating, an accelerometer innovation beyond ``gate`` (normalised square) inflates the variances of
-    ``mu`` and ``d`` by ``inflate_mu``, ``inflate_d`` (a change of the force balance, e.g. a second impact).
+    An accelerometer innovation ``nu`` beyond ``gate`` (normalised square) is a change of the force balance (a
+    second impact): the filtered acceleration's variance grows by ``nu^2`` so the filter follows it at once.
+    While ``forget`` (the caller keeps it on for a few samples after the last change, the collision's
+    transient) the variance of ``mu`` grows by ``inflate_mu`` each sample: the mass is re-identified from the
+    samples after the transient, as EPPC's lumped ``M_eq`` would be (``d`` keeps its slow walk). ``mu`` is kept
+    at or above ``mu_min`` (a negative inverse mass is the transient, not a body).
     """
     nu, s = _innovation(x, p, X_Y, X_BA, z_a, r[2])
     changed = s > 0.0 and nu * nu / s > gate
     if changed:
+        p[X_Y, X_Y] += nu * nu
+    if changed or forget:
         p[X_MU, X_MU] += inflate_mu
-        p[X_D, X_D] += inflate_d
-        p[X_Y, X_Y] += inflate_d
     nis = scalar_update(x, p, X_U, X_BU, z_u, r[0], ph)
     nis += scalar_update(x, p, X_V, X_BV, z_v, r[1], ph)
     nis += scalar_update(x, p, X_Y, X_BA, z_a, r[2], ph)
+    if x[X_MU] < mu_min:
+        x[X_MU] = mu_min
     return nis, changed
