@@ -14,16 +14,21 @@ from .scenario import Scenario
 from .simulator import AbsorberBatch, AbsorberEnvFacts
 
 
-def validate_actions(action: Any, n: int) -> np.ndarray:
-    """Actions as a float64 ``(n,)`` array; non-finite or outside [-1, 1] is an error (never clipped)."""
+def validate_actions(action: Any, n: int, vector: bool = False) -> np.ndarray:
+    """Actions as a float64 ``(n,)`` array; a wrong shape, non-finite or outside [-1, 1] is an error (never
+    clipped, never reshaped). Accepted shapes: the action space's and the one without its last axis, i.e.
+    ``(n, 1)`` or ``(n,)`` for a vector env (``vector``), ``(1,)`` or ``()`` for the single env. Every row is
+    checked before any sub-env advances."""
     a = np.asarray(action, dtype=np.float64)
-    if a.size != n:
-        raise ValueError(f"action must have {n} element(s) (shape ({n}, 1) or ({n},)), got shape {a.shape}")
+    shapes = ((n, 1), (n,)) if vector else ((1,), ())
+    if a.shape not in shapes:
+        raise ValueError(f"action must have shape {' or '.join(map(str, shapes))}, got shape {a.shape}")
     a = a.reshape(n)
-    if not np.isfinite(a).all():
-        raise ValueError(f"action must be finite, got {a.tolist()}")
-    if (np.abs(a) > 1.0 + 1e-6).any():
-        raise ValueError(f"action must be in [-1, 1] (Box action space), got {a.tolist()}")
+    bad = np.flatnonzero(~np.isfinite(a) | (np.abs(a) > 1.0 + 1e-6))
+    if bad.size:
+        where = f" for sub-env(s) {bad[:10].tolist()}" if vector else ""
+        raise ValueError(f"action must be finite and in [-1, 1] (Box action space){where}, got "
+                         f"{a[bad[:10]].tolist()}; no sub-env was stepped")
     return np.minimum(np.maximum(a, -1.0), 1.0)  # only float32 round-off beyond +-1 gets here
 
 

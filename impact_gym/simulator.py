@@ -193,8 +193,30 @@ class AbsorberBatch:
         if self.realism is not None:  # the episode's leak, valve and sensors, from the env's np_random ``rng``
             self.realism.load(i, rng, self)
 
+    def _step_arrays(self) -> list[np.ndarray]:
+        """Every array a step changes before the sensor model (the valve model's too)."""
+        arrays = [self.state, self.area, self.out, self.command, self.valve_travel, self.peak_force,
+                  self.max_displacement, self.flags, self.reward, self.components, self.obs]
+        valve = getattr(self.realism, "valve", None)
+        if valve is not None:
+            arrays += [valve.opening, valve.queue, valve.head, valve.applied]
+        return arrays
+
     def step(self, area_m2: np.ndarray) -> None:
-        """Advance every absorber by one control period at the given valve areas [m^2] (already validated)."""
+        """Advance every absorber by one control period at the given valve areas [m^2] (already validated).
+
+        All or nothing: if the kernel fails for any absorber (or its result is refused), every absorber is put
+        back where it was before the step (none advances, none skips a step) and the error is raised."""
+        arrays = self._step_arrays()
+        saved = [a.copy() for a in arrays]
+        try:
+            self._step_all(area_m2)
+        except BaseException:
+            for a, old in zip(arrays, saved, strict=True):
+                a[...] = old
+            raise
+
+    def _step_all(self, area_m2: np.ndarray) -> None:
         self.command[:] = area_m2
         if self.realism is not None:  # the valve model between the command and the kernel
             area_m2 = self.realism.actuate(area_m2, self.state[:, S_TIME])

@@ -10,7 +10,10 @@ Autoreset is Gymnasium's ``NEXT_STEP`` mode: the step after an episode ends rese
 is ignored, reward 0).
 
 ``reset(options={"scenario": s})`` gives every sub-env scenario ``s``; ``{"scenarios": [s_0, ..., s_n-1]}`` one
-each; ``{"reset_mask": mask}`` resets only the masked sub-envs. ``info`` holds the single env's physical
+each; ``{"reset_mask": mask}`` resets only the masked sub-envs (refused while a sub-env left out has never been
+reset: it would have no episode to step). ``step`` takes actions of shape ``(num_envs, 1)`` or ``(num_envs,)``
+only, and checks every row before the kernel advances any sub-env; a sub-env the kernel cannot integrate
+raises with the batch left as it was before that step (``AbsorberBatch.step``). ``info`` holds the single env's physical
 quantities and reward components as arrays of ``num_envs`` (not the scenario dicts: they are the
 ``scenarios`` option, or ``env.simulator.scenarios``); the end-of-episode ones (``peak_force`` ...) come with a
 boolean mask ``_peak_force`` etc.
@@ -70,6 +73,7 @@ class PneumaticAbsorberVectorEnv(AbsorberEnvFacts, VectorEnv):
                                   parallel=self._use_parallel(parallel), realism=self.config.realism)
         self._rngs: list[np.random.Generator] = [seeding.np_random(None)[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._loaded = np.zeros(self.num_envs, dtype=np.bool_)  # sub-envs that have an episode
         self._started = False
 
     def _use_parallel(self, parallel: bool | None) -> bool:
@@ -93,6 +97,11 @@ class PneumaticAbsorberVectorEnv(AbsorberEnvFacts, VectorEnv):
         mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         if mask.shape != (self.num_envs,):
             raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
+        never = np.flatnonzero(~mask & ~self._loaded)
+        if never.size:
+            raise ValueError(f"reset_mask leaves sub-env(s) {never[:10].tolist()} out, and they have never been "
+                             "reset (no episode to step): reset every sub-env first (no reset_mask)")
+        scenarios = self._scenarios_from(options)  # every check before any sub-env changes
         if seed is not None:
             seeds = [seed + i for i in range(self.num_envs)] if isinstance(seed, (int, np.integer)) else list(seed)
             if len(seeds) != self.num_envs:
@@ -100,10 +109,10 @@ class PneumaticAbsorberVectorEnv(AbsorberEnvFacts, VectorEnv):
             for i in np.flatnonzero(mask):
                 if seeds[i] is not None:
                     self._rngs[i] = seeding.np_random(int(seeds[i]))[0]
-        scenarios = self._scenarios_from(options)
         for i in np.flatnonzero(mask):
             self._load(i, scenarios[i] if scenarios is not None else None)
         self._autoreset[mask] = False
+        self._loaded |= mask
         self._started = True
         return self._sim.obs.copy(), self._infos(final=np.zeros(self.num_envs, dtype=bool))
 
@@ -127,7 +136,7 @@ class PneumaticAbsorberVectorEnv(AbsorberEnvFacts, VectorEnv):
     def step(self, actions: np.ndarray):
         if not self._started:
             raise RuntimeError("step() called before reset()")
-        a = validate_actions(actions, self.num_envs)
+        a = validate_actions(actions, self.num_envs, vector=True)
         sim = self._sim
         sim.step(action_to_area(a, self.valve_area_max))
         rewards = sim.reward.copy()

@@ -150,3 +150,92 @@ def test_parallel_switch_gives_bit_identical_results() -> None:
         np.testing.assert_array_equal(a, b)
     with pytest.raises(ValueError, match="parallel"):
         gym.make_vec(impact_gym.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", parallel="yes")
+
+
+def test_first_reset_must_load_every_sub_env() -> None:
+    """A first reset whose mask leaves a sub-env out would leave it without an episode (the kernel then divided
+    by zero on the next step): refused, naming the sub-env, before anything changes."""
+    envs = make_vec(3)
+    with pytest.raises(ValueError, match=r"reset_mask leaves sub-env\(s\) \[1\] out.*never been reset"):
+        envs.reset(seed=0, options={"reset_mask": [True, False, True]})
+    with pytest.raises(RuntimeError, match="reset"):  # the refused reset started nothing
+        envs.step(np.zeros((3, 1)))
+    obs, _ = envs.reset(seed=0)
+    ref, _ = make_vec(3).reset(seed=0)
+    assert obs.tobytes() == ref.tobytes()  # the refused reset did not touch the seeds either
+    envs.reset(seed=5, options={"reset_mask": [False, True, False]})  # every sub-env has an episode now
+    out = envs.step(np.zeros((3, 1)))
+    assert np.isfinite(out[0]).all()
+
+
+def _run(envs, actions, bad_at: int | None = None, bad=None):
+    obs = []
+    for k, a in enumerate(actions):
+        if k == bad_at:
+            with pytest.raises((ValueError, FloatingPointError)):
+                bad(envs)
+        o, r, term, trunc, _ = envs.step(a)
+        obs.append((o.copy(), r.copy(), term.copy(), trunc.copy()))
+    return obs
+
+
+@pytest.mark.parametrize("realism", [None, "lab"])
+def test_a_refused_step_advances_no_sub_env(realism, monkeypatch) -> None:
+    """A bad action in one sub-env, or a kernel result refused for one sub-env, leaves every sub-env where it
+    was: the run then continues exactly as one that never made the bad call (no sub-env skips a step)."""
+    kwargs = {"realism": realism} if realism else {}
+    rng = np.random.default_rng(1)
+    actions = [rng.uniform(-1, -0.2, (4, 1)) for _ in range(40)]
+    ref = make_vec(4, **kwargs)
+    ref.reset(seed=11)
+    expected = _run(ref, actions)
+
+    def bad_action(envs):
+        a = np.zeros((4, 1))
+        a[2] = np.nan
+        with pytest.raises(ValueError, match=r"sub-env\(s\) \[2\].*no sub-env was stepped"):
+            envs.step(a)
+        raise ValueError("refused")
+
+    sim = None
+
+    def failing_kernel(envs):
+        real = sim._step
+
+        def step_then_fail(state, prm, area, dt, out):
+            real(state, prm, area, dt, out)
+            state[3, 0] = np.nan  # as if sub-env 3 diverged, after the kernel advanced all of them
+
+        monkeypatch.setattr(sim, "_step", step_then_fail)
+        try:
+            with pytest.raises(FloatingPointError, match=r"env\(s\) \[3\]"):
+                envs.step(np.full((4, 1), -0.5))
+        finally:
+            monkeypatch.setattr(sim, "_step", real)
+        raise FloatingPointError("refused")
+
+    for bad in (bad_action, failing_kernel):
+        envs = make_vec(4, **kwargs)
+        envs.reset(seed=11)
+        sim = envs.unwrapped.simulator
+        got = _run(envs, actions, bad_at=17, bad=bad)
+        for (o, r, te, tr), (eo, er, ete, etr) in zip(got, expected, strict=True):
+            assert o.tobytes() == eo.tobytes() and r.tobytes() == er.tobytes()
+            assert (te == ete).all() and (tr == etr).all()
+
+
+def test_action_shapes_are_checked_exactly() -> None:
+    envs = make_vec(4)
+    envs.reset(seed=0)
+    for shape in ((2, 2), (1, 4), (4, 1, 1), (8,), ()):
+        with pytest.raises(ValueError, match=r"action must have shape \(4, 1\) or \(4,\)"):
+            envs.step(np.zeros(shape))
+    envs.step(np.zeros((4, 1)))
+    envs.step(np.zeros(4))
+    env = gym.make(impact_gym.ENV_ID)
+    env.reset(seed=0)
+    for shape in ((1, 1), (2,)):
+        with pytest.raises(ValueError, match=r"action must have shape \(1,\) or \(\)"):
+            env.step(np.zeros(shape))
+    env.step(np.zeros(1))
+    env.step(np.float32(0.0))
