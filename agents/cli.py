@@ -40,3 +40,60 @@ def add_train_parser(subparsers: Any) -> None:
                               description="Train a stable-baselines3 agent (PPO, SAC, TD3, TQC) on the env.")
     add_arguments(p)
     p.set_defaults(func=_run)
+
+
+def add_sweep_parser(subparsers: Any) -> None:
+    """Register ``sweep`` (``impact_gym.agents.sweep``) on the ``impact-gym`` CLI."""
+    p = subparsers.add_parser(
+        "sweep", help="train a grid of configurations x seeds (process pool or Ray), IQM and 95 %% CI over seeds",
+        description="Multi-seed training sweep: every configuration of the sweep file's grid trained once per "
+                    "seed, scored on the held-out suite per realism track, aggregated over seeds (IQM, 95-percent "
+                    "bootstrap CI) with learning curves. Runs already finished in --out are reused.")
+    p.add_argument("--config", required=True, metavar="FILE.yml", help="sweep file (impact_gym.agents.sweep_config)")
+    p.add_argument("--seeds", default="0-4", help="seeds of every configuration: 0-9, 0,3,7, 0-4,10 (default 0-4)")
+    p.add_argument("--out", required=True, metavar="DIR", help="sweep directory (runs/, sweep.json, summary.md)")
+    add_backend_arguments(p)
+    p.add_argument("--no-progress", action="store_true")
+    p.set_defaults(func=_run_sweep)
+
+
+def add_backend_arguments(p: Any) -> None:
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="local worker processes (default: the machine's cores; 1: in this process)")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the tasks on Ray: 'local' starts Ray on this machine, else a cluster address "
+                        "(HOST:6379, ray://HOST:10001, auto); needs the [ray] extra")
+
+
+def _run_sweep(args: argparse.Namespace) -> int:
+    from .sweep import run_sweep
+    from .sweep_config import load_sweep_config, parse_seeds
+
+    cfg = load_sweep_config(args.config)
+    summary = run_sweep(cfg, parse_seeds(args.seeds), args.out, workers=args.workers, ray=args.ray,
+                        progress=not args.no_progress)
+    from .sweep import summary_markdown
+
+    print(summary_markdown(summary["aggregate"]))
+    print(f"wrote {args.out}/sweep.json, {args.out}/summary.md ({summary['meta']['reused_runs']} of "
+          f"{len(summary['runs'])} runs reused from an earlier sweep)")
+    return 0
+
+
+def add_tune_parser(subparsers: Any) -> None:
+    """Register ``tune`` (rl-zoo3's Optuna search, ``impact_gym.agents.tune``) on the ``impact-gym`` CLI."""
+    from .tune import add_arguments as add_tune_arguments
+
+    p = subparsers.add_parser(
+        "tune", help="hyperparameter search with rl-zoo3's Optuna support (shared storage URL: many machines)",
+        description="Hyperparameter search through rl-zoo3 (python -m rl_zoo3.train -optimize) with an Optuna "
+                    "storage: a SQLite file on one machine, a database server URL for many (run the same "
+                    "command on every machine).")
+    add_tune_arguments(p)
+    p.set_defaults(func=_run_tune)
+
+
+def _run_tune(args: argparse.Namespace) -> int:
+    from .tune import run_tune
+
+    return run_tune(args)

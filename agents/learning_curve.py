@@ -61,3 +61,31 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
+
+
+def plot_curve_bands(bands: dict[str, dict[str, dict[str, list[float]]]], out: Path) -> Path:
+    """Learning curves of a sweep: per configuration, the IQM over seeds with its 95 % bootstrap band
+    (``agents.sweep.curve_bands``), return and peak-force ratio side by side."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
+    for name, metrics in bands.items():
+        for ax, metric in zip(axes, ("return", "peak_force_ratio"), strict=True):
+            band = metrics[metric]
+            steps = [s / 1e6 for s in band["steps"]]
+            (line,) = ax.plot(steps, band["iqm"], "o-", ms=3, label=f"{name} ({max(band['n'], default=0)} seeds)")
+            ax.fill_between(steps, band["ci_low"], band["ci_high"], color=line.get_color(), alpha=0.25, lw=0)
+    for ax, label in zip(axes, ("return (IQM over seeds)", "peak force / oracle's (IQM over seeds)"), strict=True):
+        ax.set_xlabel("env steps [millions]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("impact-gym sweep: learning curves, IQM over seeds and 95 % bootstrap band")
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

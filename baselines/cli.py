@@ -60,7 +60,9 @@ from pathlib import Path
 from typing import Any
 
 #: (module, function) pairs that add subcommands when importable (``train`` from the agents package).
-PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("impact_gym.agents.cli", "add_train_parser"),)
+PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("impact_gym.agents.cli", "add_train_parser"),
+                                               ("impact_gym.agents.cli", "add_sweep_parser"),
+                                               ("impact_gym.agents.cli", "add_tune_parser"))
 
 DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-contact", "eppc-optimal", "hpc", "hpc-analog",
                                      "passive", "passive-tuned", "pretrained", "pretrained-ppo")
