@@ -7,7 +7,7 @@ interquartile mean and its 95 % percentile-bootstrap interval (``impact_gym.base
 
 ``DIR`` holds:
 
-- ``runs/<configuration>/seed_<s>/``: the training run (``model.zip``, ``vecnormalize.pkl``, ``agent.json``,
+- ``runs/<configuration>/seed_<s>/``: the training run (``model.zip``, ``vecnormalize.json``, ``agent.json``,
   ``learning_curve.json``, the ``hyperparams.yml`` it was trained with) and its ``result.json`` (held-out
   metrics per track, learning curve), written last: a run that has one is done, so the same command after an
   interruption trains only the runs without one (``--resume`` is implied; a ``result.json`` of another
@@ -120,7 +120,7 @@ def heldout_scores(model_dir: str | Path, heldout: Heldout) -> dict[str, dict[st
 def _trained_steps(run_dir: Path) -> int:
     """Env steps of the model saved in ``run_dir`` (0: none); trained before being cut off, if the sweep was."""
     meta = run_dir / "agent.json"
-    if not (meta.is_file() and (run_dir / "model.zip").is_file() and (run_dir / "vecnormalize.pkl").is_file()):
+    if not (meta.is_file() and (run_dir / "model.zip").is_file() and (run_dir / "vecnormalize.json").is_file()):
         return 0
     return int(json.loads(meta.read_text()).get("num_timesteps", 0))
 

@@ -112,8 +112,12 @@ def test_sweep_trains_every_seed_aggregates_and_resumes(tmp_path: Path, capsys: 
     # Interrupted sweep: one run has no result yet; the same command trains only that one.
     victim = Path(runs[3]["run_dir"]) / "result.json"
     victim.unlink()
+    model = Path(runs[3]["run_dir"]) / "model.zip"
+    trained_at = model.stat().st_mtime_ns
     assert main(argv) == 0
     assert "3 of 4 runs reused" in capsys.readouterr().out
+    assert model.stat().st_mtime_ns == trained_at  # its model was complete: scored again, not trained again
+    assert victim.is_file()
     again = json.loads((out / "sweep.json").read_text())
     assert [r["heldout"] for r in again["runs"][:3]] == [r["heldout"] for r in runs[:3]]
     # Another budget in the same directory is refused, not mixed with the old runs.
