@@ -42,7 +42,8 @@ HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 OFF_POLICY = ("sac", "td3", "tqc")
 ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper", "policy_kwargs",
                  "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std", "valve_increment",
-                 "valve_action", "realism_mix", "eval_realism", "init_from")
+                 "valve_action", "realism_mix", "eval_realism", "init_from",
+                 "peak_reward")
 #: Constructor arguments a resumed model takes from the YAML rather than from its zip's pickled entries.
 RESUMED_FROM_YAML = ("learning_rate", "clip_range", "clip_range_vf", "action_noise", "train_freq")
 
@@ -110,7 +111,7 @@ def feature_set_of(hp: dict[str, Any]) -> str:
 
 def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", valve_increment: float = 0.0,
                  feature_set: str = "basic", valve_action: str = "absolute", realism_mix: Any = None,
-                 **env_kwargs: Any):
+                 peak_reward: float = 0.0, **env_kwargs: Any):
     """The training vec env before normalisation: native (or DummyVecEnv) -> monitor -> features -> stack."""
     from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
 
@@ -125,6 +126,10 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
             install_realism_mix(native.venv, realism_mix)
         base = native.venv.unwrapped
         venv = VecMonitor(native)
+        if peak_reward:  # a reward term on the peak force (agents/peak_reward.py); VecMonitor logs the env's
+            from .peak_reward import VecPeakReward
+
+            venv = VecPeakReward(venv, base.simulator, peak_reward)
         if valve_increment:
             from .actions import VecIncrementalValve
 
@@ -146,8 +151,8 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
         venv.seed(seed)
     else:
         raise ValueError(f"vec must be 'native' or 'dummy', got {vec!r}")
-    if realism_mix is not None and vec != "native":
-        raise ValueError("realism_mix needs the native vector env (--vec native)")
+    if (realism_mix is not None or peak_reward) and vec != "native":
+        raise ValueError("realism_mix and peak_reward need the native vector env (--vec native)")
     if frame_stack > 1:
         venv = VecFrameStack(venv, n_stack=frame_stack)
     return venv
@@ -233,7 +238,8 @@ def train(
 
     realism_mix = run_realism_mix(hp, resume)
     venv = make_vec_env(n_envs, seed, frame_stack, vec=vec, valve_increment=valve_increment,
-                        feature_set=feature_set, valve_action=valve_action, realism_mix=realism_mix, **env_kwargs)
+                        feature_set=feature_set, valve_action=valve_action, realism_mix=realism_mix,
+                        peak_reward=hp.get("peak_reward", 0.0), **env_kwargs)
     algo_kwargs = algo_kwargs_from(hp)
     cls = algo_class(algo)
     tb = str(out / "tb") if tensorboard else None
