@@ -49,8 +49,29 @@ def _colour(name: str, i: int) -> str:
 
 
 def safe_filename(name: str) -> str:
-    """A scenario name as a file name (letters, digits, ``-_.`` kept)."""
-    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("_") or "scenario"
+    """A scenario name as a file name (letters, digits, ``-_.`` kept; no leading dot)."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._-")[:80] or "scenario"
+
+
+def figure_names(names: Sequence[str]) -> dict[str, str]:
+    """A distinct PNG file name per scenario name: the name itself where it is a safe file name, else its
+    ``safe_filename`` with 8 hex digits of its SHA-1 (``"x y"``, ``"x_y"`` and ``"x/y"`` give three files);
+    distinct also on case-insensitive file systems."""
+    import hashlib
+
+    out: dict[str, str] = {}
+    used: set[str] = set()
+    for name in dict.fromkeys(names):
+        stem = safe_filename(name)
+        if stem != name:
+            stem = f"{stem}-{hashlib.sha1(name.encode('utf-8', 'surrogatepass')).hexdigest()[:8]}"
+        candidate, k = stem, 1
+        while candidate.casefold() in used:
+            k += 1
+            candidate = f"{stem}-{k}"
+        used.add(candidate.casefold())
+        out[name] = f"{candidate}.png"
+    return out
 
 
 def active_end_ms(trace: dict[str, np.ndarray], released_fraction: float = RELEASED_FRACTION) -> float:
@@ -139,4 +160,5 @@ def plot_run(run: Any, out_dir: str | Path, scenarios: Sequence[str] | None = No
     if not by_scenario:
         raise ValueError("no traces to plot: the run was saved without traces (its .npz is missing or empty)")
     names = list(by_scenario) if scenarios is None else [s for s in scenarios if s in by_scenario]
-    return [plot_scenario(n, by_scenario[n], out_dir / f"{safe_filename(n)}.png") for n in names]
+    files = figure_names(list(by_scenario))  # over the whole run: a name's file does not depend on the selection
+    return [plot_scenario(n, by_scenario[n], out_dir / files[n]) for n in names]
