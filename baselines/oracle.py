@@ -126,11 +126,14 @@ def _valve_mean(x: float, command: float, time_s: float, dt: float, area_max: fl
 
 @njit(cache=True)
 def _gap(command_m2: float, base: np.ndarray, opening_m2: float, prm: np.ndarray, dt: float, area_max_m2: float,
-         valve: np.ndarray, work: np.ndarray, out: np.ndarray, anticipate: bool) -> float:
-    """Predicted end-of-step ``F_abs - F_target`` for a command acting on the valve now (on a copy of ``base``)."""
+         valve: np.ndarray, work: np.ndarray, out: np.ndarray, anticipate: bool, horizon: int) -> float:
+    """Predicted ``F_abs - F_target`` after ``horizon`` steps of a command acting on the valve from now (on a copy
+    of ``base``)."""
     work[:] = base
-    _, mean = _valve_mean(opening_m2, command_m2, base[S_TIME], dt, area_max_m2, valve)
-    step_one(work, prm, mean, dt, out)
+    x = opening_m2
+    for _ in range(horizon):
+        x, mean = _valve_mean(x, command_m2, work[S_TIME], dt, area_max_m2, valve)
+        step_one(work, prm, mean, dt, out)
     f_target, _ = target_force(work, prm, anticipate)
     return out[O_FORCE_ABS] - f_target
 
@@ -138,13 +141,14 @@ def _gap(command_m2: float, base: np.ndarray, opening_m2: float, prm: np.ndarray
 @njit(cache=True)
 def planned_area(
     state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float, anticipate: bool,
-    opening_m2: float, pending: np.ndarray, valve: np.ndarray,
+    opening_m2: float, pending: np.ndarray, valve: np.ndarray, horizon: int = 1,
 ) -> tuple[float, int, bool]:
     """``(command [m^2], phase, saturated)``: the oracle's rule through a valve model.
 
     The valve starts at ``opening_m2``; ``pending`` are the commands already issued that act before this one
     (its dead time, oldest first); ``valve`` its ``V_*`` parameters. The prediction plays the pending commands
-    on a copy of the state, then the rule of the module docstring picks the command of the step after them.
+    on a copy of the state, then the rule of the module docstring picks the command of the step after them,
+    held for ``horizon`` steps in the prediction (1: the oracle; more: a slow valve starts opening earlier).
     """
     second_pending = prm[P_MASS2] > 0.0 and state[S_SECOND_ACTIVE] < 0.5 and state[S_TIME] < prm[P_T_CONTACT]
     second_moving = state[S_SECOND_ACTIVE] > 0.5 and state[S_V2] > 0.0
@@ -157,14 +161,14 @@ def planned_area(
     for j in range(pending.shape[0]):
         x, mean = _valve_mean(x, pending[j], base[S_TIME], dt, area_max_m2, valve)
         step_one(base, prm, mean, dt, out)
-    if _gap(0.0, base, x, prm, dt, area_max_m2, valve, work, out, anticipate) <= 0.0:
+    if _gap(0.0, base, x, prm, dt, area_max_m2, valve, work, out, anticipate, horizon) <= 0.0:
         return 0.0, PH_BUILD, False
-    if _gap(area_max_m2, base, x, prm, dt, area_max_m2, valve, work, out, anticipate) >= 0.0:
+    if _gap(area_max_m2, base, x, prm, dt, area_max_m2, valve, work, out, anticipate, horizon) >= 0.0:
         return area_max_m2, PH_HOLD, True
     lo, hi = 0.0, area_max_m2  # g(lo) > 0 > g(hi)
     while hi - lo > tol_m2:
         mid = 0.5 * (lo + hi)
-        if _gap(mid, base, x, prm, dt, area_max_m2, valve, work, out, anticipate) > 0.0:
+        if _gap(mid, base, x, prm, dt, area_max_m2, valve, work, out, anticipate, horizon) > 0.0:
             lo = mid
         else:
             hi = mid

@@ -15,12 +15,15 @@ prediction played through the valve: first the commands already issued that act 
 then the valve's dynamics from its current opening towards the candidate command (``valve_advance``: lag,
 rate limit, minimum opening, fault) and the kernel at the mean opening it gives. It picks the command whose
 step meets the target force, the closed valve while even that overshoots, the full command when even that
-undershoots.
+undershoots. A valve with dynamics (lag, rate limit, dead time) cannot follow a one-step rule: it opens too
+late at the switch and the force overshoots. So the rule holds the candidate command for ``horizon`` steps in
+the prediction, and the horizon (1, 2, 3, 5 or 8 steps, ``HORIZONS_STEPS``) is chosen at the episode's first
+decision by rollouts (below): the one with the lowest peak.
 
 A *stuck* valve (it freezes at its opening from the fault time on) is the one fault a step-by-step rule cannot
 plan for: the opening it happens to hold at the fault time is the passive orifice for the rest of the stroke.
 Knowing the fault time, the reference plans it at the episode's first decision by rollouts on a shadow copy of
-its absorber (the env's own ``AbsorberBatch.step``: valve, kernel, leak, episode end and bottom-out rule): the
+its absorber (as it chooses the horizon) (the env's own ``AbsorberBatch.step``: valve, kernel, leak, episode end and bottom-out rule): the
 plain rule, and the rule until ``lead`` steps before the fault followed by a constant command ``A`` (the valve
 then freezes wherever its dynamics have brought it), over a grid of leads and openings with a local
 refinement; it plays the plan with the fewest bottom-outs, then the lowest peak force. The plan is played
@@ -29,9 +32,10 @@ rollouts see the whole episode, object II included: only the choice of the stuck
 
 Under the ideal profile (no realism batch) it is the oracle exactly (the same function on the ideal valve);
 the harness then reuses the oracle's run. Its peak is computed once per scenario and realism draw (the env
-seed). Limits: like the oracle it is not clairvoyant about object II; it is greedy over one step of the
-valve, so a slow valve (lag, rate limit) can make it overshoot the target at the switch where a planner over
-several steps would start opening earlier.
+seed). Limits: like the oracle it is not clairvoyant about object II (a controller can come in a few per cent
+under it on a double impact); its rule is a one-parameter family (the horizon), not an optimal control of the
+whole stroke, so a cleverer controller can beat it by a little on a slow valve. Cost: about 0.3-1 s of
+rollouts per episode with valve dynamics or a stuck valve, none otherwise.
 """
 
 from __future__ import annotations
@@ -79,6 +83,8 @@ def valve_model(valve: Any, i: int) -> tuple[float, np.ndarray, np.ndarray]:
     return float(valve.opening[i]), pending, params
 
 
+#: Prediction horizons [control steps] tried for a valve with dynamics (lag, rate limit, dead time).
+HORIZONS_STEPS: tuple[int, ...] = (1, 2, 3, 5, 8)
 #: Steps before the fault at which a stuck-valve plan leaves the rule for its constant command.
 STUCK_LEADS_STEPS: tuple[int, ...] = (0, 5, 15, 40)
 STUCK_GRID = 13  # constant commands on [0, A_max] per lead, then ``STUCK_REFINE`` halvings around the best
@@ -127,8 +133,9 @@ class _Shadow:
 class RealismOracle(Oracle):
     """The oracle's rule planned through the episode's realised valve and leak (module docstring).
 
+    ``memory["horizon"]``: the prediction horizon [steps] of the rule this episode (1 without valve dynamics);
     ``memory["plan"]``: ``None`` (the rule throughout) or ``(switch_step, command_m2)`` for a stuck valve;
-    ``memory["plan_score"]`` the rollouts' (bottomed out, peak force [N]) of the plan played (None: no rollouts).
+    ``memory["plan_score"]``: the rollouts' (bottomed out, peak force [N]) of what is played (None: no rollouts).
     """
 
     name = "oracle-realism"
@@ -137,49 +144,59 @@ class RealismOracle(Oracle):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self._shadow: _Shadow | None = None
+        self._horizon = 1
 
     def _plan(self, sim: Any, state: np.ndarray, prm: np.ndarray) -> tuple[float, int, bool]:
-        return self._rule(sim, self.env_index, state, prm)
+        return self._rule(sim, self.env_index, state, prm, self._horizon)
 
-    def _rule(self, sim: Any, i: int, state: np.ndarray, prm: np.ndarray) -> tuple[float, int, bool]:
+    def _rule(self, sim: Any, i: int, state: np.ndarray, prm: np.ndarray, horizon: int) -> tuple[float, int, bool]:
         realism = getattr(sim, "realism", None)
         if realism is None:  # the ideal path: the oracle itself
             return super()._plan(sim, state, prm)
         opening, pending, params = valve_model(realism.valve, i)
         return planned_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2, self.anticipate,
-                            opening, pending, params)
+                            opening, pending, params, horizon)
 
     def _applied(self, command_m2: float) -> float:
         """The area the env makes of a command: through the float32 action, as ``predict`` sends it."""
         action = np.float32(self.area_to_action(command_m2))
         return (float(action) + 1.0) * 0.5 * self.valve_area_max_m2
 
-    def _greedy_step(self, shadow: _Shadow) -> bool:
+    def _rule_step(self, shadow: _Shadow, horizon: int) -> bool:
         b = shadow.batch
-        area, _, _ = self._rule(b, 0, np.ascontiguousarray(b.state[0]), np.ascontiguousarray(b.prm[0]))
+        area, _, _ = self._rule(b, 0, np.ascontiguousarray(b.state[0]), np.ascontiguousarray(b.prm[0]), horizon)
         return shadow.step(self._applied(area))
 
-    def _stuck_plan(self, sim: Any) -> tuple[tuple[int, float] | None, tuple[bool, float]]:
-        """The best stuck-valve plan by rollouts from the current (first) state (None: the rule is best) and its
+    def _best_horizon(self, shadow: _Shadow, start: Any) -> tuple[int, tuple[bool, float]]:
+        """The rule's horizon with the best rollout (fewest bottom-outs, then lowest peak) and its score."""
+        best: tuple[tuple[bool, float], int] | None = None
+        for horizon in HORIZONS_STEPS:
+            shadow.restore(start)
+            while not self._rule_step(shadow, horizon):
+                if best is not None and not best[0][0] and shadow.batch.peak_force[0] > best[0][1]:
+                    break  # already worse than the best
+            if best is None or shadow.score() < best[0]:
+                best = (shadow.score(), horizon)
+        assert best is not None
+        return best[1], best[0]
+
+    def _stuck_plan(self, shadow: _Shadow, start: Any, sim: Any, horizon: int,
+                    rule_score: tuple[bool, float]) -> tuple[tuple[int, float] | None, tuple[bool, float]]:
+        """The best stuck-valve plan by rollouts from the first state (None: the rule is best) and its
         predicted (bottomed out, peak force [N])."""
-        if self._shadow is None:
-            self._shadow = _Shadow(sim)
-        shadow = self._shadow
-        shadow.load(sim, self.env_index)
-        start = shadow.save()
         fault_step = math.ceil(float(sim.realism.valve.fault_time[self.env_index]) / sim.dt - 1e-9)
         forks: dict[int, Any] = {}
-        step, done = 0, False
         switches = {max(fault_step - lead, 0) for lead in STUCK_LEADS_STEPS}
-        while not done:
+        shadow.restore(start)
+        step, done = 0, False
+        while not done and step <= max(switches):
             if step in switches:
                 forks[step] = shadow.save()
-            done = self._greedy_step(shadow)
+            done = self._rule_step(shadow, horizon)
             step += 1
-        best: tuple[tuple[bool, float], tuple[int, float] | None] = (shadow.score(), None)
-        if step <= fault_step:  # the episode ends before the valve sticks
-            shadow.restore(start)
-            return None, best[0]
+        best: tuple[tuple[bool, float], tuple[int, float] | None] = (rule_score, None)
+        if done and step <= fault_step:  # the episode ends before the valve sticks
+            return best[1], best[0]
 
         def rollout(switch: int, command: float) -> tuple[bool, float]:
             """The plan's score, or once its peak passes the best plan's (which did not bottom out) a score
@@ -208,18 +225,42 @@ class RealismOracle(Oracle):
                 cand.sort(key=lambda c: c[0])
             if cand[0][0] < best[0]:
                 best = (cand[0][0], (switch, cand[0][1]))
-        shadow.restore(start)
         return best[1], best[0]
+
+    def _episode_plan(self, sim: Any, memory: dict[str, Any]) -> None:
+        """At the first decision: the horizon (a valve with dynamics) and the stuck-valve plan, by rollouts."""
+        memory["horizon"], memory["plan"], memory["plan_score"] = 1, None, None
+        realism = getattr(sim, "realism", None)
+        if realism is None:
+            return
+        valve, i = realism.valve, self.env_index
+        slow = valve.tau[i] > 0.0 or valve.rate[i] > 0.0 or valve.dead[i] > 0
+        stuck = int(valve.fault_kind[i]) == FAULT_STUCK
+        if not (slow or stuck):
+            return
+        if self._shadow is None:
+            self._shadow = _Shadow(sim)
+        shadow = self._shadow
+        shadow.load(sim, i)
+        start = shadow.save()
+        if slow:
+            memory["horizon"], memory["plan_score"] = self._best_horizon(shadow, start)
+        else:
+            shadow.restore(start)
+            while not self._rule_step(shadow, 1):
+                pass
+            memory["plan_score"] = shadow.score()
+        if stuck:
+            memory["plan"], memory["plan_score"] = self._stuck_plan(shadow, start, sim, memory["horizon"],
+                                                                    memory["plan_score"])
 
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Opening [m^2]: the planned constant command of a stuck-valve plan after its switch, else the rule."""
         sim = self._base_env.simulator
-        realism = getattr(sim, "realism", None)
         if "plan" not in memory:
-            valve = realism.valve if realism is not None else None
-            stuck = valve is not None and int(valve.fault_kind[self.env_index]) == FAULT_STUCK
-            memory["plan"], memory["plan_score"] = self._stuck_plan(sim) if stuck else (None, None)
+            self._episode_plan(sim, memory)
             memory["step"] = 0
+        self._horizon = memory["horizon"]
         plan, step = memory["plan"], memory["step"]
         memory["step"] = step + 1
         area = super().decide(measurement, memory)
