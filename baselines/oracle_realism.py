@@ -23,12 +23,13 @@ decision by rollouts (below): the one with the lowest peak.
 A *stuck* valve (it freezes at its opening from the fault time on) is the one fault a step-by-step rule cannot
 plan for: the opening it happens to hold at the fault time is the passive orifice for the rest of the stroke.
 Knowing the fault time, the reference plans it at the episode's first decision by rollouts on a shadow copy of
-its absorber (as it chooses the horizon) (the env's own ``AbsorberBatch.step``: valve, kernel, leak, episode end and bottom-out rule): the
-plain rule, and the rule until ``lead`` steps before the fault followed by a constant command ``A`` (the valve
-then freezes wherever its dynamics have brought it), over a grid of leads and openings with a local
-refinement; it plays the plan with the fewest bottom-outs, then the lowest peak force. The plan is played
-exactly as rolled out (deterministic model), so the reference is never worse than its plain rule. The
-rollouts see the whole episode, object II included: only the choice of the stuck opening uses that.
+its absorber (the env's own ``AbsorberBatch.step``: valve, kernel, leak, episode end and bottom-out rule; the
+horizon is chosen the same way): the plain rule, and the rule until ``lead`` steps before the fault followed
+by a constant command ``A`` (the valve then freezes wherever its dynamics have brought it), over a grid of
+leads and openings with a local refinement; it plays the plan with the fewest bottom-outs, then the lowest
+peak force. The plan is played exactly as rolled out (deterministic model), so the reference is never worse
+than its plain rule. The rollouts see the whole episode, object II included: only the choice of the stuck
+opening uses that.
 
 Under the ideal profile (no realism batch) it is the oracle exactly (the same function on the ideal valve);
 the harness then reuses the oracle's run. Its peak is computed once per scenario and realism draw (the env

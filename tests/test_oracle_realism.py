@@ -92,3 +92,19 @@ def test_stuck_valve_plan_is_played_as_rolled_out(fault_time_s: float) -> None:
     for other in ("oracle", "eppc"):
         o = run_episode(env, make_controller(other, env), "single-nominal", seed=3).record
         assert (rec["bottomed_out"], rec["peak_force"]) < (o["bottomed_out"], 0.99 * o["peak_force"]), other
+
+
+def test_slow_valve_horizon_beats_the_one_step_rule(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With a lagging, rate-limited valve with dead time, the horizon chosen by rollouts starts opening before
+    the switch: a lower peak than the one-step rule, played exactly as rolled out."""
+    from impact_gym.baselines import oracle_realism
+
+    env = make_env(realism={"valve_tau_s": 0.5e-3, "valve_full_stroke_time_s": 2e-3, "valve_dead_steps": 1})
+    ref = RealismOracle.from_env(env)
+    rec = run_episode(env, ref, "single-nominal", seed=1).record
+    memory = ref.memory(0)
+    assert memory["horizon"] > 1 and memory["plan"] is None
+    assert (rec["bottomed_out"], rec["peak_force"]) == memory["plan_score"]
+    monkeypatch.setattr(oracle_realism, "HORIZONS_STEPS", (1,))
+    one_step = run_episode(env, RealismOracle.from_env(env), "single-nominal", seed=1).record
+    assert rec["peak_force"] < 0.99 * one_step["peak_force"]
