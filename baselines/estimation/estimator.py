@@ -97,7 +97,10 @@ E_LEAK, E_LEAK_STD, E_Q1_PREV, E_I1, E_IV, E_NIS, E_CHANGED, E_AV_BIAS, E_NIS_GA
 E_NIS_SUM, E_M2_0, E_LEAK_ACC = 19, 20, 21  # E_LEAK_ACC, E_LEAK_ACC + 1: the leak's least-squares sums
 E_FORGET = 23  # samples left of re-identifying the mass after a change
 N_E = 24
-FORGET_SAMPLES = 5
+#: Samples of a collision's transient after a detected change (2.5 ms at 0.1 ms: a contact spring-damper of the
+#: default randomisation, 1e6 N/m with 1500-5000 N s/m on 1-3 kg, has settled by then).
+FORGET_SAMPLES = 25
+TRANSIENT_WALK_M_S2 = 30.0  # random walk of d per sample during the transient [m/s^2]: d follows the contact force
 # Output ``est``: the state at the decision time (SI units).
 (EST_U, EST_V, EST_A, EST_P1, EST_P2, EST_T1, EST_T2, EST_VALVE, EST_LEAK, EST_MU, EST_D, EST_TAU, EST_DEAD,
  EST_FAULT, EST_AMAX, EST_RATE, EST_DELAY, EST_NIS, EST_BA, EST_BU, EST_BV, EST_LEAK_STD) = range(22)
@@ -163,7 +166,7 @@ def _initialise(z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, g: n
     p[X_BA, X_BA] = bvar[2] + 1e-12
     p[X_BU, X_BU] = bvar[0] + 1e-18
     p[X_BV, X_BV] = bvar[1] + 1e-12
-    nis, _ = mech_update(x, p, z[0], z[1], z[2], rvar, 1e300, 0.0, False, cfg[K_MU_MIN], ph)
+    nis, _ = mech_update(x, p, z[0], z[1], z[2], rvar, 1e300, 0.0, False, False, cfg[K_MU_MIN], ph)
     for c in range(GAS_CHANNELS):
         nominal = cfg[K_P0] if c < 2 else cfg[K_T0]
         g[c, 0] = nominal
@@ -260,12 +263,14 @@ def _sample(j: int, z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, 
     q[X_U] = 1e-18
     q[X_V] = 1e-10
     q[X_MU] = (cfg[K_MU_WALK] * mu_scale) ** 2
-    q[X_D] = cfg[K_D_WALK] ** 2
+    q[X_D] = (TRANSIENT_WALK_M_S2 if s[E_FORGET] > 1.0 else cfg[K_D_WALK]) ** 2
     q[X_Y] = 1e-6
     mech_predict(x, p, s[E_F_PREV], f1, dt, cfg[K_ALPHA], q, phi, tmp)
-    nis, changed = mech_update(x, p, z[0], z[1], z[2], rvar, cfg[K_GATE], (0.3 * mu_scale) ** 2,
-                               s[E_FORGET] > 0.0, cfg[K_MU_MIN], ph)
-    s[E_FORGET] = FORGET_SAMPLES if changed else max(s[E_FORGET] - 1.0, 0.0)
+    transient = s[E_FORGET] > 1.0
+    release = s[E_FORGET] == 1.0
+    nis, changed = mech_update(x, p, z[0], z[1], z[2], rvar, cfg[K_GATE], (0.5 * mu_scale) ** 2, transient,
+                               release, cfg[K_MU_MIN], ph)
+    s[E_FORGET] = FORGET_SAMPLES + 1.0 if changed else max(s[E_FORGET] - 1.0, 0.0)
     s[E_NIS] = nis
     s[E_NIS_SUM] += nis
     s[E_N_SAMPLES] += 1.0

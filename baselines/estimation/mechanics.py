@@ -109,25 +109,42 @@ def scalar_update(x: np.ndarray, p: np.ndarray, i0: int, i1: int, z: float, r: f
 
 @njit(cache=True)
 def mech_update(x: np.ndarray, p: np.ndarray, z_u: float, z_v: float, z_a: float, r: np.ndarray, gate: float,
-                inflate_mu: float, forget: bool, mu_min: float, ph: np.ndarray) -> tuple[float, bool]:
+                inflate_mu: float, transient: bool, release: bool, mu_min: float,
+                ph: np.ndarray) -> tuple[float, bool]:
     """Update with one sample (u, v, a measured; ``r`` their variances). Returns ``(NIS, change detected)``.
 
     An accelerometer innovation ``nu`` beyond ``gate`` (normalised square) is a change of the force balance (a
-    second impact): the filtered acceleration's variance grows by ``nu^2`` so the filter follows it at once.
-    While ``forget`` (the caller keeps it on for a few samples after the last change, the collision's
-    transient) the variance of ``mu`` grows by ``inflate_mu`` each sample: the mass is re-identified from the
-    samples after the transient, as EPPC's lumped ``M_eq`` would be (``d`` keeps its slow walk). ``mu`` is kept
-    at or above ``mu_min`` (a negative inverse mass is the transient, not a body).
+    second impact): the variances of ``d`` and of the filtered acceleration grow by ``nu^2``, so ``d`` follows
+    the collision's force at once. While ``transient`` (the caller keeps it on for a few samples after the last
+    change) ``mu`` is frozen (its covariance row cleared): a contact force that falls while the pneumatic one
+    rises would fit a meaningless mass. At ``release`` (the first sample after the transient) the variance of
+    ``mu`` grows by ``inflate_mu``: the mass (now object I with object II) is re-identified from clean samples.
+    ``mu`` is kept at or above ``mu_min``.
     """
     nu, s = _innovation(x, p, X_Y, X_BA, z_a, r[2])
     changed = s > 0.0 and nu * nu / s > gate
     if changed:
         p[X_Y, X_Y] += nu * nu
-    if changed or forget:
+        p[X_D, X_D] += nu * nu
+    if changed or transient:
+        keep = p[X_MU, X_MU]
+        for i in range(N_X):
+            p[X_MU, i] = 0.0
+            p[i, X_MU] = 0.0
+        p[X_MU, X_MU] = keep
+        # frozen: no sample moves mu while the transient lasts (its gain is zero without cross-covariance and
+        # with the variance held out of the update below)
+    elif release:
         p[X_MU, X_MU] += inflate_mu
+    frozen = changed or transient
+    keep_mu = p[X_MU, X_MU]
+    if frozen:
+        p[X_MU, X_MU] = 0.0
     nis = scalar_update(x, p, X_U, X_BU, z_u, r[0], ph)
     nis += scalar_update(x, p, X_V, X_BV, z_v, r[1], ph)
     nis += scalar_update(x, p, X_Y, X_BA, z_a, r[2], ph)
+    if frozen:
+        p[X_MU, X_MU] = keep_mu
     if x[X_MU] < mu_min:
         x[X_MU] = mu_min
     return nis, changed
