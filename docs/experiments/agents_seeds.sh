@@ -9,6 +9,7 @@ mkdir -p "$root"
 export OMP_NUM_THREADS=1 MPLBACKEND=Agg
 IG=${IG:-.venv/bin/impact-gym}; PY=${PY:-.venv/bin/python}
 one() {
+  set -euo pipefail
   seed=$1; out="$root/seed$seed"
   cmd=(nice "$IG" train --algo ppo --seed "$seed" --out "$out" --conf-file "$conf" --eval-freq 0 \
        --checkpoint-freq "$ck" --keep-checkpoints --no-progress --no-tensorboard)

@@ -2,11 +2,11 @@
 # EPPC, starting at EPPC) with a reward term on the peak force, paid as the running peak rises
 # (peak_reward, agents/peak_reward.py): the tracking reward alone does not score the peak the benchmark ranks by.
 #   impact-gym train --algo ppo --seed 0 --out runs/ppo_residual_peak/seed0 \
-#       --conf-file agents/hyperparams/experiments/ppo_residual_peak.yml --eval-freq 0 --checkpoint-freq 25000 --keep-checkpoints
+#       --conf-file agents/hyperparams/experiments/ppo_residual_peak.yml --eval-freq 0 --checkpoint-freq 20000 --keep-checkpoints
 # valve_action and peak_reward are ours (impact-gym train), not rl-zoo3 keys.
 ImpactGym/PneumaticAbsorber-v0:
   n_envs: 32
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 8e4
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   frame_stack: 4
@@ -15,7 +15,7 @@ ImpactGym/PneumaticAbsorber-v0:
   env_wrapper:
     - impact_gym.agents.features.AbsorberFeatures:
         feature_set: eppc
-  n_steps: 256
+  n_steps: 128
   batch_size: 2048
   n_epochs: 10
   gamma: 0.99

@@ -3,11 +3,11 @@
 # randomisation over realism: every episode of every sub-env draws ideal, lab or harsh (agents/realism_mix.py).
 # Same features, rate valve actions, frame stack 4 and 128x128 networks as its parent (init_from checks them).
 #   impact-gym train --algo ppo --seed 0 --out runs/ppo_robust/seed0 --conf-file agents/hyperparams/experiments/ppo_robust.yml \
-#       --eval-freq 0 --checkpoint-freq 50000 --keep-checkpoints
+#       --eval-freq 0 --checkpoint-freq 20000 --keep-checkpoints
 # valve_action, realism_mix, eval_realism and init_from are ours (impact-gym train), not rl-zoo3 keys.
 ImpactGym/PneumaticAbsorber-v0:
   n_envs: 32
-  n_timesteps: !!float 1.5e5
+  n_timesteps: !!float 8e4
   policy: 'MlpPolicy'
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   frame_stack: 4
@@ -21,7 +21,7 @@ ImpactGym/PneumaticAbsorber-v0:
   env_wrapper:
     - impact_gym.agents.features.AbsorberFeatures:
         feature_set: model
-  n_steps: 256
+  n_steps: 128
   batch_size: 2048
   n_epochs: 10
   gamma: 0.99
