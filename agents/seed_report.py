@@ -3,8 +3,8 @@
     python -m impact_gym.agents.seed_report --config robust='runs/robust/seed*' --config residual='runs/res/seed*' \
         --baselines ideal=base/ideal.json,lab=base/lab.json,harsh=base/harsh.json --out docs/agents_robust
 
-Inputs: the runs' ``track_eval.json`` (``agents/seed_eval.py``) and, per track, an ``impact-gym compare --out``
-file of the scripted controllers and ``oracle-realism`` on that track's held-out suite (same seeds). The track
+Inputs: the runs' ``track_eval.json`` (``agents/seed_eval.py``) and, per track, ``impact-gym compare --out``
+files of the scripted controllers and ``oracle-realism`` on that track's held-out suite (same seeds). The track
 ratio of an episode is its peak force over ``oracle-realism``'s on the same scenario and realism draw (the
 reference of the tracks, ``impact_gym.baselines.tracks``; under ``ideal`` it is the oracle). Per
 configuration and track, each seed's final policy gives one mean ratio, one mean return and one bottom-out
@@ -28,15 +28,16 @@ from impact_gym.baselines.seed_stats import curve_band, seed_summary
 REFERENCE = "oracle-realism"
 
 
-def load_baselines(path: Path) -> dict[str, dict[int, dict[str, Any]]]:
-    """``controller -> seed -> record`` of an ``impact-gym compare --out`` file."""
-    data = json.loads(Path(path).read_text())
-    records = data["records"] if isinstance(data, dict) else data
+def load_baselines(paths: Path | list[Path]) -> dict[str, dict[int, dict[str, Any]]]:
+    """``controller -> seed -> record`` of one or more ``impact-gym compare --out`` files of the same suite."""
+    paths = [paths] if isinstance(paths, (str, Path)) else list(paths)
     out: dict[str, dict[int, dict[str, Any]]] = {}
-    for r in records:
-        out.setdefault(r["controller"], {})[int(r["seed"])] = r
+    for path in paths:
+        data = json.loads(Path(path).read_text())
+        for r in data["records"] if isinstance(data, dict) else data:
+            out.setdefault(r["controller"], {})[int(r["seed"])] = r
     if REFERENCE not in out:
-        raise ValueError(f"{path}: no {REFERENCE!r} records (the track reference); run compare with it")
+        raise ValueError(f"{paths}: no {REFERENCE!r} records (the track reference); run compare with it")
     return out
 
 
@@ -76,12 +77,32 @@ def config_rows(runs: list[Path], baselines: dict[str, dict[int, dict[str, Any]]
     }
 
 
-def report(configs: dict[str, list[Path]], baselines: dict[str, Path]) -> dict[str, Any]:
+def report(configs: dict[str, list[Path]], baselines: dict[str, Path | list[Path]]) -> dict[str, Any]:
     out: dict[str, Any] = {"tracks": {}}
     for track, path in baselines.items():
         base = load_baselines(path)
         out["tracks"][track] = {"scripted": scripted_rows(base),
                                 "configs": {name: config_rows(runs, base, track) for name, runs in configs.items()}}
+    return out
+
+
+def goals(rep: dict[str, Any], config: str) -> dict[str, Any]:
+    """Issue 12's goals for ``config``: on lab and harsh the IQM's 95 % CI lies below the best non-privileged
+    scripted controller's mean track ratio and its seeds bottom out no more (median) than that controller; on
+    ideal its IQM is within 3 % of EPPC's mean."""
+    out = {}
+    for track, t in rep["tracks"].items():
+        c = t["configs"][config]
+        if track == "ideal":
+            eppc = t["scripted"]["eppc"]["ratio"]
+            out[track] = {"eppc_ratio": eppc, "iqm": c["ratio"]["iqm"], "met": c["ratio"]["iqm"] <= 1.03 * eppc}
+            continue
+        name, best = min(((n, s) for n, s in t["scripted"].items() if not s["privileged"]),
+                         key=lambda kv: kv[1]["ratio"])
+        median_bottom = float(np.median([f["bottom_outs"] for f in c["seeds"]]))
+        out[track] = {"best_scripted": name, "best_ratio": best["ratio"], "best_bottom_outs": best["bottom_outs"],
+                      "ci_high": c["ratio"]["ci_high"], "median_bottom_outs": median_bottom,
+                      "met": c["ratio"]["ci_high"] < best["ratio"] and median_bottom <= best["bottom_outs"]}
     return out
 
 
@@ -137,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m impact_gym.agents.seed_report",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--config", action="append", required=True, help="NAME=GLOB of run directories")
-    parser.add_argument("--baselines", required=True, help="TRACK=FILE.json,... (impact-gym compare --out)")
+    parser.add_argument("--baselines", required=True,
+                        help="TRACK=FILE.json[+FILE.json],... (impact-gym compare --out of the track's suite)")
     parser.add_argument("--out", required=True, type=Path, help="output prefix (OUT.json, OUT.md, OUT_curves.png)")
     args = parser.parse_args(argv)
     configs = {}
@@ -147,13 +169,15 @@ def main(argv: list[str] | None = None) -> int:
         if not runs:
             raise SystemExit(f"--config {spec}: no run directory with a track_eval.json matches {pattern!r}")
         configs[name] = runs
-    baselines = {k: Path(v) for k, v in (s.split("=", 1) for s in args.baselines.split(","))}
+    baselines = {k: [Path(f) for f in v.split("+")] for k, v in (s.split("=", 1) for s in args.baselines.split(","))}
     rep = report(configs, baselines)
+    rep["goals"] = {name: goals(rep, name) for name in configs}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     Path(f"{args.out}.json").write_text(json.dumps(rep, indent=1))
     Path(f"{args.out}.md").write_text(markdown(rep))
     plot_curves(rep, Path(f"{args.out}_curves.png"))
     print(markdown(rep))
+    print(json.dumps(rep["goals"], indent=1))
     return 0
 
 

@@ -11,7 +11,7 @@ import yaml
 
 import impact_gym
 from impact_gym.agents.seed_eval import evaluate_run, policies_of
-from impact_gym.agents.seed_report import markdown, report
+from impact_gym.agents.seed_report import goals, markdown, report
 from impact_gym.agents.train import load_hyperparams, train
 from impact_gym.baselines.seed_stats import iqm
 
@@ -47,6 +47,8 @@ def test_report_ratios_are_over_the_reference_of_the_same_seed(tmp_path: Path) -
     assert lab["configs"]["robust"]["return"]["iqm"] == pytest.approx(-2.0)  # IQM of 0, -1, ..., -4
     assert lab["configs"]["robust"]["curve_ratio"]["steps"] == [0.0, 100.0]
     assert "| lab | **robust** | 5 |" in markdown(rep)
+    g = goals(rep, "robust")["lab"]  # the seeds' CI (about 1.05-1.15) lies below EPPC's 1.25; EPPC bottoms out once
+    assert g["best_scripted"] == "eppc" and g["ci_high"] < 1.25 and g["median_bottom_outs"] == 1.0 and g["met"]
 
 
 def test_checkpoints_of_a_run_are_played_on_the_tracks(tmp_path: Path) -> None:
