@@ -17,6 +17,7 @@
 | ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``|
 | ``pretrained``  | ``agents/pretrained/model.zip``: PPO correcting EPPC (residual) | ``agents.policy``|
 | ``pretrained-ppo`` | ``agents/pretrained_ppo/model.zip``: PPO alone               | ``agents.policy``|
+| ``pretrained-robust`` | ``agents/pretrained_robust``: PPO fine-tuned under ideal/lab/harsh | ``agents.policy``|
 
 Every controller is built for the env it will run in (valve range, control period, nominal absorber; the
 oracle also keeps the env to read its true state) and is called through the same SB3-style
@@ -51,6 +52,7 @@ _AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
 PRETRAINED: dict[str, Path] = {
     "pretrained": _AGENTS_DIR / "pretrained" / "model.zip",
     "pretrained-ppo": _AGENTS_DIR / "pretrained_ppo" / "model.zip",
+    "pretrained-robust": _AGENTS_DIR / "pretrained_robust" / "model.zip",
 }
 SB3_ALGOS: tuple[str, ...] = ("PPO", "SAC", "TD3", "TQC")
 

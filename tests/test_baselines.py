@@ -262,3 +262,20 @@ def test_reactive_oracle_equals_the_oracle_unless_object_two_bounces(env: gym.En
     a = run_episode(env, oracle, "double-10.4ms-contact-low").record
     b = run_episode(env, reactive, "double-10.4ms-contact-low").record
     assert b["peak_force"] > 1.5 * a["peak_force"] and not a["bottomed_out"] and not b["bottomed_out"]
+
+
+def test_shipped_robust_agent_is_the_ppo_agent_fine_tuned_under_the_realism_mix() -> None:
+    """``pretrained-robust`` (agents/pretrained_robust, docs/agents_robust.md) loads by name with the realism mix it
+    was trained under and its parent; on the first 30 scenarios of the harsh track it scores a higher mean return
+    than its parent ``pretrained-ppo`` (measured -1.01 against -1.45; 2 bottom-outs against 4)."""
+    from impact_gym.agents.track_eval import evaluate_batched
+    from impact_gym.baselines.tracks import get_track
+
+    env = gym.make(impact_gym.ENV_ID, realism="harsh")
+    robust, parent = make_controller("pretrained-robust", env), make_controller("pretrained-ppo", env)
+    assert robust.meta["realism_mix"] == {"ideal": 0.2, "lab": 0.4, "harsh": 0.4}
+    assert robust.meta["init_from"]["path"] == "agents/pretrained_ppo"
+    suite = get_track("harsh").suite(30)
+    robust_return, parent_return = (np.mean([r["return"] for r in evaluate_batched(a, suite, realism="harsh")])
+                                    for a in (robust, parent))
+    assert robust_return > parent_return + 0.2
