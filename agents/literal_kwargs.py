@@ -7,6 +7,9 @@ and a whitelist of class names (``CLASSES``: torch activation functions and opti
 extractors), written ``nn.ReLU``, ``th.nn.ReLU``, ``torch.nn.ReLU`` or by name (``"ReLU"``) in a YAML-native
 mapping. Anything else (a call, an attribute, a subscript, a comprehension, a lambda) is refused with one line
 naming the field and the offending piece; nothing of the string is ever executed.
+
+``check_zoo_section`` vets a whole section for rl-zoo3 itself (``impact-gym tune`` hands the file to it, and it
+``eval``s those strings and imports the wrapper, callback and policy classes it names).
 """
 
 from __future__ import annotations
@@ -110,3 +113,43 @@ def parse_kwargs(spec: Any, field: str) -> dict[str, Any]:
     if not isinstance(value, dict):
         raise LiteralError(f"{field}: expected a dict, got {type(value).__name__}")
     return value
+
+
+#: Keys rl-zoo3 runs ``eval`` on when they are strings.
+ZOO_EVALUATED = ("normalize", "policy_kwargs", "replay_buffer_kwargs", "monitor_kwargs")
+#: Keys rl-zoo3 imports class paths from (``policy`` when dotted), and the packages those may come from.
+ZOO_IMPORTED = ("env_wrapper", "vec_env_wrapper", "callback", "policy")
+TRUSTED_PACKAGES = ("impact_gym.", "stable_baselines3.", "sb3_contrib.", "rl_zoo3.", "gymnasium.wrappers.")
+
+
+def _class_paths(value: Any) -> list[str]:
+    """The class paths of an rl-zoo3 wrapper/callback entry: a path, a ``{path: kwargs}`` dict, or a list."""
+    if value is None:
+        return []
+    if isinstance(value, str):
+        return [value]
+    if isinstance(value, dict):
+        return [str(k) for k in value]
+    if isinstance(value, list):
+        return [p for v in value for p in _class_paths(v)]
+    return [repr(value)]
+
+
+def check_zoo_section(hp: dict[str, Any], where: str) -> None:
+    """An rl-zoo3 section that rl-zoo3 itself may read without running code from it: its ``eval``-ed strings are
+    literals (``parse_kwargs``; ``replay_buffer_class`` refused), and the classes it imports come from installed
+    packages of the project's stack (``TRUSTED_PACKAGES``). ``LiteralError`` naming the field otherwise."""
+    for key in ZOO_EVALUATED:
+        if isinstance(hp.get(key), str):
+            parse_kwargs(hp[key], f"{where}: {key}")
+    if isinstance(hp.get("replay_buffer_class"), str):
+        raise LiteralError(f"{where}: replay_buffer_class {hp['replay_buffer_class']!r}: rl-zoo3 would evaluate it; "
+                           "not accepted")
+    for key in ZOO_IMPORTED:
+        paths = _class_paths(hp.get(key))
+        if key == "policy":
+            paths = [p for p in paths if "." in p]
+        for path in paths:
+            if not path.startswith(TRUSTED_PACKAGES):
+                raise LiteralError(f"{where}: {key} {path!r}: rl-zoo3 would import it; accepted are classes of "
+                                   f"{[p.rstrip('.') for p in TRUSTED_PACKAGES]}")

@@ -56,11 +56,17 @@ def zoo_command(args: argparse.Namespace) -> list[str]:
     for name in ("trials", "timesteps", "n_evaluations", "eval_episodes", "n_jobs"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be an integer >= 1, got {getattr(args, name)}")
-    from .train import HYPERPARAMS_DIR
+    from .literal_kwargs import check_zoo_section
+    from .train import HYPERPARAMS_DIR, load_hyperparams
 
     conf = Path(args.conf_file) if args.conf_file else HYPERPARAMS_DIR / f"{args.algo}.yml"
     if not conf.is_file():
         raise ValueError(f"--conf-file: no such file {conf}")
+    if conf.suffix not in (".yml", ".yaml"):  # rl-zoo3 runs a .py config and imports a module name
+        raise ValueError(f"--conf-file {conf}: expected a YAML file (.yml), which rl-zoo3 reads as data")
+    # rl-zoo3 evaluates some strings of the file and imports the classes it names: only literals and the
+    # project's stack (docs/security.md).
+    check_zoo_section(load_hyperparams(args.algo, conf), f"--conf-file {conf}")
     cmd = [sys.executable, "-m", "rl_zoo3.train", "--algo", args.algo, "--env", ENV_ID, "--gym-packages",
            "impact_gym", "--conf-file", str(conf), "--optimize-hyperparameters", "--storage",
            check_storage(args.storage), "--study-name", args.study_name, "--n-trials", str(args.trials),

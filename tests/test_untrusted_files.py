@@ -237,3 +237,35 @@ def test_shipped_agents_act_as_with_the_pickle_loader(name: str) -> None:
     raw, _ = agent.model.predict(agent.normalise(golden[f"{name}_stacked"]), deterministic=True)
     assert raw.dtype == golden[f"{name}_raw_action"].dtype
     assert raw.tobytes() == golden[f"{name}_raw_action"].tobytes()
+
+
+def test_tune_hands_rl_zoo3_only_data(marker: Path, tmp_path: Path, capsys) -> None:
+    """``impact-gym tune`` passes the YAML to rl-zoo3, which evaluates its strings and imports the classes it
+    names: the file is vetted first (refused in one line before rl-zoo3 starts; nothing runs)."""
+    import yaml
+
+    from impact_gym.agents.train import load_hyperparams
+
+    base = load_hyperparams("ppo")
+    tune = ["tune", "--storage", f"sqlite:///{tmp_path / 'db.sqlite'}", "--study-name", "s", "--timesteps", "64",
+            "--conf-file"]
+    hostile = {
+        "policy_kwargs": hostile_yaml(tmp_path / "pk.yml", base, impact_gym.ENV_ID, marker),
+        "monitor_kwargs": hostile_yaml(tmp_path / "mk.yml", base, impact_gym.ENV_ID, marker, field="monitor_kwargs"),
+    }
+    for key, value in (("env_wrapper", [{"os.system": {}}]), ("callback", "subprocess.Popen"),
+                       ("policy", "evil.module.Policy"), ("replay_buffer_class", "HerReplayBuffer")):
+        hostile[key] = tmp_path / f"{key}.yml"
+        hostile[key].write_text(yaml.safe_dump({impact_gym.ENV_ID: {**base, key: value}}))
+    hostile["a .py file"] = tmp_path / "conf.py"
+    hostile["a .py file"].write_text(f"open({str(marker)!r}, 'w').close()\nhyperparams = {{}}\n")
+    for what, conf in hostile.items():
+        assert main([*tune, str(conf)]) == 2, what
+        _one_line_error(capsys, "--conf-file")
+        assert not marker.exists()
+        assert not (tmp_path / "db.sqlite").exists()  # refused before rl-zoo3 or Optuna started
+    # The project's own files pass.
+    from impact_gym.agents.literal_kwargs import check_zoo_section
+
+    for path in sorted((REPO / "agents" / "hyperparams").glob("**/*.yml")):
+        check_zoo_section(next(iter(yaml.safe_load(path.read_text()).values())), str(path))
