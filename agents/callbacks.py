@@ -59,7 +59,7 @@ class SuiteEvalCallback(BaseCallback):
         self._best = self._score_of_saved_best()  # on --resume, DIR/best is only replaced by a better policy
 
     def _run(self, controller: Any, name: str) -> list[dict[str, Any]]:
-        from impact_gym.baselines.evaluate import make_env, run_episode
+        from impact_gym.baselines.episode import make_env, run_episode
 
         env = make_env(**self.env_kwargs)
         try:
@@ -71,7 +71,9 @@ class SuiteEvalCallback(BaseCallback):
     def _references(self) -> dict[str, Any]:
         if self._reference is None:
             from impact_gym.baselines.controllers import make_controller
-            from impact_gym.baselines.evaluate import make_env, oracle_peak_force, random_suite
+            from impact_gym.baselines.episode import make_env
+            from impact_gym.baselines.oracle_reference import oracle_peak_force
+            from impact_gym.baselines.suites import random_suite
             from impact_gym.config import EnvConfig
 
             absorber = EnvConfig.build(absorber=self.env_kwargs.get("absorber")).absorber

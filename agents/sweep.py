@@ -78,7 +78,7 @@ def plan_jobs(cfg: SweepConfig, seeds: list[int], out: str | Path) -> list[Sweep
 
 
 def _write_json(path: Path, obj: Any) -> None:
-    from impact_gym.baselines.evaluate import atomic_write
+    from impact_gym.fileio import atomic_write
 
     with atomic_write(path) as fh:
         fh.write(json.dumps(obj, indent=1, allow_nan=True))
@@ -194,8 +194,8 @@ def summary_markdown(agg: dict[str, Any]) -> str:
 def run_sweep(cfg: SweepConfig, seeds: list[int], out: str | Path, workers: int | None = None,
               ray: str | None = None, progress: bool = True) -> dict[str, Any]:
     """Every job on the backend, then ``sweep.json``, ``summary.md`` (and ``curves.png``) in ``out``."""
-    from impact_gym.baselines.evaluate import atomic_write
     from impact_gym.baselines.parallel import make_backend, ordered_map
+    from impact_gym.fileio import atomic_write
 
     out = Path(out)
     jobs = plan_jobs(cfg, seeds, out)

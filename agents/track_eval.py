@@ -1,6 +1,6 @@
 """A trained agent on a held-out track suite, every episode of the suite at once in one native vector env.
 
-The harness (``impact_gym.baselines.evaluate.run_episode``) plays one episode at a time with a single env; a
+The harness (``impact_gym.baselines.episode.run_episode``) plays one episode at a time with a single env; a
 policy network is cheaper per decision on a batch, and the seed statistics need every seed (and checkpoint)
 of every configuration on every track. Sub-env ``i`` of the vector env reset with seed ``s_i`` and scenario
 ``x_i`` is the single env reset with ``seed=s_i, options={"scenario": x_i}`` bit for bit

@@ -18,18 +18,18 @@ Suite options (``eval``, ``compare``): ``--suite {paper,random,paper+random}``, 
 (random suite: scenario ``i`` is the draw of ``env.reset(seed=S + i)``), ``--scenarios FILE.json`` (a JSON list
 of scenario dicts, each optionally with a ``"name"``; overrides ``--suite``), ``--control-period S`` [s],
 ``--realism PROFILE|JSON`` (the controllers' env; the oracle reference stays ideal). Every scenario of a suite is
-played with its own ``env.reset`` seed (``impact_gym.baselines.evaluate.SuiteEntry.seed``: its index in the paper suite
+played with its own ``env.reset`` seed (``impact_gym.baselines.suites.SuiteEntry.seed``: its index in the paper suite
 or
 the file, ``S + i`` for random scenario ``i``), so under ``--realism`` each scenario gets its own sensor noise,
 valve and fault draws, the same on every run and for every controller.
 Outputs: ``--out FILE.json`` (records + companion ``.npz`` traces), ``--csv FILE.csv``, ``--plots DIR``. Every
 results file (JSON, npz, CSV, markdown, the demo's tables) is written atomically (a temporary file in the same
-directory renamed over the target: ``impact_gym.baselines.evaluate.atomic_write``), so an interrupted run never leaves a
+directory renamed over the target: ``impact_gym.fileio.atomic_write``), so an interrupted run never leaves a
 torn file.
 
 Resuming (``eval``/``compare`` with ``--out FILE.json``, ``demo``): while the run goes on, every finished episode
 is appended to the journal ``FILE.json.partial.jsonl`` (``DIR/run.json.partial.jsonl`` for ``demo``; format in
-``impact_gym.baselines.evaluate``: a header line saying what the run is, then one line per episode with its record and
+``impact_gym.baselines.journal``: a header line saying what the run is, then one line per episode with its record and
 its trace), fsynced per episode. After an interruption (Ctrl-C, a crash, a killed job) the same command with
 ``--resume`` skips the (controller, scenario, seed) episodes the journal holds and plays the rest; it refuses
 a journal written for another suite, other controllers, another control period or realism. Once the final
@@ -208,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _suite(args: argparse.Namespace):
-    from .evaluate import build_suite
+    from .suites import build_suite
 
     if args.episodes is not None and args.episodes < 1:
         raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
@@ -216,7 +216,7 @@ def _suite(args: argparse.Namespace):
 
 
 def _write_outputs(run: Any, args: argparse.Namespace, console: Any) -> None:
-    from .evaluate import save_csv, save_run
+    from .runfiles import save_csv, save_run
 
     if args.out:
         npz = save_run(run, args.out)
@@ -234,7 +234,7 @@ def _write_outputs(run: Any, args: argparse.Namespace, console: Any) -> None:
 def _journal(args: argparse.Namespace, out: str | Path | None) -> Path | None:
     """The journal of a run writing ``out`` (``None``: no output path, no journal); kept on ``args`` for the
     interruption message of ``main``."""
-    from .evaluate import journal_path
+    from .journal import journal_path
 
     if out is None:
         if getattr(args, "resume", False):
@@ -245,7 +245,8 @@ def _journal(args: argparse.Namespace, out: str | Path | None) -> Path | None:
 
 
 def _run_and_report(controllers: list[str], args: argparse.Namespace, title: str) -> tuple[Any, list[dict]]:
-    from .evaluate import evaluate, summarize, summary_table
+    from .evaluate import evaluate
+    from .summaries import summarize, summary_table
 
     console = _console()
     suite = _suite(args)
@@ -263,7 +264,7 @@ def _run_and_report(controllers: list[str], args: argparse.Namespace, title: str
 
 def _done(args: argparse.Namespace) -> None:
     """Every output is written: the journal has served."""
-    from .evaluate import remove_journal
+    from .journal import remove_journal
 
     if getattr(args, "journal", None) is not None:
         remove_journal(args.journal)
@@ -283,7 +284,9 @@ def _split(spec: str) -> list[str]:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from .evaluate import atomic_write, summary_markdown
+    from impact_gym.fileio import atomic_write
+
+    from .summaries import summary_markdown
 
     names = _split(args.controllers)
     _, rows = _run_and_report(names, args, "impact-gym compare")
@@ -295,8 +298,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .evaluate import load_run
     from .plots import plot_run
+    from .runfiles import load_run
 
     run = load_run(args.run, traces=True)
     paths = plot_run(run, args.out, scenarios=args.scenario)
@@ -307,17 +310,13 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    from .evaluate import (
-        atomic_write,
-        build_suite,
-        evaluate,
-        save_csv,
-        save_run,
-        summarize,
-        summary_markdown,
-        summary_table,
-    )
+    from impact_gym.fileio import atomic_write
+
+    from .evaluate import evaluate
     from .plots import plot_run
+    from .runfiles import save_csv, save_run
+    from .suites import build_suite
+    from .summaries import summarize, summary_markdown, summary_table
 
     console = _console()
     out = Path(args.out)
@@ -344,7 +343,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
           "(1.0 = the realisable optimum). Bottom-outs: episodes that reached the stroke end with more than "
           "2 % of the impact energy; the env ends an episode at the stroke end, so the peak force of a "
           "bottomed-out episode leaves out the end-stop impact: read its ratio together with the bottom-outs. "
-          "Hold force spread: std / mean of the total force while it is held (impact_gym.baselines.evaluate).", "",
+          "Hold force spread: std / mean of the total force while it is held (impact_gym.baselines.episode).", "",
           summary_markdown(rows)]
     with atomic_write(out / "table.md") as fh:
         fh.write("\n".join(md))

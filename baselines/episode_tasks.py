@@ -20,7 +20,9 @@ from typing import Any
 
 from impact_gym.scenario import Scenario
 
-from .evaluate import EpisodeResult, _json_default, _warm_up, make_env, run_episode
+from .episode import EpisodeResult, make_env, run_episode
+from .evaluate import _warm_up
+from .journal import _json_default
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,7 +13,7 @@ orifice tuned for one mass is too small or too large for another.
     J(A) = peak_force(A)                         if the object stops within the stroke (below),
     J(A) = BOTTOM_OUT_COST_N + 1e3 * A[mm^2]     otherwise (growing with A, so the search turns back),
 
-each evaluation one closed-loop episode of ``Passive`` at that opening (``impact_gym.baselines.evaluate.run_episode``,
+each evaluation one closed-loop episode of ``Passive`` at that opening (``impact_gym.baselines.episode.run_episode``,
 one
 env for the whole search); the result is the best *feasible*
 opening evaluated. "Stops within the stroke" means the object comes to rest (``v <= 0``) before the stroke end
@@ -86,7 +86,7 @@ class Passive(Controller):
 def _tuned(absorber_json: str, control_period_s: float | None, scenario_json: str, xatol_m2: float) -> tuple:
     from scipy.optimize import minimize_scalar
 
-    from .evaluate import make_env, run_episode
+    from .episode import make_env, run_episode
 
     absorber = AbsorberParams(**json.loads(absorber_json))
     scenario = Scenario.from_dict(json.loads(scenario_json))

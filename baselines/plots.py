@@ -5,7 +5,7 @@ Each figure (``plot_scenario``) has four panels, every controller in its own col
 (a) valve opening ``A_v`` [mm^2] vs time [ms] (paper Figs. 3c-f, 6, 9), drawn as steps: the opening is held
     over each control period;
 (b) total absorber force ``F_abs`` [N] vs displacement [mm] (Figs. 4, 8, 11); the legend gives the absorbed
-    energy, the area under the curve ``integral F_abs du`` [J] (``evaluate.absorbed_energy_j``), against the
+    energy, the area under the curve ``integral F_abs du`` [J] (``episode.absorbed_energy_j``), against the
     impact energy;
 (c) total force vs time with the actually optimal force ``F_opt`` of Eq. (29) on the same trajectory (dotted,
     Figs. 3a-b, 5, 7, 10);
@@ -17,7 +17,7 @@ Each figure (``plot_scenario``) has four panels, every controller in its own col
 
 The privileged oracle (the reference of the peak-force ratio) is drawn dashed on top. Time axes end shortly
 after the force has been released (``active_end_ms``). ``plot_run(run, out_dir)`` writes one figure per
-scenario of a ``RunResult`` (see ``evaluate.load_run``).
+scenario of a ``RunResult`` (see ``runfiles.load_run``).
 """
 
 from __future__ import annotations
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from .evaluate import RELEASED_FRACTION, absorbed_energy_j
+from .episode import RELEASED_FRACTION, absorbed_energy_j
 
 MASS_CLIP_KG = 1e3
 COLOURS = {
@@ -76,7 +76,7 @@ def figure_names(names: Sequence[str]) -> dict[str, str]:
 
 def active_end_ms(trace: dict[str, np.ndarray], released_fraction: float = RELEASED_FRACTION) -> float:
     """Last time [ms] at which the total force is still at least ``released_fraction`` of its peak
-    (default ``evaluate.RELEASED_FRACTION``, the end of the hold phase).
+    (default ``episode.RELEASED_FRACTION``, the end of the hold phase).
 
     The time axes end a little after it, not at the episode end: a fixed orifice leaves the object creeping
     with almost no force (pressures equalised) until the time limit.

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .evaluate import SuiteEntry, random_suite
+from .suites import SuiteEntry, random_suite
 
 TRACK_EPISODES = 100
 #: Seed ranges used for training and model selection (half-open ``[low, high)``): no track seed is in them.

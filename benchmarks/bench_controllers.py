@@ -3,7 +3,7 @@
     python benchmarks/bench_controllers.py [--repeats 5] [--controllers eppc,hpc,...] [--out FILE]
 
 For each controller (default: eppc, eppc-contact, eppc-optimal, hpc, hpc-analog, passive, oracle) full episodes
-of every paper preset (``impact_gym.baselines.evaluate.paper_suite``, each with its suite seed) are played in the
+of every paper preset (``impact_gym.baselines.suites.paper_suite``, each with its suite seed) are played in the
 single-env
 loop of the harness (``gym.make`` env, ``predict(obs, state, episode_start, deterministic=True)`` then
 ``env.step``). Every
@@ -39,7 +39,9 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 from impact_gym.baselines.controllers import make_controller  # noqa: E402
-from impact_gym.baselines.evaluate import atomic_write, make_env, paper_suite  # noqa: E402
+from impact_gym.baselines.episode import make_env  # noqa: E402
+from impact_gym.baselines.suites import paper_suite  # noqa: E402
+from impact_gym.fileio import atomic_write  # noqa: E402
 
 CONTROLLERS: tuple[str, ...] = ("eppc", "eppc-contact", "eppc-optimal", "hpc", "hpc-analog", "passive", "oracle")
 TARGET_CONTROLLER = "eppc"

@@ -187,7 +187,8 @@ def test_suite_eval_callback_logs_agent_and_eppc_scores(tmp_path: Path) -> None:
     assert np.isfinite(last["mean_return"])
     # EPPC's logged score is EPPC's on the documented fixed suite (the harness' random suite of EVAL_SUITE_SEED)
     from impact_gym.agents.callbacks import EVAL_SUITE_SEED
-    from impact_gym.baselines.evaluate import evaluate, random_suite
+    from impact_gym.baselines.evaluate import evaluate
+    from impact_gym.baselines.suites import random_suite
 
     run = evaluate(["eppc"], random_suite(3, seed=EVAL_SUITE_SEED), progress=False, keep_traces=False)
     assert last["eppc_mean_return"] == pytest.approx(np.mean([r["return"] for r in run.records]), rel=1e-12)
@@ -441,8 +442,8 @@ def test_eppc_residual_training_run_loads_with_its_map_and_features(tmp_path: Pa
     """A short ``eppc-residual`` run on a non-default control period: the saved agent restores the map, the
     ``eppc`` features (frame stack 2 of 9 + 7) and the period; its first policy stays near EPPC (SB3's policy
     head starts near 0), so on the nominal case it is within 10 % of EPPC's peak force."""
+    from impact_gym.baselines.episode import run_episode
     from impact_gym.baselines.eppc import EPPC
-    from impact_gym.baselines.evaluate import run_episode
 
     conf = _short_conf(tmp_path, "ppo", **SHORT["ppo"], valve_action="eppc-residual",
                        env_kwargs={"control_period_s": 2e-4},
@@ -460,8 +461,8 @@ def test_eppc_residual_training_run_loads_with_its_map_and_features(tmp_path: Pa
 
 def test_eppc_residual_agent_at_zero_scores_as_eppc() -> None:
     """A residual agent whose policy outputs 0 is scored by the harness exactly as EPPC (same peak force)."""
+    from impact_gym.baselines.episode import run_episode
     from impact_gym.baselines.eppc import EPPC
-    from impact_gym.baselines.evaluate import run_episode
 
     class Zero:
         observation_space = None

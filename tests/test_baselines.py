@@ -17,10 +17,12 @@ import pytest
 import impact_gym
 from impact_gym import PRESETS
 from impact_gym.baselines.controllers import SCRIPTED, make_controller
-from impact_gym.baselines.evaluate import evaluate, paper_suite, run_episode
+from impact_gym.baselines.episode import run_episode
+from impact_gym.baselines.evaluate import evaluate
 from impact_gym.baselines.hpc import HPC, HPCAnalog
 from impact_gym.baselines.oracle import Oracle
 from impact_gym.baselines.passive import DEFAULT_PASSIVE_AREA_M2, Passive, tuned_passive_result
+from impact_gym.baselines.suites import paper_suite
 
 STROKE_END_M = 0.094 - 0.25e-3
 
@@ -174,7 +176,8 @@ def test_registry_errors(env: gym.Env, tmp_path: Path) -> None:
 def test_shipped_ppo_agent_stops_the_paper_single_impacts(env: gym.Env) -> None:
     """The pure PPO agent in agents/pretrained_ppo loads by name and stops the paper's single impacts within the stroke,
     with a peak force between the realisable optimum and 1.3x it (measured 1.09-1.19, README)."""
-    from impact_gym.baselines.evaluate import oracle_peak_force, run_episode
+    from impact_gym.baselines.episode import run_episode
+    from impact_gym.baselines.oracle_reference import oracle_peak_force
 
     agent = make_controller("pretrained-ppo", env)
     for name in ("single-nominal", "single-elastic", "single-viscous"):
@@ -188,8 +191,8 @@ def test_shipped_residual_agent_corrects_eppc(env: gym.Env) -> None:
     """The EPPC-residual agent in agents/pretrained (``pretrained``) loads by name with its map and features, and on the
     paper's single impacts and a double impact stays near EPPC: within the stroke, its peak force within 10 %
     of EPPC's (measured 1.00-1.03x, README), and not equal to it everywhere (the policy does act)."""
+    from impact_gym.baselines.episode import run_episode
     from impact_gym.baselines.eppc import EPPC
-    from impact_gym.baselines.evaluate import run_episode
 
     agent = make_controller("pretrained", env)
     assert (agent.valve_action, agent.feature_set) == ("eppc-residual", "eppc")
@@ -252,7 +255,7 @@ def test_sb3_model_is_scored_like_a_scripted_controller(env: gym.Env, tmp_path: 
 def test_reactive_oracle_equals_the_oracle_unless_object_two_bounces(env: gym.Env) -> None:
     """Where the objects move together the two oracles agree; after a bounce the reactive one (which, like any
     controller seeing object I only, does not brake for the returning object II) needs a higher peak."""
-    from impact_gym.baselines.evaluate import run_episode
+    from impact_gym.baselines.episode import run_episode
 
     oracle, reactive = make_controller("oracle", env), make_controller("oracle-reactive", env)
     for name in ("double-10.4ms", "double-elastic"):

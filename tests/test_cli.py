@@ -132,8 +132,9 @@ def test_eval_realism_profile_degrades_against_the_ideal_oracle(tmp_path) -> Non
 
     import impact_gym
     from impact_gym.baselines.cli import main
-    from impact_gym.baselines.evaluate import _ORACLE_PEAKS, run_episode
+    from impact_gym.baselines.episode import run_episode
     from impact_gym.baselines.oracle import Oracle
+    from impact_gym.baselines.oracle_reference import _ORACLE_PEAKS
     from impact_gym.scenario import Scenario
 
     out_ideal, out_harsh = tmp_path / "ideal.json", tmp_path / "harsh.json"

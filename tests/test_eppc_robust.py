@@ -9,9 +9,10 @@ import pytest
 
 import impact_gym
 from impact_gym.baselines.controllers import make_controller
+from impact_gym.baselines.episode import run_episode
 from impact_gym.baselines.eppc_robust import EPPCRobust
 from impact_gym.baselines.estimation import EstimatorParams
-from impact_gym.baselines.evaluate import oracle_peak_force, run_episode
+from impact_gym.baselines.oracle_reference import oracle_peak_force
 
 
 @pytest.mark.parametrize("scenario", ["single-nominal", "single-viscous", "double-10.4ms", "double-6.8ms"])

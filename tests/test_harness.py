@@ -16,30 +16,16 @@ import impact_gym
 import impact_gym.baselines.controllers
 import impact_gym.baselines.evaluate
 from impact_gym import PRESETS
-from impact_gym.baselines.evaluate import (
-    _ORACLE_PEAKS,
-    TRACE_FIELDS,
-    RunResult,
-    SuiteEntry,
-    _oracle_key,
-    atomic_write,
-    build_suite,
-    evaluate,
-    file_suite,
-    hold_phase_metrics,
-    journal_path,
-    load_run,
-    oracle_peak_force,
-    paper_suite,
-    random_suite,
-    run_episode,
-    save_csv,
-    save_run,
-    summarize,
-    summary_markdown,
-)
+from impact_gym.baselines.episode import TRACE_FIELDS, hold_phase_metrics, run_episode
+from impact_gym.baselines.evaluate import evaluate
+from impact_gym.baselines.journal import journal_path
 from impact_gym.baselines.oracle import Oracle
+from impact_gym.baselines.oracle_reference import _ORACLE_PEAKS, oracle_key, oracle_peak_force
 from impact_gym.baselines.passive import Passive
+from impact_gym.baselines.runfiles import RunResult, load_run, save_csv, save_run
+from impact_gym.baselines.suites import SuiteEntry, build_suite, file_suite, paper_suite, random_suite
+from impact_gym.baselines.summaries import summarize, summary_markdown
+from impact_gym.fileio import atomic_write
 from impact_gym.physics.params import AbsorberParams
 from impact_gym.realism import RealismParams
 
@@ -188,8 +174,8 @@ def test_oracle_reference_is_ideal_and_keyed_by_the_full_config() -> None:
     sc = PRESETS["single-elastic"]
     harsh = gym.make(impact_gym.ENV_ID, realism="harsh")
     ideal = gym.make(impact_gym.ENV_ID, realism="ideal")
-    assert _oracle_key(harsh, sc) != _oracle_key(ideal, sc)
-    assert _oracle_key(gym.make(impact_gym.ENV_ID, max_episode_time_s=0.1), sc) != _oracle_key(ideal, sc)
+    assert oracle_key(harsh, sc) != oracle_key(ideal, sc)
+    assert oracle_key(gym.make(impact_gym.ENV_ID, max_episode_time_s=0.1), sc) != oracle_key(ideal, sc)
     expected = run_episode(ideal, Oracle.from_env(ideal), sc).record["peak_force"]
     _ORACLE_PEAKS.clear()
     assert oracle_peak_force(sc, env=harsh) == expected  # computed on an ideal copy, not on the harsh env
@@ -254,7 +240,7 @@ def test_scenario_file_missing(tmp_path: Path) -> None:
 
 
 def test_run_files_round_trip(tmp_path: Path, passive_nominal) -> None:
-    from impact_gym.baselines.evaluate import RunResult
+    from impact_gym.baselines.runfiles import RunResult
 
     rec = dict(passive_nominal.record)
     run = RunResult([rec, dict(rec, controller="other")], [passive_nominal.trace, None], {"note": "x"})

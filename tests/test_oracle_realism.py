@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from impact_gym.baselines.controllers import make_controller
-from impact_gym.baselines.evaluate import make_env, random_suite, run_episode
+from impact_gym.baselines.episode import make_env, run_episode
 from impact_gym.baselines.oracle import _valve_mean
 from impact_gym.baselines.oracle_realism import RealismOracle, valve_model
+from impact_gym.baselines.suites import random_suite
 from impact_gym.physics.kernel import N_OUT, O_FORCE_ABS, step_one
 from impact_gym.physics.params import S_TIME
 

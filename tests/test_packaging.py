@@ -82,7 +82,8 @@ def test_version_comes_from_the_package_metadata(capsys) -> None:
 
 def test_run_files_record_the_installed_version() -> None:
     import impact_gym
-    from impact_gym.baselines.evaluate import evaluate, paper_suite
+    from impact_gym.baselines.evaluate import evaluate
+    from impact_gym.baselines.suites import paper_suite
 
     run = evaluate(["passive"], paper_suite()[:1], progress=False, keep_traces=False)
     assert run.meta["impact_gym_version"] == impact_gym.__version__

@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 from impact_gym.baselines.episode_tasks import EpisodeSpec, check_controller, play
-from impact_gym.baselines.evaluate import random_suite
 from impact_gym.baselines.parallel import (
     RAY_MISSING,
     ProcessBackend,
@@ -22,6 +21,7 @@ from impact_gym.baselines.parallel import (
     make_backend,
     ordered_map,
 )
+from impact_gym.baselines.suites import random_suite
 
 ray = pytest.importorskip("ray", reason="the [ray] extra is part of make test (dev extra)")
 

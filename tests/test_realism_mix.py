@@ -100,7 +100,8 @@ def _mix_conf(tmp_path: Path, name: str = "mix.yml", **extra) -> Path:
 
 
 def test_training_under_the_mix_restores_and_is_evaluated_by_the_harness(tmp_path: Path, monkeypatch) -> None:
-    from impact_gym.baselines.evaluate import evaluate, random_suite
+    from impact_gym.baselines.evaluate import evaluate
+    from impact_gym.baselines.suites import random_suite
 
     installed = []
     real_install = rm.install_realism_mix

@@ -9,7 +9,7 @@ import pytest
 
 from impact_gym.agents.policy import AgentController
 from impact_gym.agents.track_eval import evaluate_batched
-from impact_gym.baselines.evaluate import run_episode
+from impact_gym.baselines.episode import run_episode
 from impact_gym.baselines.tracks import get_track
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")

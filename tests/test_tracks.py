@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from impact_gym.agents.callbacks import EVAL_SUITE_SEED
-from impact_gym.baselines.evaluate import make_env
+from impact_gym.baselines.episode import make_env
 from impact_gym.baselines.tracks import TRACK_EPISODES, TRACKS, TRAINING_SEED_RANGES, get_track
 
 

@@ -31,9 +31,11 @@ from typing import Any
 
 import numpy as np
 
+from impact_gym.baselines.episode import make_env, run_episode
 from impact_gym.baselines.eppc import EPPC
 from impact_gym.baselines.eppc_contact import EPPCContact
-from impact_gym.baselines.evaluate import make_env, oracle_peak_force, random_suite, run_episode
+from impact_gym.baselines.oracle_reference import oracle_peak_force
+from impact_gym.baselines.suites import random_suite
 from impact_gym.scenario import PRESETS
 
 #: Collision detection: object I pushed (not decelerating) while the pneumatic force is this large [N] and the

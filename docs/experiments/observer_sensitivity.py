@@ -29,9 +29,10 @@ from typing import Any
 
 import numpy as np
 
+from impact_gym.baselines.episode import make_env, run_episode
 from impact_gym.baselines.eppc import EPPC
 from impact_gym.baselines.eppc_contact import EPPCContact
-from impact_gym.baselines.evaluate import make_env, oracle_peak_force, run_episode
+from impact_gym.baselines.oracle_reference import oracle_peak_force
 from impact_gym.realism import REALISM_PROFILES
 
 PRESETS = ("double-10.4ms", "double-10.4ms-contact-high", "double-10.4ms-contact-intermediate",
