@@ -1,6 +1,6 @@
 """Decision time of the scripted controllers against the env step, measured in the same run.
 
-    python benchmarks/bench_controllers.py [--repeats 5] [--controllers eppc,hpc,...] [--out FILE]
+    python benchmarks/bench_controllers.py [--repeats 5] [--controllers eppc,hpc,...] [--realism lab] [--out FILE]
 
 For each controller (default: eppc, eppc-contact, eppc-optimal, hpc, hpc-analog, passive, oracle) full episodes
 of every paper preset (``impact_gym.baselines.suites.paper_suite``, each with its suite seed) are played in the
@@ -87,6 +87,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="passes over the paper presets (default 5)")
     parser.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma-separated controller names")
     parser.add_argument("--out", type=Path, default=Path("results/bench_controllers.json"), help="JSON output path")
+    parser.add_argument("--realism", default="ideal",
+                        help="realism profile of the envs (default ideal; lab and harsh add the sensor delay and "
+                             "the valve dead time the estimator of eppc-robust predicts through)")
     args = parser.parse_args(argv)
     names = [n.strip() for n in args.controllers.split(",") if n.strip()]
     if not names or args.repeats < 1:
@@ -97,13 +100,14 @@ def main(argv: list[str] | None = None) -> int:
     by_name = {e.name: e for e in suite}
     load_before = os.getloadavg()
     t_start = time.perf_counter()
-    envs = {n: make_env() for n in names}
+    envs = {n: make_env(realism=args.realism) for n in names}
     ctrls = {n: make_controller(n, envs[n]) for n in names}
     for n in names:  # warm-up: untimed
         for w in WARM_UP_SCENARIOS:
             play(envs[n], ctrls[n], by_name[w].scenario, by_name[w].seed)
     control_period_s = float(envs[names[0]].unwrapped.control_period_s)
-    print(f"controller decision-time benchmark: {len(suite)} paper presets x {args.repeats} passes, "
+    print(f"controller decision-time benchmark: {len(suite)} paper presets x {args.repeats} passes, realism "
+          f"{args.realism}, "
           f"{os.cpu_count()} cores, load average {load_before[0]:.2f} (shared machine), control period "
           f"{control_period_s * 1e6:.0f} us")
 
@@ -162,6 +166,7 @@ def main(argv: list[str] | None = None) -> int:
                    "met": None if target_row is None else target_row["under_target"],
                    "meaning": "EPPC under 50 us per decision (a 10 kHz valve loop)"},
         "scenarios": [e.name for e in suite],
+        "realism": args.realism,
         "repeats": args.repeats,
         "warm_up": list(WARM_UP_SCENARIOS),
         "control_period_s": control_period_s,

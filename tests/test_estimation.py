@@ -119,3 +119,25 @@ def test_bad_parameters_name_the_field(field: str, value, words: str) -> None:
 def test_estimator_rejects_a_bad_control_period() -> None:
     with pytest.raises(ValueError, match="control_period_s must be > 0 s"):
         StateEstimator(EstimatorParams(), None, 30e-6, 0.0)
+
+
+@pytest.mark.parametrize("scenario", ["single-viscous", "double-10.4ms-contact-low"])
+def test_on_ideal_sensors_the_estimate_is_the_measurement(scenario: str) -> None:
+    """No realism (noise at its floor, no delay): displacement, velocity, deceleration and pressures estimated
+    equal the measured ones, through a second impact's transient too (the filter's constraints stay consistent)."""
+    env = gym.make(impact_gym.ENV_ID)
+    base = env.unwrapped
+    est = StateEstimator(EstimatorParams.from_realism("ideal"), base.absorber, base.valve_area_max,
+                         base.control_period_s)
+    ctrl = EPPC.from_env(env)
+    obs, _ = env.reset(seed=0, options={"scenario": scenario})
+    while True:
+        z = obs.astype(np.float64) * OBS_SCALES
+        e = est.update(z)
+        # within a few noise floors (1e-8 m, 1e-6 m/s, 1e-3 m/s^2, 0.1 Pa) of the measurement
+        assert np.all(np.abs(e[:5] - z[:5]) <= np.array([1e-6, 1e-4, 1e-2, 10.0, 10.0])), (e[:5], z[:5])
+        action, _ = ctrl.predict(obs)
+        est.command((float(action[0]) + 1.0) / 2.0 * base.valve_area_max)
+        obs, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            break

@@ -166,7 +166,7 @@ def _initialise(z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, g: n
     p[X_BA, X_BA] = bvar[2] + 1e-12
     p[X_BU, X_BU] = bvar[0] + 1e-18
     p[X_BV, X_BV] = bvar[1] + 1e-12
-    nis, _ = mech_update(x, p, z[0], z[1], z[2], rvar, 1e300, 0.0, False, False, cfg[K_MU_MIN], ph)
+    nis, _ = mech_update(x, p, z[0], z[1], z[2], rvar, 1e300, 0.0, False, False, cfg[K_MU_MIN], cfg[K_ALPHA], ph)
     for c in range(GAS_CHANNELS):
         nominal = cfg[K_P0] if c < 2 else cfg[K_T0]
         g[c, 0] = nominal
@@ -264,12 +264,12 @@ def _sample(j: int, z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, 
     q[X_V] = 1e-10
     q[X_MU] = (cfg[K_MU_WALK] * mu_scale) ** 2
     q[X_D] = (TRANSIENT_WALK_M_S2 if s[E_FORGET] > 1.0 else cfg[K_D_WALK]) ** 2
-    q[X_Y] = 1e-6
+    q[X_Y] = 1e-12  # y follows the model: an innovation moves mu, d or the bias, so -mu F - d is the estimate
     mech_predict(x, p, s[E_F_PREV], f1, dt, cfg[K_ALPHA], q, phi, tmp)
     transient = s[E_FORGET] > 1.0
     release = s[E_FORGET] == 1.0
     nis, changed = mech_update(x, p, z[0], z[1], z[2], rvar, cfg[K_GATE], (0.5 * mu_scale) ** 2, transient,
-                               release, cfg[K_MU_MIN], ph)
+                               release, cfg[K_MU_MIN], cfg[K_ALPHA], ph)
     s[E_FORGET] = FORGET_SAMPLES + 1.0 if changed else max(s[E_FORGET] - 1.0, 0.0)
     s[E_NIS] = nis
     s[E_NIS_SUM] += nis

@@ -39,8 +39,11 @@ def mech_predict(x: np.ndarray, p: np.ndarray, f0: float, f1: float, dt: float, 
                  q: np.ndarray, phi: np.ndarray, tmp: np.ndarray) -> None:
     """Advance ``x``, ``p`` over one step with the pneumatic force going from ``f0`` to ``f1`` [N] (linearly).
 
-    ``q``: the per-step process variances (diagonal); ``phi``, ``tmp``: (N_X, N_X) work arrays.
+    ``q``: the per-step process variances (diagonal); ``phi``, ``tmp``: (N_X, N_X) work arrays. The random walks
+    of ``mu`` and ``d`` happen at the start of the step, so the step's motion and filtered acceleration see them.
     """
+    p[X_MU, X_MU] += q[X_MU]
+    p[X_D, X_D] += q[X_D]
     for i in range(N_X):
         for k in range(N_X):
             phi[i, k] = 0.0
@@ -75,7 +78,8 @@ def mech_predict(x: np.ndarray, p: np.ndarray, f0: float, f1: float, dt: float, 
                 s += tmp[i, m] * phi[k, m]
             p[i, k] = s
             p[k, i] = s
-        p[i, i] += q[i]
+        if i != X_MU and i != X_D:
+            p[i, i] += q[i]
 
 
 @njit(cache=True, inline="always")
@@ -109,42 +113,48 @@ def scalar_update(x: np.ndarray, p: np.ndarray, i0: int, i1: int, z: float, r: f
 
 @njit(cache=True)
 def mech_update(x: np.ndarray, p: np.ndarray, z_u: float, z_v: float, z_a: float, r: np.ndarray, gate: float,
-                inflate_mu: float, transient: bool, release: bool, mu_min: float,
+                inflate_mu: float, transient: bool, release: bool, mu_min: float, alpha: float,
                 ph: np.ndarray) -> tuple[float, bool]:
     """Update with one sample (u, v, a measured; ``r`` their variances). Returns ``(NIS, change detected)``.
 
     An accelerometer innovation ``nu`` beyond ``gate`` (normalised square) is a change of the force balance (a
-    second impact): the variances of ``d`` and of the filtered acceleration grow by ``nu^2``, so ``d`` follows
-    the collision's force at once. While ``transient`` (the caller keeps it on for a few samples after the last
-    change) ``mu`` is frozen (its covariance row cleared): a contact force that falls while the pneumatic one
-    rises would fit a meaningless mass. At ``release`` (the first sample after the transient) the variance of
-    ``mu`` grows by ``inflate_mu``: the mass (now object I with object II) is re-identified from clean samples.
-    ``mu`` is kept at or above ``mu_min``.
+    second impact): the variance of ``d`` grows by ``nu^2``, so ``d`` follows the collision's force at once (the
+    filtered acceleration ``y`` follows it through the model, as the sensor's low-pass does). While
+    ``transient`` (the caller keeps it on for a few samples after the last change) ``mu`` is frozen (the update
+    is conditioned on its value): a contact force that falls while the pneumatic one rises would fit a
+    meaningless mass. At ``release`` (the first sample after the transient) the variance of ``mu`` grows by
+    ``inflate_mu``: the mass (now object I with object II) is re-identified from clean samples. ``mu`` is kept
+    at or above ``mu_min``; ``alpha`` is the accelerometer low-pass gain per step.
     """
     nu, s = _innovation(x, p, X_Y, X_BA, z_a, r[2])
     changed = s > 0.0 and nu * nu / s > gate
     if changed:
-        p[X_Y, X_Y] += nu * nu
-        p[X_D, X_D] += nu * nu
-    if changed or transient:
-        keep = p[X_MU, X_MU]
-        for i in range(N_X):
-            p[X_MU, i] = 0.0
-            p[i, X_MU] = 0.0
-        p[X_MU, X_MU] = keep
-        # frozen: no sample moves mu while the transient lasts (its gain is zero without cross-covariance and
-        # with the variance held out of the update below)
-    elif release:
-        p[X_MU, X_MU] += inflate_mu
+        # a jump of d over the last step, of variance nu^2: it moved the filtered acceleration by -alpha jump
+        jump = nu * nu
+        p[X_D, X_D] += jump
+        p[X_Y, X_Y] += alpha * alpha * jump
+        p[X_Y, X_D] -= alpha * jump
+        p[X_D, X_Y] -= alpha * jump
     frozen = changed or transient
     keep_mu = p[X_MU, X_MU]
-    if frozen:
-        p[X_MU, X_MU] = 0.0
+    if frozen and keep_mu > 0.0:
+        # Condition on mu (as if measured exactly at its value): the other states keep only the variance that
+        # is not mu's (y = -mu F - d must stay tied to d), and no sample moves mu.
+        for i in range(N_X):
+            ph[i] = p[i, X_MU]
+        for i in range(N_X):
+            for k in range(N_X):
+                p[i, k] -= ph[i] * ph[k] / keep_mu
+        for i in range(N_X):
+            p[i, X_MU] = 0.0
+            p[X_MU, i] = 0.0
+    elif release:
+        p[X_MU, X_MU] += inflate_mu
     nis = scalar_update(x, p, X_U, X_BU, z_u, r[0], ph)
     nis += scalar_update(x, p, X_V, X_BV, z_v, r[1], ph)
     nis += scalar_update(x, p, X_Y, X_BA, z_a, r[2], ph)
     if frozen:
-        p[X_MU, X_MU] = keep_mu
+        p[X_MU, X_MU] = keep_mu  # uncorrelated again: the next prediction ties it to the motion
     if x[X_MU] < mu_min:
         x[X_MU] = mu_min
     return nis, changed
