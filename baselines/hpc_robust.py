@@ -13,15 +13,10 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
-from impact_gym.observation import OBS_FIELDS
 from impact_gym.physics.params import AbsorberParams
 
 from .estimated import EstimatedMixin
 from .estimation import EstimatorParams
-from .estimation.estimator import EST_AMAX, EST_FAULT, EST_LEAK, EST_RATE, EST_TAU, EST_VALVE
-from .estimation.valve_observer import FAULT_NAMES, FAULT_REDUCED, invert_valve
 from .hpc import HPCAnalog
 
 
@@ -42,23 +37,5 @@ class HPCAnalogRobust(EstimatedMixin, HPCAnalog):
         self._init_estimation(estimator, compensate_valve)
         super().__init__(valve_area_max_m2, control_period_s, absorber, **kwargs)
 
-    def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
-        """Valve command [m^2] for sub-env 0 from a decoded observation."""
-        return self._decide_si(np.array([measurement[k] for k in OBS_FIELDS], dtype=np.float64), memory, 0)
-
-    def _decide_si(self, z: np.ndarray, memory: dict[str, Any], index: int) -> float:
-        est = self._estimator_for(index)
-        e = est.update(z)
-        estimated = dict(zip(OBS_FIELDS[:7], map(float, e[:7]), strict=True))
-        fault = int(e[EST_FAULT])
-        area_max = float(e[EST_AMAX]) if fault == FAULT_REDUCED else self.valve_area_max_m2
-        wanted = min(HPCAnalog.decide(self, estimated, memory), area_max)
-        wanted = max(wanted - float(e[EST_LEAK]), 0.0)
-        command = wanted
-        if self.compensate_valve:
-            command, _ = invert_valve(wanted, e[EST_VALVE], e[EST_TAU], e[EST_RATE], self.valve_area_max_m2,
-                                      self.control_period_s)
-        command = min(max(float(command), 0.0), self.valve_area_max_m2)
-        est.command(command)
-        memory["valve_fault"] = FAULT_NAMES[fault]
-        return command
+    def _parent_decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
+        return HPCAnalog.decide(self, measurement, memory)
