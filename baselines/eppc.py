@@ -12,7 +12,7 @@ the paper's Eq. 31 takes ``H`` = one control step ``dt``, see "Prediction horizo
    impact, paper Figs. 6, 9). A pushed object that does not decelerate (``a >= 0``, or ``M_eq`` above the cap)
    is treated as a heavy one: ``mu >= 1 / equivalent_mass_cap_kg`` (100 kg by default, 16 times the paper's
    largest total mass), so its target force is large and the valve closes.
-2. *Target* (Eq. 37): ``F* = M_eq v^2 / (2 (d - u))`` with ``d`` the stroke (less ``stroke_margin_m``, 0 by
+2. *Target* (Eq. 37): ``F* = M_eq v^2 / (2 (d - u))`` with ``d`` the stop's face (less ``stroke_margin_m``, 0 by
    default). While ``F_p <= force_threshold_n`` (1 N; no pressure difference to identify from yet, or the top
    chamber pushing the object in) Eq. (37) is used in its kinematic form ``F* = F_p a_opt / (-a)``,
    ``a_opt = v^2 / (2 (d - u))``: the valve is closed if the object decelerates less than ``a_opt`` (the start of
@@ -48,9 +48,9 @@ the paper's Eq. 31 takes ``H`` = one control step ``dt``, see "Prediction horizo
    (Simpson's rule on ``tau = 0, dt/2, dt``): the env holds one opening per control period, and the average is
    the constant opening that passes the same gas mass as the paper's continuous law to first order.
    Termination: once the object has stopped (``v <= stop_velocity_m_s``, 1 mm/s) or has reached the target
-   stroke end ``d - stroke_margin_m``, the valve is fully opened (static equilibrium, end of Fig. 2). The env
-   ends the episode 0.25 mm before ``d`` (``end_margin_m``), where on the optimal path the object has under
-   0.5 % of the impact energy left, well below its 2 % bottoming-out threshold.
+   stroke end ``d - stroke_margin_m``, the valve is fully opened (static equilibrium, end of Fig. 2). ``d`` is the
+   end stop's face (``AbsorberParams.stop_position_m``, 92 mm), and the env ends the episode when the object
+   has stopped or rebounds, so this final opening is played (env -v1).
 
 Prediction horizon (``horizon_steps``, ``H = horizon_steps * dt``; 2 by default, the paper's is 1). With
 ``H = dt`` the linear law corrects a force error ``e`` to ``-e / 2`` at the step end: stable as long as the
@@ -512,7 +512,7 @@ def model_constants(
     c[C_CD] = absorber.discharge_coefficient
     c[C_RLAM] = absorber.laminar_pressure_ratio
     c[C_AMAX] = valve_area_max_m2
-    c[C_STROKE] = absorber.stroke_m - stroke_margin_m
+    c[C_STROKE] = absorber.stop_position_m - stroke_margin_m
     c[C_DT] = control_period_s
     c[C_MU_MIN] = 1.0 / equivalent_mass_cap_kg
     c[C_F_MIN] = force_threshold_n

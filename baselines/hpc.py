@@ -107,7 +107,7 @@ class HPC(Controller):
             memory["target_force"] = math.inf
             return "build", f_p, math.inf
         mu = max(-acc / f_p, self.mu_min_per_kg)
-        remaining = max(ab.stroke_m - m["displacement_m"], ab.end_margin_m)
+        remaining = max(ab.stop_position_m - m["displacement_m"], 0.1 * ab.end_margin_m)
         f_star = v * v / (2.0 * mu * remaining)
         memory["target_force"] = f_star
         if not memory.get("reached", False):

@@ -6,7 +6,7 @@ lowest peak a controller can reach by *tracking* the actually optimal force onli
 harness's ``peak_force_ratio`` (1.0 = the realisable optimum, ``shared/reference/facts.md``).
 
 Target force (Eq. 29 with the second object's momentum): the constant total absorber force that stops the
-impacting objects exactly at the stroke end ``d``,
+impacting objects exactly at the end stop's face ``d`` (``AbsorberParams.stop_position_m``, 92 mm),
 
     F_target = M v_c^2 / (2 (d - u_I)) + F_ext,
 
@@ -18,7 +18,7 @@ bouncing (non-perfectly inelastic, Fig. 7) contacts it follows the momentum of t
 absorber and external forces change, instead of the spikes of ``F_c``: a bounced object II will hit again, and
 the oracle, which knows its state, brakes for it. It is the reference of every ratio: a lower bound for single
 impacts; it does not anticipate object II before that arrives, so on a double impact a controller can come in
-just under it. ``d - u_I`` is floored at the env's stroke-end margin and a
+just under it. ``d - u_I`` is floored as in the env's Eq. (29) (``kernel.remaining_stroke``) and a
 receding object has no energy to absorb (``v_c <= 0`` gives ``F_ext``).
 
 ``oracle-reactive`` (``Oracle(..., anticipate=False)``) counts object II only while it touches object I: after a
@@ -30,10 +30,12 @@ has arrived); on the bouncing presets its peak is 1.4-2.9x the oracle's, and EPP
 Rule, at each control step ``[t_i, t_i + dt]`` (``oracle_area``):
 
 1. *Stopped*: object I at rest or receding (``v_I <= 0``) with no object II still to come: full opening
-   (static equilibrium, the end of paper Fig. 2).
+   (static equilibrium, the end of paper Fig. 2); also once object I is on the end stop (``u_I >= d``) with
+   no object II still to come: the stop takes the rest, the paper's final full opening.
 2. *Prediction with the true model*: ``g(A) = F_abs(t_i + dt; A) - F_target(t_i + dt; A)`` from
    ``kernel.step_one`` on copies of the simulator's state and parameter rows for a constant opening ``A``
-   (``F_abs = F_p + F_dist``, Eq. 28). ``g`` decreases with ``A``: a wider valve lowers the pressure difference
+   (``F_abs = F_p + F_dist + F_stop``, Eq. 28 with the end stop). ``g`` decreases with ``A``: a wider valve
+   lowers the pressure difference
    (``F_abs``) and leaves more velocity (a higher ``F_target``).
 3. *Build* (closed valve, the paper's initial phase): ``g(0) <= 0``, the closed valve cannot even reach the
    target by the end of the step: the valve stays closed. This is also the re-closing at a second impact,
@@ -43,8 +45,9 @@ Rule, at each control step ``[t_i, t_i + dt]`` (``oracle_area``):
    full opening leaves ``g(A_max) > 0`` (the scenario is beyond the valve: it would show as
    ``memory["saturated"]``).
 
-For the nominal case (5 kg at 5 m/s) this gives the peak force of 809-810 N of ``facts.md`` (switch at about
-40.5 mm, stop at the stroke end). The oracle does not anticipate a second impact (it is not clairvoyant):
+For the nominal case (5 kg at 5 m/s) this gives 840.4 N over the 92 mm to the end stop (809-810 N of
+``facts.md`` over the whole 94 mm; switch at about 41.9 mm, stop at the stop's face). The oracle does not
+anticipate a second impact (it is not clairvoyant):
 its peak on a double impact is the one of re-closing and holding the joint force, like EPPC's target path.
 
 ``memory`` holds ``target_force`` [N] (``F_target`` now), ``phase`` (``"build"``, ``"hold"``, ``"open"``),
@@ -62,15 +65,13 @@ import numpy as np
 # The njit(cache=True) functions of this module are cached under its import name, impact_gym.baselines.
 from numba import njit
 
-from impact_gym.physics.kernel import N_OUT, O_FORCE_ABS, step_one
+from impact_gym.physics.kernel import N_OUT, O_FORCE_ABS, remaining_stroke, step_one, stop_face
 from impact_gym.physics.params import (
     N_STATE,
     P_BONDED,
-    P_END,
     P_F_EXT,
     P_MASS1,
     P_MASS2,
-    P_STROKE,
     P_T_CONTACT,
     S_SECOND_ACTIVE,
     S_TIME,
@@ -105,7 +106,7 @@ def target_force(state: np.ndarray, prm: np.ndarray, anticipate: bool = True) ->
         m = m1
         vc = v1
     vc = max(vc, 0.0)
-    remaining = max(prm[P_STROKE] - state[S_U1], prm[P_END])
+    remaining = remaining_stroke(state[S_U1], prm)
     return m * vc * vc / (2.0 * remaining) + prm[P_F_EXT], m
 
 
@@ -154,6 +155,8 @@ def planned_area(
     second_moving = state[S_SECOND_ACTIVE] > 0.5 and state[S_V2] > 0.0
     if state[S_V1] <= 0.0 and not second_pending and not second_moving:
         return area_max_m2, PH_OPEN, False
+    if state[S_U1] >= stop_face(prm) and not second_pending:  # on the end stop: the final full opening
+        return area_max_m2, PH_OPEN, False
     base = state.copy()
     work = np.empty(N_STATE)
     out = np.empty(N_OUT)
@@ -164,6 +167,8 @@ def planned_area(
     if _gap(0.0, base, x, prm, dt, area_max_m2, valve, work, out, anticipate, horizon) <= 0.0:
         return 0.0, PH_BUILD, False
     if _gap(area_max_m2, base, x, prm, dt, area_max_m2, valve, work, out, anticipate, horizon) >= 0.0:
+        if work[S_U1] >= stop_face(prm):  # the end stop takes the rest within the step: the final opening
+            return area_max_m2, PH_OPEN, False
         return area_max_m2, PH_HOLD, True
     lo, hi = 0.0, area_max_m2  # g(lo) > 0 > g(hi)
     while hi - lo > tol_m2:

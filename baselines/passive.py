@@ -16,19 +16,14 @@ orifice tuned for one mass is too small or too large for another.
 each evaluation one closed-loop episode of ``Passive`` at that opening (``impact_gym.baselines.episode.run_episode``,
 one
 env for the whole search); the result is the best *feasible*
-opening evaluated. "Stops within the stroke" means the object comes to rest (``v <= 0``) before the stroke end
-``d - end_margin``, or the kinetic energy left when the episode ends (at the stroke end or at the time limit)
+opening evaluated. "Stops within the stroke" means the object comes to rest (``v <= 0``) before the end stop's
+face ``d - end_margin``, or the kinetic energy left when the episode ends (at the stroke end or at the time limit)
 is at most ``STOPPED_ENERGY_FRACTION`` (1e-4) of the impact energy, i.e. its velocity has fallen below 1 % of
 the impact velocity. The second case is the usual one: with a fixed orifice the object seldom comes exactly
 to rest, because once the chamber pressures have equalised through the orifice the rodless piston feels no
 force (the total gas volume is constant) and creeps on with what is left; whether the creep reaches the
-stroke end before the time limit must not decide the tuning. It is stricter than the env's bottom-out flag
-(more than 2 % of the impact energy left at the stroke end): the env stops integrating at the stroke end, so
-the force of the end stop that takes any energy left there is not in ``peak_force``, and an orifice that hits
-the end with energy to spare would look better than it is. For the record, on the nominal case: with the 2 %
-flag the search ends at about 8.7 mm^2 and 1608 N (its 1.25 J left at the stroke end would need about 5 kN
-over the 0.25 mm end margin); with "the energy left at the stroke end fits into the end margin at no more than
-the peak force" at about 8.0 mm^2 and 1671 N.
+stroke end before the time limit must not decide the tuning. Since env -v1 the end stop is physics (its force is
+in ``peak_force``), so an orifice that reaches the stop with energy to spare also pays for it in the peak.
 
 Over the feasible range ``peak_force(A)`` decreases with ``A`` (a small orifice acts like a closed valve: an
 early pressure peak, 2642 N when closed), so the optimum is the largest opening that still stops the object

@@ -1,4 +1,4 @@
-"""Throughput of ImpactGym/PneumaticAbsorber-v0 against Gymnasium's CartPole-v1, measured in the same run.
+"""Throughput of ImpactGym/PneumaticAbsorber-v1 against Gymnasium's CartPole-v1, measured in the same run.
 
     python benchmarks/bench_env.py [--seconds 3] [--repeats 3] [--num-envs 1024] [--out results/bench_env.json]
 

@@ -1,6 +1,6 @@
 """impact-gym: adaptive impact absorption with a double-chamber pneumatic shock absorber.
 
-``import impact_gym`` registers ``ImpactGym/PneumaticAbsorber-v0`` (single env and native vector env).
+``import impact_gym`` registers ``ImpactGym/PneumaticAbsorber-v1`` (single env and native vector env).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ try:
 except PackageNotFoundError:  # a source tree that was never installed
     __version__ = "0+unknown"
 
-ENV_ID = "ImpactGym/PneumaticAbsorber-v0"
+ENV_ID = "ImpactGym/PneumaticAbsorber-v1"
 
 if ENV_ID not in registry:
     register(

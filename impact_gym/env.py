@@ -1,4 +1,4 @@
-"""The single Gymnasium environment ``ImpactGym/PneumaticAbsorber-v0``."""
+"""The single Gymnasium environment ``ImpactGym/PneumaticAbsorber-v1``."""
 
 from __future__ import annotations
 
@@ -90,15 +90,21 @@ class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):
 
     ## Episode End
 
-    ``terminated`` when object I has stopped (velocity <= 0, no second object still to come or still pushing)
-    or reached the stroke end (``d - end_margin``); it has *bottomed out* (``info["bottomed_out"]``) if it
-    arrives there with more than 2 % of the impact energy. The same holds at the top end of the cylinder
-    (top chamber down to ``end_margin``), which only a rebound while object II is still to come, or a pulling
-    external force, can reach. ``truncated`` at ``max_episode_time_s``.
+    ``terminated`` when object I has stopped or rebounds (velocity <= 0 at the start and at the end of a step, no
+    second object still to come or still pushing): the gas, or the end stop, has taken its motion, and the step
+    after the stop has been played (a controller's final action, e.g. EPPC's full opening, acts in it).
+    The end stop is physics: a polyurethane bumper
+    whose face is at ``d_s = d - end_margin`` (92 mm, the usable stroke and Eq. 29's ``d``;
+    ``impact_gym.physics.params``); its force is part of ``force_abs`` and so of the peak force. The episode has
+    *bottomed out* (``info["bottomed_out"]``) if the objects reach the stop with more than 2 % of the impact
+    energy. A stop compressed to 80 % of its thickness is crushed, and the top end of the cylinder (top chamber
+    down to 0.25 mm, reached only by a rebound while object II is still to come or a pulling external force)
+    ends the episode too, bottomed out with more than 2 % left. ``truncated`` at ``max_episode_time_s``.
 
     ## Info
 
-    ``time`` [s], ``force_abs``, ``force_pneumatic``, ``force_opt``, ``force_contact`` [N], ``displacement`` [m],
+    ``time`` [s], ``force_abs``, ``force_pneumatic``, ``force_opt``, ``force_contact``, ``force_stop`` [N],
+    ``displacement`` [m],
     ``velocity`` [m/s], ``acceleration`` [m/s^2], ``pressure_top``, ``pressure_bottom`` [Pa], ``valve_area``
     [m^2], ``equivalent_mass`` [kg] (Eq. 36 on the true state, limited to +-1e6 kg), ``kinetic_energy`` [J],
     ``bottomed_out``, reward components, ``substeps``, and ``scenario`` (dict); at the episode end also
@@ -107,7 +113,7 @@ class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):
 
     ## Arguments
 
-    ``gym.make("ImpactGym/PneumaticAbsorber-v0", render_mode=None, absorber=None, control_period_s=1e-4,
+    ``gym.make("ImpactGym/PneumaticAbsorber-v1", render_mode=None, absorber=None, control_period_s=1e-4,
     max_episode_time_s=0.15, randomization=None, reward=None, scenario=None, realism=None)``: ``absorber`` an
     ``AbsorberParams`` or dict, ``randomization`` a ``RandomizationSpec`` or dict, ``reward`` a ``RewardParams``
     or dict, ``scenario`` fixes the scenario of every reset. ``render_mode="rgb_array"`` draws force vs.
@@ -132,6 +138,11 @@ class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):
 
     ## Version History
 
+    * v1: the end stop is physics (a Hunt-Crossley bumper at ``d - end_margin``, its force in ``force_abs`` and the
+      peak force; ``info["force_stop"]``); Eq. (29)'s ``d`` is its face (92 mm); the episode ends when object I
+      has stopped or rebounds (the step after the stop played) instead of 0.25 mm before the stroke end, and
+      ``bottomed_out`` means reaching the
+      stop with more than 2 % of the impact energy.
     * v0: initial version.
     """
 

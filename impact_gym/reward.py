@@ -11,12 +11,13 @@ scenarios and control periods: the tracking return approximates ``-integral(e^2 
 
 Bounded per step: ``F_opt`` grows without bound as ``d - u`` goes to zero off the optimal path, so the
 normalised error is clipped at ``error_cap`` (10 F_ref by default, far above any error a sane controller
-makes) and ``d - u`` is floored at the stroke-end margin; ``|r_track| <= cap^2 dt / T_ref``.
+makes) and ``d - u`` (``d`` the end stop's face) is floored at 1e-3 of the stop's thickness;
+``|r_track| <= cap^2 dt / T_ref``.
 
 At the end of an episode (terminated or truncated):
 
-- ``r_bottom = -bottom_out_penalty`` if the piston reached the stroke end with more than
-  ``BOTTOM_OUT_ENERGY_FRACTION`` (2 %) of the impact energy left as kinetic energy,
+- ``r_bottom = -bottom_out_penalty`` if the objects reached the end stop with more than
+  ``BOTTOM_OUT_ENERGY_FRACTION`` (2 %) of the impact energy as kinetic energy,
 - ``r_residual = -residual_energy_weight * E_kin / E_imp``, the kinetic energy not absorbed,
 
 so no policy wins by opening the valve wide (the force would be low, and the object not stopped).
@@ -70,9 +71,12 @@ def tracking_reward(mean_sq_error: float, dt_s: float, t_ref_s: float) -> float:
 
 
 @njit(cache=True, inline="always")
-def is_bottomed_out(reached_end: bool, kinetic_energy_j: float, impact_energy_j: float) -> bool:
-    """The piston reached the stroke end with more than 2 % of the impact energy left."""
-    return reached_end and kinetic_energy_j > BOTTOM_OUT_ENERGY_FRACTION * impact_energy_j
+def is_bottomed_out(stop_arrival_energy_j: float, crushed: bool, kinetic_energy_j: float,
+                    impact_energy_j: float) -> bool:
+    """The objects reached the end stop with more than 2 % of the impact energy (``stop_arrival_energy_j``, the
+    largest kinetic energy at an arrival, < 0 if none), or crushed it (or hit the top end) with that much left."""
+    limit = BOTTOM_OUT_ENERGY_FRACTION * impact_energy_j
+    return stop_arrival_energy_j > limit or (crushed and kinetic_energy_j > limit)
 
 
 @njit(cache=True, inline="always")

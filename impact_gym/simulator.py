@@ -34,6 +34,7 @@ from .physics.params import (
     P_TREF,
     P_VEL2_0,
     S_SECOND_ACTIVE,
+    S_STOP_KE,
     S_T1,
     S_T2,
     S_TIME,
@@ -85,6 +86,7 @@ def _post_step(
     state: np.ndarray,
     prm: np.ndarray,
     out: np.ndarray,
+    v_start: np.ndarray,
     dt: float,
     max_time: float,
     bottom_penalty: float,
@@ -93,15 +95,20 @@ def _post_step(
     reward: np.ndarray,
     components: np.ndarray,
 ) -> None:
-    """Episode flags (terminated, truncated, bottomed out), reward and its three components per row."""
+    """Episode flags (terminated, truncated, bottomed out), reward and its three components per row.
+
+    Object I has *stopped* when its velocity was <= 0 at the start of the step and still is at its end (no object
+    II still to come or still pushing): the step after the stop (or the rebound from the end stop) is played, so
+    a controller's final action (EPPC's full opening, Fig. 2) acts and the residual energy is taken after it.
+    """
     for i in range(state.shape[0]):
         e_imp = prm[i, P_EIMP]
         kinetic = out[i, K.O_KINETIC]
-        reached_end = out[i, K.O_REACHED_END] > 0.5
-        bottomed = is_bottomed_out(reached_end, kinetic, e_imp)
+        reached_end = out[i, K.O_REACHED_END] > 0.5  # the stop crushed, or the top end of the cylinder
+        bottomed = is_bottomed_out(state[i, S_STOP_KE], reached_end, kinetic, e_imp)
         second_pending = prm[i, P_MASS2] > 0.0 and state[i, S_SECOND_ACTIVE] < 0.5
         second_moving = state[i, S_SECOND_ACTIVE] > 0.5 and state[i, S_V2] > 0.0
-        stopped = state[i, S_V1] <= 0.0 and not second_pending and not second_moving
+        stopped = v_start[i] <= 0.0 and state[i, S_V1] <= 0.0 and not second_pending and not second_moving
         terminated = reached_end or stopped
         truncated = (not terminated) and state[i, S_TIME] >= max_time - 1e-12
         r_track = tracking_reward(out[i, K.O_ERR2_MEAN], dt, prm[i, P_TREF])
@@ -140,6 +147,7 @@ class AbsorberBatch:
         self.prm = np.tile(self._row, (n, 1))
         self.area = np.zeros(n)
         self.out = np.zeros((n, K.N_OUT))
+        self._v_start = np.zeros(n)  # velocity of object I at the start of the last step [m/s]
         self.obs = np.zeros((n, N_OBS), dtype=np.float32)
         self.flags = np.zeros((n, 3), dtype=np.bool_)
         self.reward = np.zeros(n)
@@ -222,6 +230,7 @@ class AbsorberBatch:
             area_m2 = self.realism.actuate(area_m2, self.state[:, S_TIME])
         self.valve_travel += np.abs(area_m2 - self.area)
         self.area[:] = area_m2
+        self._v_start[:] = self.state[:, S_V1]
         self._step(self.state, self.prm, self.area, self.dt, self.out)
         if not np.isfinite(self.state).all() or not np.isfinite(self.out).all():
             bad = np.flatnonzero(~np.isfinite(self.state).all(axis=1) | ~np.isfinite(self.out).all(axis=1))
@@ -235,6 +244,7 @@ class AbsorberBatch:
             self.state,
             self.prm,
             self.out,
+            self._v_start,
             self.dt,
             self.max_time,
             self.reward_params.bottom_out_penalty,
@@ -264,6 +274,7 @@ class AbsorberBatch:
             "force_pneumatic": out[:, K.O_FORCE_PNEU].copy(),
             "force_opt": out[:, K.O_FORCE_OPT].copy(),
             "force_contact": out[:, K.O_FORCE_CONTACT].copy(),
+            "force_stop": out[:, K.O_FORCE_STOP].copy(),
             "displacement": self.state[:, S_U1].copy(),
             "velocity": self.state[:, S_V1].copy(),
             "acceleration": out[:, K.O_ACCEL1].copy(),
@@ -291,6 +302,7 @@ class AbsorberBatch:
             "force_pneumatic": f_p,
             "force_opt": float(out[K.O_FORCE_OPT]),
             "force_contact": float(out[K.O_FORCE_CONTACT]),
+            "force_stop": float(out[K.O_FORCE_STOP]),
             "displacement": float(st[S_U1]),
             "velocity": float(st[S_V1]),
             "acceleration": acc,

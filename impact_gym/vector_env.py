@@ -1,6 +1,6 @@
-"""The native vector env of ``ImpactGym/PneumaticAbsorber-v0``: many absorbers, one compiled kernel call a step.
+"""The native vector env of ``ImpactGym/PneumaticAbsorber-v1``: many absorbers, one compiled kernel call a step.
 
-``gym.make_vec("ImpactGym/PneumaticAbsorber-v0", num_envs=n, vectorization_mode="vector_entry_point")``.
+``gym.make_vec("ImpactGym/PneumaticAbsorber-v1", num_envs=n, vectorization_mode="vector_entry_point")``.
 Same arguments as the single env (including ``realism``), plus ``parallel`` (``None``: the multi-core kernel
 from 64 sub-envs on; ``True``/``False`` force it; results are bit-identical either way). Sub-env ``i`` reset
 with ``seed=s`` draws its scenarios (and its realism) from ``np_random`` seeded with ``s + i``, exactly like

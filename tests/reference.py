@@ -8,6 +8,9 @@ mathematics allows it, so a shared slip is unlikely:
 - the energy balance is written for the internal energy ``U_j = m_j c_v T_j`` of each chamber
   (``dU_j/dt = h_in q_in - c_p T_j q_out - p_j dV_j/dt``, adiabatic) and turned into ``dT_j/dt`` afterwards,
   instead of the kernel's temperature form (paper Eqs. 17-18);
+- the end stop's Hunt-Crossley force is written as ``k_s delta^1.5 (1 + alpha d(delta)/dt)`` with
+  ``alpha = c_s / k_s`` (the kernel: ``delta^1.5 (k_s + c_s d(delta)/dt)``), its work added to ``W_dist`` as the
+  kernel keeps it;
 - the flow function uses ``sqrt(kappa) (2/(kappa+1))^((kappa+1)/(2(kappa-1)))`` (choked) and
   ``sqrt(2 kappa/(kappa-1)) r^(1/kappa) sqrt(1 - r^((kappa-1)/kappa))`` (unchoked), algebraically equal to the
   Saint-Venant-Wantzel forms of ``facts.md``; above ``r_lam`` the same documented laminar linear segment.
@@ -17,7 +20,7 @@ State vector ``y`` (same order as the kernel's first ``N_ODE`` columns so the te
 
 ``simulate`` integrates a whole episode with a valve area held piecewise constant per control step (the
 env's zero-order hold), segment by segment, with tight tolerances, and reports the quantities the env
-reports (state at every control-step end, peak total force ``F_abs = F_p + F_dist``, stroke-end arrival).
+reports (state at every control-step end, peak total force ``F_abs = F_p + F_dist + F_stop``, the crushed stop).
 """
 
 from __future__ import annotations
@@ -32,6 +35,8 @@ from impact_gym.physics.params import AbsorberParams
 from impact_gym.scenario import Scenario
 
 FRICTION_VELOCITY_M_S = 1e-3  # documented Coulomb-friction smoothing velocity (kernel docstring)
+STOP_EXPONENT = 1.5  # the end stop's Hunt-Crossley exponent (params.py docstring)
+CRUSH_FRACTION = 0.8  # the stop is crushed at 80 % of its gas gap (kernel docstring)
 IU1, IV1, IU2, IV2, IM1, IM2, IT1, IT2, IWD, IWC = range(10)
 N_Y = 10
 # Absolute tolerances per component (scales: 0.1 m, 5 m/s, 1e-5..1e-4 kg, 300 K, 100 J).
@@ -65,6 +70,8 @@ class Model:
     k_contact: float
     c_contact: float
     bonded: bool
+    stop_k: float  # end stop stiffness [N/m^1.5]
+    stop_alpha: float  # its damping per stiffness c_s / k_s [s/m]
 
     @classmethod
     def build(cls, absorber: AbsorberParams, scenario: Scenario) -> Model:
@@ -93,6 +100,8 @@ class Model:
             k_contact=scenario.contact_stiffness,
             c_contact=scenario.contact_damping,
             bonded=scenario.contact_bonded,
+            stop_k=absorber.stop_stiffness_n_m,
+            stop_alpha=absorber.stop_damping_n_s_m2 / absorber.stop_stiffness_n_m,
         )
 
     @property
@@ -104,8 +113,13 @@ class Model:
         return self.kappa * self.gas_r / (self.kappa - 1.0)
 
     @property
-    def end_position(self) -> float:
+    def stop_face(self) -> float:
+        """The end stop's face, ``d - end_margin`` [m]."""
         return self.stroke - self.end_margin
+
+    @property
+    def crush_position(self) -> float:
+        return self.stop_face + CRUSH_FRACTION * self.end_margin
 
     def initial_state(self) -> np.ndarray:
         """First contact: u = 0, object I at its velocity, both chambers at p0, T0 (Table 2; m = p V / (R T))."""
@@ -170,10 +184,18 @@ def contact(m: Model, y, active: bool) -> float:
     return max(0.0, m.k_contact * overlap + m.c_contact * (y[IV2] - y[IV1]))
 
 
+def end_stop(m: Model, u: float, v: float) -> float:
+    """End-stop force [N]: k_s delta^1.5 (1 + alpha d(delta)/dt) for delta = u - d_s > 0, clipped at 0 (no pull)."""
+    delta = u - m.stop_face
+    if delta <= 0.0:
+        return 0.0
+    return max(0.0, m.stop_k * delta * math.sqrt(delta) * (1.0 + m.stop_alpha * v))
+
+
 def force_abs(m: Model, y) -> float:
-    """Total absorber force F_abs = F_p + F_dist (Eq. 28) [N]."""
+    """Total absorber force F_abs = F_p + F_dist + F_stop (Eq. 28 with the end stop) [N]."""
     _, _, p1, p2 = gas(m, y)
-    return m.area * (p2 - p1) + disturbance(m, y[IU1], y[IV1])
+    return m.area * (p2 - p1) + disturbance(m, y[IU1], y[IV1]) + end_stop(m, y[IU1], y[IV1])
 
 
 def gas_energy(m: Model, y) -> float:
@@ -194,6 +216,7 @@ def rhs(m: Model, y, area_m2: float, active: bool) -> np.ndarray:
     q = mass_flow(m, area_m2, p1, t1, p2, t2)  # into chamber 1
     f_p = m.area * (p2 - p1)
     f_dist = disturbance(m, u1, v1)
+    f_stop = end_stop(m, u1, v1)
     f_c = contact(m, y, active)
     dvol1, dvol2 = m.area * v1, -m.area * v1
     cv, cp = m.cv, m.cp
@@ -207,7 +230,7 @@ def rhs(m: Model, y, area_m2: float, active: bool) -> np.ndarray:
     dm1, dm2 = q, -q
     d = np.empty(N_Y)
     d[IU1] = v1
-    d[IV1] = (m.f_ext - f_dist - f_p + f_c) / m.mass1
+    d[IV1] = (m.f_ext - f_dist - f_stop - f_p + f_c) / m.mass1
     if active:
         d[IU2] = y[IV2]
         d[IV2] = -f_c / m.mass2
@@ -219,7 +242,7 @@ def rhs(m: Model, y, area_m2: float, active: bool) -> np.ndarray:
     # d(m cv T)/dt = dU  =>  dT/dt = (dU - cv T dm) / (m cv)
     d[IT1] = (du1 - cv * t1 * dm1) / (cv * y[IM1])
     d[IT2] = (du2 - cv * t2 * dm2) / (cv * y[IM2])
-    d[IWD] = (f_dist - m.f_ext) * v1
+    d[IWD] = (f_dist + f_stop - m.f_ext) * v1  # the stop's work with the disturbance's, as the kernel keeps it
     d[IWC] = f_c * (y[IV2] - v1)
     return d
 
@@ -235,7 +258,7 @@ class Trajectory:
     p1: np.ndarray
     p2: np.ndarray
     peak_force: float  # max F_abs over [0, t_end] (dense output on a fine grid) [N]
-    reached_end_time: float | None  # time of arrival at the stroke end, if any [s]
+    reached_end_time: float | None  # time at which the end stop is crushed, if it is [s]
     t_fine: np.ndarray  # fine grid [s]
     force_fine: np.ndarray  # F_abs on it [N]
 
@@ -253,9 +276,12 @@ def simulate(
     """Integrate ``len(areas_m2)`` control steps of ``dt`` with area ``areas_m2[k]`` held over step ``k``.
 
     Consecutive steps of equal area form one ``solve_ivp`` segment; the arrival of object II at ``t_c`` is a
-    segment boundary (it then touches object I: ``u2 = u1``, with its own velocity). Integration stops at the
-    stroke end ``d - end_margin`` (terminal event).
+    segment boundary (it then touches object I: ``u2 = u1``, with its own velocity). Integration stops where the
+    end stop is crushed (terminal event). The peak force is the largest value on a fine grid of the dense output,
+    refined by a bounded maximisation around it (the end stop's spike lasts a few control steps).
     """
+    from scipy.optimize import minimize_scalar
+
     m = Model.build(absorber, scenario)
     areas = np.asarray(areas_m2, dtype=np.float64)
     n = len(areas)
@@ -273,7 +299,7 @@ def simulate(
     t_steps = np.arange(1, n + 1) * dt
 
     def end_event(t, yy, *args):
-        return yy[IU1] - m.end_position
+        return yy[IU1] - m.crush_position
 
     end_event.terminal = True
     end_event.direction = 1.0
@@ -283,6 +309,7 @@ def simulate(
     t_fine: list[np.ndarray] = [np.array([0.0])]
     f_fine: list[np.ndarray] = [np.array([force_abs(m, y)])]
     reached = None
+    best = (force_abs(m, y), None, 0.0, 0.0)  # (force, dense solution, bracket) of the largest sample
     for t_a, t_b, area in breaks:
         if not active and t_a >= m.t_contact:
             active = True
@@ -310,20 +337,29 @@ def simulate(
         yy = sol.sol(grid)
         t_fine.append(grid)
         f_fine.append(np.array([force_abs(m, yy[:, j]) for j in range(n_fine)]))
+        j = int(np.argmax(f_fine[-1]))
+        if f_fine[-1][j] > best[0]:
+            best = (f_fine[-1][j], sol.sol, grid[max(j - 1, 0)], grid[min(j + 1, n_fine - 1)])
         y = sol.y[:, -1].copy()
-        if sol.status == 1:  # stroke end
+        if sol.status == 1:  # the end stop crushed
             reached = float(t_stop)
             break
     y_arr = np.array(ys).reshape(-1, N_Y)
     gas_rows = [gas(m, row) for row in y_arr]
     tf, ff = np.concatenate(t_fine), np.concatenate(f_fine)
+    peak = float(ff.max())
+    if best[1] is not None and best[3] > best[2]:
+        dense = best[1]
+        res = minimize_scalar(lambda t: -force_abs(m, dense(t)), bounds=(best[2], best[3]), method="bounded",
+                              options={"xatol": 1e-12})
+        peak = max(peak, -float(res.fun))
     return Trajectory(
         t=np.array(ts),
         y=y_arr,
         force=np.array([force_abs(m, row) for row in y_arr]),
         p1=np.array([g[2] for g in gas_rows]),
         p2=np.array([g[3] for g in gas_rows]),
-        peak_force=float(ff.max()),
+        peak_force=peak,
         reached_end_time=reached,
         t_fine=tf,
         force_fine=ff,

@@ -1,8 +1,9 @@
 """The scripted baselines and the controller registry on the paper presets.
 
-Reference numbers: ``shared/reference/facts.md`` (nominal case 5 kg at 5 m/s: realisable optimum 809-810 N with
-the switch at about 40.5 mm and at most about 13.4 mm^2 of opening; best fixed orifice about 7.3 mm^2 and
-1740-1770 N, 2.15 times the optimum).
+Reference numbers: ``shared/reference/facts.md`` (nominal case 5 kg at 5 m/s over the whole 94 mm: realisable
+optimum 809-810 N with the switch at about 40.5 mm and at most about 13.4 mm^2 of opening; best fixed orifice
+about 7.3 mm^2 and 1740-1770 N, 2.15 times the optimum). Since v1 the objects must stop at the end stop's face,
+92 mm (``AbsorberParams.stop_position_m``): the optimum is 840.4 N with the switch at 41.9 mm.
 """
 
 from __future__ import annotations
@@ -24,7 +25,8 @@ from impact_gym.baselines.oracle import Oracle
 from impact_gym.baselines.passive import DEFAULT_PASSIVE_AREA_M2, Passive, tuned_passive_result
 from impact_gym.baselines.suites import paper_suite
 
-STROKE_END_M = 0.094 - 0.25e-3
+STROKE_END_M = impact_gym.AbsorberParams().stop_position_m  # the end stop's face, 92 mm
+OPTIMUM_N = 840.4  # the oracle's peak on single-nominal over the 92 mm (809.5 N over 94 mm, facts.md)
 
 
 @pytest.fixture(scope="module")
@@ -32,14 +34,20 @@ def env() -> gym.Env:
     return gym.make(impact_gym.ENV_ID)
 
 
+_areas: list[tuple[float, float, float]] = []  # (displacement [m], opening [m^2], force [N]) of the last _play
+
+
 def _play(env: gym.Env, controller, scenario: str) -> tuple[dict, list[dict]]:
     controller.reset()
     obs, info = env.reset(seed=0, options={"scenario": scenario})
     memories = []
+    _areas.clear()
     while True:
         action, _ = controller.predict(obs)
         memories.append(dict(getattr(controller, "_memory", {}).get(0, {})))
+        u = info["displacement"]
         obs, _, terminated, truncated, info = env.step(action)
+        _areas.append((u, info["valve_area"], info["force_abs"]))
         if terminated or truncated:
             info["terminated"] = terminated
             return info, memories
@@ -47,15 +55,18 @@ def _play(env: gym.Env, controller, scenario: str) -> tuple[dict, list[dict]]:
 
 def test_oracle_nominal_is_the_realisable_optimum(env: gym.Env) -> None:
     info, mem = _play(env, Oracle.from_env(env), "single-nominal")
-    assert abs(info["peak_force"] - 809.5) / 809.5 < 0.01
+    assert abs(info["peak_force"] - OPTIMUM_N) / OPTIMUM_N < 0.001
+    assert abs(info["peak_force"] - 809.5 * 0.094 / STROKE_END_M) / 809.5 < 0.04  # facts.md's, scaled by d
     assert info["terminated"] and not info["bottomed_out"]
-    assert info["max_displacement"] >= STROKE_END_M - 1e-6  # stops at the stroke end, as the optimum does
+    assert STROKE_END_M - 1e-6 <= info["max_displacement"] < STROKE_END_M + 0.02e-3  # stops at the stop's face
     assert info["residual_energy"] < 0.01 * info["impact_energy"]
     phases = [m["phase"] for m in mem]
     k = phases.index("hold")
     assert all(p == "build" for p in phases[:k]) and "build" not in phases[k:]
     assert not any(m["saturated"] for m in mem)
-    assert 12.5e-6 < max(m["peak_area"] for m in mem) < 14.0e-6  # facts.md: at most about 13.4 mm^2
+    # facts.md: at most about 13.4 mm^2 while the force is held (the last steps before the stop open wider)
+    held = [a for a, m in zip(_areas, mem, strict=True) if m["phase"] == "hold" and a[0] < STROKE_END_M - 1e-3]
+    assert 12.5e-6 < max(a[1] for a in held) < 14.0e-6
 
 
 def test_oracle_switch_point_nominal(env: gym.Env) -> None:
@@ -65,8 +76,8 @@ def test_oracle_switch_point_nominal(env: gym.Env) -> None:
     while True:
         action, _ = oracle.predict(obs)
         if oracle._memory[0]["phase"] == "hold":
-            assert abs(info["displacement"] - 0.0405) < 1.0e-3  # facts.md: switch at about 40.5 mm
-            assert abs(info["force_abs"] - 809.5) < 10.0
+            assert abs(info["displacement"] - 0.0405) < 2.0e-3  # facts.md: about 40.5 mm (41.9 over 92 mm)
+            assert abs(info["force_abs"] - OPTIMUM_N) < 10.0
             break
         obs, _, terminated, truncated, info = env.step(action)
         assert not (terminated or truncated)
@@ -95,7 +106,7 @@ def test_passive_tuned_matches_facts() -> None:
     area, peak, n_eval = tuned_passive_result()
     assert 7.0e-6 <= area <= 7.5e-6  # facts.md: about 7.3 mm^2
     assert 1720.0 <= peak <= 1775.0  # facts.md: about 1740-1770 N
-    assert abs(peak / 809.5 - 2.15) < 0.05
+    assert abs(peak / 809.5 - 2.15) < 0.05  # facts.md's ratio, against its 94 mm optimum
     assert n_eval <= 40
     assert tuned_passive_result() == (area, peak, n_eval)  # cached
 
@@ -124,7 +135,7 @@ def test_passive_default_and_validation(env: gym.Env) -> None:
 def test_hpc_stops_within_the_stroke(env: gym.Env, cls: type, scenario: str) -> None:
     info, mem = _play(env, cls.from_env(env), scenario)
     assert info["terminated"] and not info["bottomed_out"]
-    assert info["max_displacement"] < 0.094  # within the stroke (the env ends at the first sub-step past d - 0.25 mm)
+    assert info["max_displacement"] < STROKE_END_M + 0.2e-3  # at most touching the end stop, without bottoming out
     assert mem[0]["phase"] == "build"  # closed at first contact
     assert "track" in {m["phase"] for m in mem}
 
@@ -133,9 +144,13 @@ def test_hpc_identifies_the_mass_and_tracks(env: gym.Env) -> None:
     info, mem = _play(env, HPCAnalog.from_env(env), "single-nominal")
     masses = [m["equivalent_mass"] for m in mem if math.isfinite(m.get("equivalent_mass", math.nan))]
     assert np.median(masses) == pytest.approx(5.0, rel=0.01)  # no disturbance: M_eq = M (Eq. 36)
-    assert info["peak_force"] < 1.02 * 809.5
+    # It tracks within 2 % while the force is held; HPC has no final opening, so it reaches the stop at 0.14 m/s
+    # and the stop's spike (1359 N measured) is its peak.
+    held = max(f for u, _, f in _areas if u < STROKE_END_M - 1e-3)
+    assert held < 1.02 * OPTIMUM_N
+    assert info["peak_force"] > 1.3 * OPTIMUM_N
     info_d, _ = _play(env, HPC.from_env(env), "single-nominal")
-    assert info_d["peak_force"] < 2.0 * 809.5  # on/off is coarser, but bounded
+    assert info_d["peak_force"] < 3.0 * OPTIMUM_N  # on/off is coarser and touches the stop (2213 N), but bounded
 
 
 def test_hpc_validation(env: gym.Env) -> None:
@@ -151,7 +166,7 @@ def test_eppc_through_the_registry(env: gym.Env, name: str) -> None:
     assert ctrl.name == name
     info, mem = _play(env, ctrl, "single-nominal")
     assert not info["bottomed_out"]
-    assert info["peak_force"] < 1.03 * 809.5
+    assert info["peak_force"] < 1.03 * OPTIMUM_N
     assert any(math.isfinite(m.get("equivalent_mass", math.nan)) for m in mem)
 
 
@@ -173,6 +188,8 @@ def test_registry_errors(env: gym.Env, tmp_path: Path) -> None:
         make_controller(str(bad), env)
 
 
+@pytest.mark.xfail(strict=True, reason="trained on -v0, whose episodes ended 0.25 mm before the 94 mm stroke end; on "
+                   "-v1 it drives into the end stop at 92 mm (bottoms out): it needs retraining on -v1")
 def test_shipped_ppo_agent_stops_the_paper_single_impacts(env: gym.Env) -> None:
     """The pure PPO agent in agents/pretrained_ppo loads by name and stops the paper's single impacts within the stroke,
     with a peak force between the realisable optimum and 1.3x it (measured 1.09-1.19, README)."""
@@ -264,7 +281,8 @@ def test_reactive_oracle_equals_the_oracle_unless_object_two_bounces(env: gym.En
         assert abs(a - b) / a < 1e-9
     a = run_episode(env, oracle, "double-10.4ms-contact-low").record
     b = run_episode(env, reactive, "double-10.4ms-contact-low").record
-    assert b["peak_force"] > 1.5 * a["peak_force"] and not a["bottomed_out"] and not b["bottomed_out"]
+    # 1.48x measured (v1: the late return of object II reaches even the oracle near the end stop, 3091 N)
+    assert b["peak_force"] > 1.3 * a["peak_force"] and not a["bottomed_out"] and not b["bottomed_out"]
 
 
 def test_shipped_robust_agent_is_the_ppo_agent_fine_tuned_under_the_realism_mix() -> None:

@@ -18,7 +18,7 @@ DT = 1e-4
 A_MAX = impact_gym.AbsorberParams().valve_area_max_m2
 
 INFO_KEYS = {
-    "time", "force_abs", "force_pneumatic", "force_opt", "force_contact", "displacement", "velocity",
+    "time", "force_abs", "force_pneumatic", "force_opt", "force_contact", "force_stop", "displacement", "velocity",
     "acceleration", "pressure_top", "pressure_bottom", "valve_area", "equivalent_mass", "kinetic_energy",
     "bottomed_out", "reward_tracking", "reward_bottom_out", "reward_residual_energy", "substeps", "scenario",
 }
@@ -127,7 +127,7 @@ import sys
 import numpy as np
 import gymnasium as gym
 assert "impact_gym" not in sys.modules
-env = gym.make("impact_gym:ImpactGym/PneumaticAbsorber-v0")
+env = gym.make("impact_gym:ImpactGym/PneumaticAbsorber-v1")
 obs, info = env.reset(seed=0, options={"scenario": "single-nominal"})
 total = 0.0
 for _ in range(3000):
@@ -151,7 +151,7 @@ def test_string_entry_point_works_in_a_spawned_process() -> None:
     assert proc.exitcode == 0
     assert name == "PneumaticAbsorberEnv" and terminated
     # The same episode here gives the same result: the child ran the real env, not a stub.
-    env = gym.make("impact_gym:ImpactGym/PneumaticAbsorber-v0")
+    env = gym.make("impact_gym:ImpactGym/PneumaticAbsorber-v1")
     env.reset(seed=0, options={"scenario": "single-nominal"})
     steps = run_to_end(env, -1.0)
     assert steps[-1][0].tobytes() == obs_bytes
@@ -286,7 +286,8 @@ def test_terminated_when_the_object_stops() -> None:
     steps = run_to_end(env, -1.0)
     obs, r, te, tr, info = steps[-1]
     assert te and not tr and not info["bottomed_out"]
-    assert info["velocity"] <= 0.0 < steps[-2][4]["velocity"]
+    # Stopped: the velocity is <= 0 at the start and the end of the last step (the step after the stop is played)
+    assert info["velocity"] <= 0.0 and steps[-2][4]["velocity"] <= 0.0 < steps[-3][4]["velocity"]
     assert info["reward_bottom_out"] == 0.0
     assert info["reward_residual_energy"] == pytest.approx(-5.0 * info["kinetic_energy"] / 62.5)
     assert all(not s[2] and not s[3] for s in steps[:-1])
@@ -299,8 +300,11 @@ def test_bottomed_out_with_the_valve_wide_open_on_a_fast_light_impact() -> None:
     obs, r, te, tr, info = steps[-1]
     absorber = impact_gym.AbsorberParams()
     assert te and not tr and info["bottomed_out"]
-    assert info["displacement"] >= absorber.stroke_m - absorber.end_margin_m
-    assert info["kinetic_energy"] > 0.02 * info["impact_energy"]
+    # It hits the end stop (v1: physics, not the episode's end) and rebounds: the stop's spike is the peak force
+    # (many times the ideal force E / d) and the episode ends with the rebound's energy as the residual.
+    assert info["max_displacement"] > absorber.stop_position_m
+    assert info["peak_force"] > 10.0 * info["impact_energy"] / absorber.stop_position_m
+    assert info["velocity"] < 0.0 and 0.0 < info["residual_energy"] < info["impact_energy"]
     assert info["reward_bottom_out"] == -5.0  # the default penalty
     assert r == pytest.approx(info["reward_tracking"] + info["reward_bottom_out"] + info["reward_residual_energy"])
     assert r < -5.0
@@ -345,7 +349,8 @@ def test_info_has_the_documented_keys_with_si_values() -> None:
             np.pi * 0.02**2 * (info["pressure_bottom"] - info["pressure_top"]), rel=1e-9)
         assert info["acceleration"] == pytest.approx(-info["force_pneumatic"] / 5.0)
         assert info["equivalent_mass"] == pytest.approx(5.0, rel=1e-9)
-        assert info["force_opt"] == pytest.approx(5.0 * info["velocity"] ** 2 / (2 * (0.094 - info["displacement"])))
+        d_stop = impact_gym.AbsorberParams().stop_position_m  # Eq. (29)'s d: the end stop's face (v1)
+        assert info["force_opt"] == pytest.approx(5.0 * info["velocity"] ** 2 / (2 * (d_stop - info["displacement"])))
         assert info["kinetic_energy"] == pytest.approx(0.5 * 5.0 * info["velocity"] ** 2)
         assert isinstance(info["bottomed_out"], bool) and isinstance(info["substeps"], int)
     rest = run_to_end(env, -0.2)
@@ -353,7 +358,8 @@ def test_info_has_the_documented_keys_with_si_values() -> None:
     final = rest[-1][4]
     assert set(final) == INFO_KEYS | FINAL_KEYS
     forces = [s[4]["force_abs"] for s in steps]
-    assert final["peak_force"] >= max(forces) and final["peak_force"] <= 1.01 * max(forces)
+    # The peak is over the sub-steps: this episode ends on the end stop, whose spike peaks between step ends.
+    assert final["peak_force"] >= max(forces) and final["peak_force"] <= 1.1 * max(forces)
     assert final["max_displacement"] == pytest.approx(max(s[4]["displacement"] for s in steps))
     assert final["impact_energy"] == pytest.approx(62.5)
     assert final["residual_energy"] == final["kinetic_energy"]

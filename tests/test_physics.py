@@ -170,8 +170,8 @@ def test_env_closed_valve_matches_analytic_stop() -> None:
     stop = ref.closed_valve_stop(ABSORBER, 5.0, 5.0)
     infos, final, states = run_env("single-nominal", [0.0])
     assert final["bottomed_out"] is False
-    # Terminated at the first control step ending after the stop.
-    assert stop.time_s <= final["time"] < stop.time_s + DT
+    # Terminated at the end of the step after the first control step ending after the stop.
+    assert stop.time_s + DT <= final["time"] < stop.time_s + 2 * DT
     assert final["max_displacement"] == pytest.approx(stop.displacement_m, abs=5e-6)
     assert final["peak_force"] == pytest.approx(stop.peak_force_n, rel=1e-4)
     assert max(i["pressure_bottom"] for i in infos) == pytest.approx(stop.p2_pa, rel=1e-4)
@@ -255,6 +255,9 @@ ENV_CASES = {
     "nominal-closed": ("single-nominal", [0.0]),
     "nominal-fixed-7.3mm2": ("single-nominal", [7.3e-6]),
     "nominal-fixed-13mm2-bottoms-out": ("single-nominal", [13e-6]),
+    "nominal-open-hits-the-stop": ("single-nominal", [A_MAX]),
+    "double-10.4ms-open-hits-the-stop": ("double-10.4ms", [A_MAX]),
+    "nominal-slow-touch-of-the-stop": ("single-nominal", [7.6e-6]),
     "elastic-fixed-7.3mm2": ("single-elastic", [7.3e-6]),
     "viscous-fixed-13mm2-heavy": ({"mass": 9.0, "velocity": 4.0, "damping": 40.0}, [13e-6]),
     "elastic-varying": ("single-elastic", varying_areas(2000, seed=11)),
@@ -295,18 +298,27 @@ def test_env_matches_solve_ivp_reference(case: str) -> None:
     p2 = np.array([i["pressure_bottom"] for i in infos[:n]])
     assert np.abs(u - traj.y[:n, ref.IU1]).max() < 1e-6  # m (stroke 94 mm)
     assert np.abs(v - traj.y[:n, ref.IV1]).max() < 1e-4 * scenario.velocity
-    assert np.abs(force - traj.force[:n]).max() < 1e-4 * traj.peak_force
+    # The end stop multiplies a position difference by its stiffness (a 20 nm drift after 75 ms of creeping is
+    # 0.4 N at a slow touch): its share of the force is held to 0.1 um of penetration, the rest to 1e-4 of the peak.
+    model = ref.Model.build(ABSORBER, scenario)
+    f_stop = np.array([i["force_stop"] for i in infos[:n]])
+    f_stop_ref = np.array([ref.end_stop(model, y[ref.IU1], y[ref.IV1]) for y in traj.y[:n]])
+    assert np.abs((force - f_stop) - (traj.force[:n] - f_stop_ref)).max() < 1e-4 * traj.peak_force
+    depth = np.maximum(traj.y[:n, ref.IU1] - model.stop_face, 0.0)
+    k_tangent = 1.5 * model.stop_k * np.sqrt(depth) * (1.0 + model.stop_alpha * np.abs(traj.y[:n, ref.IV1]))
+    assert (np.abs(f_stop - f_stop_ref) <= k_tangent * 1e-7 + 1e-4 * traj.peak_force).all()
     assert np.abs(p2 - traj.p2[:n]).max() < 1e-4 * traj.p2.max()
     np.testing.assert_allclose(states[:n, S_M1], traj.y[:n, ref.IM1], rtol=1e-4)
     if scenario.has_second_impact:
         np.testing.assert_allclose(states[:n, 3], traj.y[:n, ref.IV2], atol=1e-3)
         assert max(i["force_contact"] for i in infos) > 100.0  # object II did hit
-    # Ending: both stop or both reach the stroke end, at the same control step.
-    if traj.reached_end_time is not None:
-        assert final["displacement"] >= ABSORBER.stroke_m - ABSORBER.end_margin_m
-        assert traj.reached_end_time <= final["time"] <= traj.reached_end_time + DT + 1e-12
-    else:
-        assert final["displacement"] < ABSORBER.stroke_m - ABSORBER.end_margin_m
+    # Ending: the env ends where object I has stopped or rebounds (v <= 0), and so does the reference there; the
+    # stop's force is in the peak when the case reaches it.
+    assert traj.reached_end_time is None and len(traj.t) == len(infos)
+    assert final["velocity"] <= 0.0 and traj.y[-1, ref.IV1] <= 1e-6 * scenario.velocity
+    face = ABSORBER.stop_position_m
+    if final["max_displacement"] > face:
+        assert max(i["force_stop"] for i in infos) > 0.0
 
 
 # ---------------------------------------------------------------------------------------------- (e) flow law
@@ -380,17 +392,21 @@ def test_reversed_flow_is_the_mirror_image(p_hi: float, p_lo: float) -> None:
 
 
 # ---------------------------------------------------------------------------------------------- cylinder ends
-def test_fast_bottom_out_ends_at_the_stroke_end_with_physical_values() -> None:
-    # 35 kg at 27 m/s into a closed absorber: far more energy than the gas can store, it bottoms out. Before
-    # the fix a sub-step carried the piston past u = d and the last step reported p2 ~ 1e19 Pa, v1 ~ -2e5 m/s.
+def test_fast_bottom_out_crushes_the_stop_with_physical_values() -> None:
+    # 35 kg at 27 m/s into a closed absorber: far more energy than the gas and the end stop can store; the stop
+    # is crushed (80 % of its 2 mm) and the episode ends there. Before the fix of v0 a sub-step carried the
+    # piston past u = d and the last step reported p2 ~ 1e19 Pa, v1 ~ -2e5 m/s.
     scenario = Scenario(mass=35.0, velocity=27.0)
     infos, final, states = run_env(scenario, [0.0])
-    end_pos = ABSORBER.stroke_m - ABSORBER.end_margin_m
-    assert final["bottomed_out"] and end_pos <= final["displacement"] < ABSORBER.stroke_m - 0.5 * ABSORBER.end_margin_m
+    crush = ABSORBER.stop_position_m + 0.8 * ABSORBER.end_margin_m
+    quarter = 0.25 * ABSORBER.end_margin_m  # the largest sub-step advance near the stop
+    assert final["bottomed_out"] and crush <= final["displacement"] < crush + quarter
+    assert final["peak_force"] > 1e6  # the crushed stop's force
     assert 0.0 < final["velocity"] <= 27.0
     assert final["kinetic_energy"] <= scenario.impact_energy_j
     res = energy_residual(states, infos, initial_energy(scenario))
-    assert np.abs(res).max() < 1e-6 * scenario.impact_energy_j
+    assert np.abs(res).max() < 1e-4 * scenario.impact_energy_j  # the crushing step: 1.8e-5 measured
+    assert np.abs(res[:-1]).max() < 1e-6 * scenario.impact_energy_j
     assert final["reward_residual_energy"] >= -5.0
 
 
@@ -401,8 +417,9 @@ def test_piston_pulled_back_past_the_top_stops_at_the_top_end() -> None:
     scenario = Scenario(mass=0.726, velocity=0.565, external_force=-423.0, second_mass=26.8, second_velocity=4.67,
                         second_time=10e-3)
     infos, final, states = run_env(scenario, [A_MAX])
-    top_pos = ABSORBER.end_margin_m - ABSORBER.top_volume0_m3 / (math.pi * ABSORBER.piston_diameter_m**2 / 4)
-    assert final["displacement"] <= top_pos < final["displacement"] + 0.5 * ABSORBER.end_margin_m
+    top_margin = 0.25e-3  # the top chamber down to 0.25 mm of cylinder (kernel.top_position)
+    top_pos = top_margin - ABSORBER.top_volume0_m3 / (math.pi * ABSORBER.piston_diameter_m**2 / 4)
+    assert final["displacement"] <= top_pos < final["displacement"] + 0.5 * top_margin
     assert final["time"] < scenario.second_time and final["bottomed_out"]
     assert (states[:, 6] > 0.0).all() and (states[:, S_M1] > 0.0).all()
     res = energy_residual(states, infos, initial_energy(scenario))
@@ -433,3 +450,53 @@ def test_bonded_contact_pulls_and_keeps_the_objects_joined() -> None:
     # Joined: only the spring's stretch under the pull (0.90 mm measured, |F_min| / k = 0.91 mm).
     k_contact = impact_gym.resolve_scenario(base).contact_stiffness
     assert stretch < min(0.5 * bounce, 1.2 * -f_bond.min() / k_contact)
+
+
+# ---------------------------------------------------------------------------------------------- end stop (env v1)
+def test_bottoming_out_shows_as_the_stop_spike_in_the_peak_force() -> None:
+    """A fully open valve on the nominal case hits the end stop: its spike is the peak force, far above the closed
+    valve's 3.3 times the realisable optimum (840.4 N, the oracle's), and the episode is a bottom-out; the
+    closed valve stops in the gas and never touches the stop."""
+    optimum = 840.4
+    _, closed, _ = run_env("single-nominal", [0.0])
+    infos, wide, _ = run_env("single-nominal", [A_MAX])
+    assert not closed["bottomed_out"] and closed["max_displacement"] < ABSORBER.stop_position_m
+    assert 3.0 < closed["peak_force"] / optimum < 3.3
+    assert wide["bottomed_out"] and wide["peak_force"] / optimum > 30.0  # 163 measured
+    stop = np.array([i["force_stop"] for i in infos])
+    assert stop.max() > 0.9 * max(i["force_abs"] for i in infos)  # the spike is the stop's
+    # The episode ends when object I rebounds from the stop, not at a margin before it.
+    assert wide["velocity"] < 0.0 and wide["max_displacement"] > ABSORBER.stop_position_m
+
+
+def test_bottomed_out_is_arrival_at_the_stop_with_more_than_2_percent() -> None:
+    """The flag is the kinetic energy on arriving at the stop (kept in the state), against 2 % of the impact
+    energy: a slow touch (7.6 mm^2 fixed: 0.2 % left) is not a bottom-out, a 13 mm^2 orifice's arrival is."""
+    from impact_gym.physics.params import S_STOP_KE
+
+    e_imp = 62.5
+    touch, final_t, st_t = run_env("single-nominal", [7.6e-6])
+    hard, final_h, st_h = run_env("single-nominal", [13e-6])
+    assert max(i["force_stop"] for i in touch) > 0.0 and not final_t["bottomed_out"]
+    assert 0.0 < st_t[-1, S_STOP_KE] < 0.02 * e_imp
+    assert final_h["bottomed_out"] and st_h[-1, S_STOP_KE] > 0.02 * e_imp
+    assert final_h["reward_bottom_out"] == -5.0 and final_t["reward_bottom_out"] == 0.0
+
+
+def test_eppc_plays_its_final_full_opening() -> None:
+    """EPPC's termination block (Fig. 2: full opening once stopped or at the stroke end) is played before the
+    episode ends, which is when the object has stopped, with almost nothing left."""
+    from impact_gym.baselines.eppc import EPPC
+
+    env = gym.make(impact_gym.ENV_ID)
+    ctrl = EPPC.from_env(env)
+    obs, info = env.reset(seed=0, options={"scenario": "single-nominal"})
+    phases = []
+    while True:
+        action, _ = ctrl.predict(obs)
+        phases.append(ctrl.memory(0)["phase"])
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            break
+    assert terminated and phases[-1] == "end" and info["valve_area"] == pytest.approx(A_MAX, rel=1e-6)
+    assert info["residual_energy"] < 1e-4 * 62.5 and not info["bottomed_out"]

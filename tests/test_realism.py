@@ -288,7 +288,13 @@ def test_valve_lag_changes_the_physics() -> None:
     _, i_lag = episode(lagged, [0.0])
     # Early on the lagging valve is more closed than commanded, so the force builds faster; the peaks differ.
     assert all(i_lag[k]["force_abs"] > i_ideal[k]["force_abs"] for k in range(1, 6))
-    assert abs(i_lag[-1]["peak_force"] / i_ideal[-1]["peak_force"] - 1.0) > 0.02
+    # (the gas force's peaks: at 15 mm^2 both hit the end stop at the end, and its spike would dominate)
+    face = impact_gym.AbsorberParams().stop_position_m
+
+    def gas_peak(infos):
+        return max(i["force_abs"] for i in infos if i["displacement"] < face)
+
+    assert abs(gas_peak(i_lag) / gas_peak(i_ideal) - 1.0) > 0.02
 
 
 def test_valve_rate_limit_bounds_the_opening_change() -> None:

@@ -15,6 +15,6 @@ def test_closed_valve_nominal_matches_analytic_stop() -> None:
         if terminated or truncated:
             break
     assert terminated and not info["bottomed_out"]
-    assert abs(info["displacement"] - 0.0707) < 0.5e-3
+    assert abs(info["max_displacement"] - 0.0707) < 0.5e-3
     assert abs(info["peak_force"] - 2642.0) / 2642.0 < 0.005
-    assert abs(info["time"] - 0.0207) < 0.2e-3
+    assert abs(info["time"] - 0.0207) < 0.3e-3  # the step after the stop is played (env -v1)

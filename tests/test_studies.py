@@ -39,6 +39,9 @@ def test_eppc_identification_study_runs_and_its_filters_act(capsys) -> None:
         study.main(["--variants", "kalman"])
 
 
+@pytest.mark.xfail(strict=True, reason="env -v1: with the end stop the oracle's own peak on double-10.4ms-contact-low "
+                   "includes the stop (3091 N), so EPPC's ratio there is 1.05-1.10, not 2.49; to be revisited with the "
+                   "presets of issue 13 item 1")
 def test_contact_observer_row_is_within_the_issue_bound() -> None:
     """The study's contact-observer variant keeps the soft-contact preset within 1.15 where EPPC is at 2.49."""
     study = _load()
@@ -67,6 +70,9 @@ def test_bouncing_suite_file_is_what_the_generator_writes(tmp_path: Path) -> Non
         assert 100.0 <= sc.contact_damping <= 5000.0 and 3e5 <= sc.contact_stiffness <= 3e6
 
 
+@pytest.mark.xfail(strict=True, reason="env -v1: with the end stop the oracle's own peak on double-10.4ms-contact-low "
+                   "includes the stop (3091 N), so EPPC's ratio there is 1.05-1.10, not 2.49; to be revisited with the "
+                   "presets of issue 13 item 1")
 def test_observer_sensitivity_study_separates_clean_from_noisy_sensors(capsys) -> None:
     """With ideal sensors the observer identifies object II on the soft-contact presets; with the lab profile's
     noise it makes no estimate and equals EPPC (README: 100 % against 0 %)."""

@@ -28,7 +28,7 @@ def test_make_vec_with_the_vector_entry_point() -> None:
     assert rew.shape == (3,) and rew.dtype == np.float64 and te.dtype == np.bool_ and tr.dtype == np.bool_
     assert info["displacement"].shape == (3,)
     # The "module:" string form imports the package itself.
-    envs2 = gym.make_vec("impact_gym:ImpactGym/PneumaticAbsorber-v0", num_envs=2,
+    envs2 = gym.make_vec("impact_gym:ImpactGym/PneumaticAbsorber-v1", num_envs=2,
                          vectorization_mode="vector_entry_point")
     assert envs2.reset(seed=0)[0].shape == (2, 9)
 

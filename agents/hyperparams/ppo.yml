@@ -1,6 +1,6 @@
-# rl-zoo3 format: python -m rl_zoo3.train --algo ppo --env ImpactGym/PneumaticAbsorber-v0 \
+# rl-zoo3 format: python -m rl_zoo3.train --algo ppo --env ImpactGym/PneumaticAbsorber-v1 \
 #   --gym-packages impact_gym --conf-file agents/hyperparams/ppo.yml
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 32
   n_timesteps: !!float 1.2e7
   policy: 'MlpPolicy'

@@ -1,8 +1,8 @@
-# rl-zoo3 format: python -m rl_zoo3.train --algo sac --env ImpactGym/PneumaticAbsorber-v0 \
+# rl-zoo3 format: python -m rl_zoo3.train --algo sac --env ImpactGym/PneumaticAbsorber-v1 \
 #   --gym-packages impact_gym --conf-file agents/hyperparams/sac.yml
 # No frame_stack: rl-zoo3 normalises before stacking, and SB3 off-policy algorithms then store unstacked
 # observations in the replay buffer (shape error); the features already carry the identified mass.
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 4
   n_timesteps: !!float 3e5
   policy: 'MlpPolicy'

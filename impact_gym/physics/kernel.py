@@ -17,24 +17,34 @@ Pressures follow from the equation of state ``p = m R T / V`` (Eq. 1) with ``V1 
 ``V2 = V2_0 - A u1`` (Eq. 52).
 
 Forces on object I: pneumatic ``F_p = A (p2 - p1)``; disturbance ``F_dist = k u1 + c v1 + F_fric tanh(v1 / v_eps)``
-(Coulomb friction smoothed over ``v_eps`` = 1 mm/s so the right-hand side stays Lipschitz); the external force
+(Coulomb friction smoothed over ``v_eps`` = 1 mm/s so the right-hand side stays Lipschitz); the end stop at
+``d_s = d - end_margin`` (``stop_face``), a Hunt-Crossley law ``F_s = delta^1.5 (k_s + c_s d(delta)/dt)`` for
+``delta = u1 - d_s > 0``, never pulling (``hunt_crossley``, parameters in ``params.py``); the external force
 ``F_ext`` pushing the object into the absorber; and the contact force of object II, a unilateral
 spring-damper ``F_c = max(0, k_c delta + c_c d(delta)/dt)`` for overlap ``delta = u2 - u1 > 0`` (it never pulls),
 or, with ``P_BONDED`` (``Scenario.contact_bonded``), ``k_c delta + c_c d(delta)/dt`` of either sign once object
 II has arrived (the objects stay joined; ``F_c`` and with it Eq. (29)'s ``F_opt`` can then be negative).
+
+The absorber's force is ``F_abs = F_p + F_dist + F_s`` (Eq. 28 with the stop: a bottoming-out shows in it as the
+spike it is on a real absorber). The stop's work is accumulated with the disturbance's (``S_W_DIST``), and the
+largest kinetic energy of the objects on arriving at the stop is kept in ``S_STOP_KE`` (the bottom-out test).
 
 Integration: classic RK4 with sub-steps inside each control step. The sub-step count comes from the
 stiffness, not from trial: the fastest mode is pressure equalisation through the valve, rate
 ``kappa R T_up G (1/V1 + 1/V2)`` with ``G`` the laminar conductance (``flow.laminar_conductance``), largest for a
 wide valve and a small chamber; the gas spring ``sqrt(kappa A^2 (p1/V1 + p2/V2) / M1)`` and the contact
 ``sqrt(k_c / mu)``, ``c_c / mu`` are the others. RK4 is stable for rate times step below about 2.8; we keep it
-below ``STABILITY_NUMBER`` = 1 for accuracy and never exceed ``MAX_SUBSTEP_S``. The rates are evaluated at the
+below ``STABILITY_NUMBER`` = 1 for accuracy and never exceed ``MAX_SUBSTEP_S``. When the end stop can be
+reached within the step its rate ``sqrt(1.5 k_s delta_max^0.5 / M_I)`` is kept below ``STOP_STABILITY_NUMBER``
+= 0.1 (some 30 sub-steps per half period of the stop's spike, so its peak is sampled within 0.13 %) and its
+damping rate ``c_s delta_max^1.5 / M_I`` below 1. The rates are evaluated at the
 start of the step with the bottom volume the piston will leave at its end, so the bound also holds as the
 bottom chamber vanishes at the stroke end. The arrival of object II is an event: the step is split there.
 
 Nothing here produces NaN or inf for any valve signal: volumes, masses and temperatures are floored before
-they divide, pressure ratios are clipped to [0, 1], and the integration stops at the stroke end (and at the top
-end of the cylinder, ``top_position``; no sub-step carries the piston more than half the end margin there).
+they divide, pressure ratios are clipped to [0, 1], and the integration stops where the stop would be crushed
+(``crush_position``, 80 % of the gas gap behind its face) and at the top end of the cylinder (``top_position``;
+no sub-step carries the piston more than a quarter of the end margin near either).
 """
 
 from __future__ import annotations
@@ -67,6 +77,8 @@ from .params import (
     P_R,
     P_RLAM,
     P_STIFF,
+    P_STOP_C,
+    P_STOP_K,
     P_STROKE,
     P_T_CONTACT,
     P_VOL1_0,
@@ -74,6 +86,7 @@ from .params import (
     S_M1,
     S_M2,
     S_SECOND_ACTIVE,
+    S_STOP_KE,
     S_T1,
     S_T2,
     S_TIME,
@@ -95,6 +108,11 @@ if numba.config.THREADING_LAYER == "default" and "NUMBA_THREADING_LAYER" not in 
     numba.config.THREADING_LAYER = "workqueue"
 
 STABILITY_NUMBER = 1.0  # largest rate * sub-step kept (RK4 is stable below ~2.8)
+STOP_STABILITY_NUMBER = 0.1  # largest end-stop frequency * sub-step: its spike's peak sampled within 0.13 %
+STOP_EXPONENT = 1.5  # the end stop's Hunt-Crossley exponent (an elastomer stiffening as it is compressed)
+CRUSH_FRACTION = 0.8  # the stop is crushed at this fraction of its gas gap (the bottom chamber keeps the rest)
+TOP_MARGIN_FRACTION = 0.125  # the top end: the top chamber down to this fraction of the gap (0.25 mm)
+REMAINING_FLOOR_FRACTION = 1e-3  # Eq. (29)'s d - u is floored at this fraction of the gas gap (2 um)
 MAX_SUBSTEP_S = 2.5e-5  # accuracy bound on the sub-step [s]
 MAX_SUBSTEPS = 2000  # per control step; the rate bound needs far fewer in any state the env can reach
 # The cap scales with the control period, up to dt / MIN_SUBSTEP_S sub-steps: a fixed 2000 would let RK4
@@ -109,8 +127,8 @@ TEMPERATURE_FLOOR_K = 1.0
 O_FORCE_ABS, O_FORCE_PNEU, O_FORCE_OPT, O_FORCE_CONTACT = 0, 1, 2, 3
 O_ACCEL1, O_ERR2_MEAN, O_PEAK_FORCE, O_KINETIC = 4, 5, 6, 7
 O_REACHED_END, O_N_SUBSTEPS, O_P1, O_P2 = 8, 9, 10, 11
-O_GAS_ENERGY, O_MASS_FLOW = 12, 13
-N_OUT = 14
+O_GAS_ENERGY, O_MASS_FLOW, O_FORCE_STOP = 12, 13, 14
+N_OUT = 15
 
 
 @njit(cache=True, inline="always")
@@ -138,6 +156,45 @@ def disturbance_force(u1: float, v1: float, prm: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")
+def hunt_crossley(delta: float, rate: float, k: float, c: float, n: float) -> float:
+    """Hunt-Crossley force ``k delta^n + c delta^n d(delta)/dt`` [N] for penetration ``delta`` > 0, never pulling.
+
+    Hunt and Crossley (1975), "Coefficient of restitution interpreted as damping in vibroimpact", J. Appl. Mech.
+    42: a stiffness term and a mixed stiffness-damping term. The damping grows with the penetration, so the
+    force starts from zero at the touch (no jump, unlike a linear dashpot) and the coefficient of restitution
+    depends only on ``alpha v_in`` with ``alpha = c / k`` (e = 0.94, 0.75, 0.59, 0.41 at alpha v_in = 0.1, 0.5, 1, 2).
+    """
+    if delta <= 0.0:
+        return 0.0
+    dn = delta if n == 1.0 else delta**n
+    return max(0.0, dn * (k + c * rate))
+
+
+@njit(cache=True, inline="always")
+def stop_face(prm: np.ndarray) -> float:
+    """Where the piston meets the end stop, ``d - end_margin`` [m]: the usable stroke (Eq. 29's ``d``)."""
+    return prm[P_STROKE] - prm[P_END]
+
+
+@njit(cache=True, inline="always")
+def crush_position(prm: np.ndarray) -> float:
+    """80 % of the gas gap behind the stop's face [m]: a stop compressed this far is crushed; the integration ends."""
+    return prm[P_STROKE] - (1.0 - CRUSH_FRACTION) * prm[P_END]
+
+
+@njit(cache=True, inline="always")
+def remaining_stroke(u1: float, prm: np.ndarray) -> float:
+    """Eq. (29)'s ``d - u`` [m] with ``d`` the stop's face, floored at a tenth of its gas gap (finite everywhere)."""
+    return max(stop_face(prm) - u1, REMAINING_FLOOR_FRACTION * prm[P_END])
+
+
+@njit(cache=True, inline="always")
+def stop_force(u1: float, v1: float, prm: np.ndarray) -> float:
+    """Force of the end stop on object I [N] (>= 0, pushing it back out)."""
+    return hunt_crossley(u1 - stop_face(prm), v1, prm[P_STOP_K], prm[P_STOP_C], STOP_EXPONENT)
+
+
+@njit(cache=True, inline="always")
 def contact_force(y: np.ndarray, prm: np.ndarray, active: float) -> float:
     """Spring-damper contact force of object II on object I [N].
 
@@ -161,11 +218,11 @@ def contact_force(y: np.ndarray, prm: np.ndarray, active: float) -> float:
 def optimal_force(u1: float, v1: float, f_contact: float, prm: np.ndarray) -> float:
     """Actually optimal total absorber force, Eq. (29): M_I v^2 / (2 (d - u)) + F_c + F_ext [N].
 
-    ``d - u`` is floored at the stroke-end margin (the env ends there) and a receding object (v < 0) has no
-    kinetic energy left to absorb, so the value stays finite in every state.
+    ``d`` is the stop's face (``stop_face``), ``d - u`` is floored at a tenth of the gas gap behind it, and a
+    receding object (v < 0) has no kinetic energy left to absorb, so the value stays finite in every state.
     """
     vp = max(v1, 0.0)
-    remaining = max(prm[P_STROKE] - u1, prm[P_END])
+    remaining = remaining_stroke(u1, prm)
     return prm[P_MASS1] * vp * vp / (2.0 * remaining) + f_contact + prm[P_F_EXT]
 
 
@@ -182,7 +239,7 @@ def rhs(y: np.ndarray, prm: np.ndarray, area_m2: float, active: float, dydt: np.
     # The parasitic leak (``P_LEAK_AREA``, 0 by default) is an orifice in parallel with the valve.
     q, t_up = mass_flow(area_m2 + prm[P_LEAK_AREA], p1, t1, p2, t2, kappa, gas_r, prm[P_CD], prm[P_RLAM])
     f_p = a * (p2 - p1)
-    f_dist = disturbance_force(u1, v1, prm)
+    f_dist = disturbance_force(u1, v1, prm) + stop_force(u1, v1, prm)
     f_c = contact_force(y, prm, active)
     dv1 = (prm[P_F_EXT] - f_dist - f_p + f_c) / prm[P_MASS1]
     dvol1 = a * v1  # dV1/dt
@@ -230,13 +287,13 @@ def _rk4(y: np.ndarray, prm: np.ndarray, area_m2: float, active: float, h: float
 
 @njit(cache=True, inline="always")
 def top_position(prm: np.ndarray) -> float:
-    """The top end of the cylinder [m] (< 0), where the top chamber is down to ``end_margin`` of cylinder.
+    """The top end of the cylinder [m] (< 0), where the top chamber is down to 0.25 mm of cylinder.
 
     A rebounding object I (while object II is still to come or still moving) or a pulling external force can
     drive the piston back towards the top (u = -V1_0 / A, -6 mm); with the valve open the top chamber would
-    vanish. The integration stops there as it does at the stroke end (``O_REACHED_END``): the episode ends.
+    vanish. The integration stops there as it does at the crushed end stop (``O_REACHED_END``): the episode ends.
     """
-    return prm[P_END] - prm[P_VOL1_0] / prm[P_AREA]
+    return TOP_MARGIN_FRACTION * prm[P_END] - prm[P_VOL1_0] / prm[P_AREA]
 
 
 @njit(cache=True)
@@ -246,7 +303,7 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
     gas_r = prm[P_R]
     p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
     # Bottom volume at the end of the step if the piston keeps its speed: the chamber shrinks fastest there.
-    vol2_end = max(vol2 - prm[P_AREA] * max(y[S_V1], 0.0) * dt, prm[P_AREA] * prm[P_END] * 0.5)
+    vol2_end = max(vol2 - prm[P_AREA] * max(y[S_V1], 0.0) * dt, prm[P_AREA] * (prm[P_STROKE] - crush_position(prm)))
     vol1_end = max(vol1 + prm[P_AREA] * min(y[S_V1], 0.0) * dt, VOLUME_FLOOR_M3)
     vmin1 = min(vol1, vol1_end)
     vmin2 = min(vol2, vol2_end)
@@ -265,18 +322,31 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
     rate = max(rate, (prm[P_DAMP] + prm[P_FRICTION] / FRICTION_VELOCITY_M_S) / m1, math.sqrt(prm[P_STIFF] / m1))
     n_rate = int(math.ceil(rate * dt / STABILITY_NUMBER))
     n_acc = int(math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
-    # If the piston can reach the stroke end within this step, no sub-step may carry it more than half the end
-    # margin, so no RK4 stage lands beyond u = d where the bottom chamber would vanish (a fast bottom-out, e.g.
-    # 35 kg at 27 m/s). The same at the top end of the cylinder (``top_position``), reached on a rebound.
+    # If the piston can reach the end stop within this step, no sub-step may carry it more than a quarter of the
+    # gas gap, so no RK4 stage lands beyond the crushed stop where the bottom chamber would vanish (a fast
+    # bottom-out, e.g. 35 kg at 27 m/s); the stop's own rates then bound the sub-step. The same at the top end
+    # of the cylinder (``top_position``), reached on a rebound.
     v_fwd = max(y[S_V1], 0.0) + max(prm[P_F_EXT], 0.0) / m1 * dt
+    m_push = m1
     if contact:
         v_fwd = max(v_fwd, y[S_V2])
+        m_push = m1 + prm[P_MASS2]
     v_back = max(-y[S_V1], 0.0) + max(-prm[P_F_EXT], 0.0) / m1 * dt
     n_end = 1
-    if y[S_U1] + v_fwd * dt >= prm[P_STROKE] - prm[P_END]:
-        n_end = int(math.ceil(v_fwd * dt / (0.5 * prm[P_END])))
+    face = stop_face(prm)
+    if y[S_U1] + v_fwd * dt >= face:
+        n_end = int(math.ceil(v_fwd * dt / (0.25 * prm[P_END])))
+        # Deepest penetration this step can reach: the crush depth at most, less where the energy that can
+        # arrive (the objects' kinetic energy and the external force's work over the step) is absorbed sooner.
+        ke = 0.5 * m_push * v_fwd * v_fwd + max(prm[P_F_EXT], 0.0) * v_fwd * dt
+        depth_e = (ke * (STOP_EXPONENT + 1.0) / prm[P_STOP_K]) ** (1.0 / (STOP_EXPONENT + 1.0))
+        depth = min(max(y[S_U1] - face, 0.0) + depth_e, crush_position(prm) - face)
+        k_tan = STOP_EXPONENT * prm[P_STOP_K] * depth ** (STOP_EXPONENT - 1.0)  # dF/d(delta) there
+        c_eff = prm[P_STOP_C] * depth**STOP_EXPONENT
+        rate_stop = max(math.sqrt(k_tan / m1) / STOP_STABILITY_NUMBER, c_eff / m1)
+        n_end = max(n_end, int(math.ceil(rate_stop * dt)))
     if y[S_U1] - v_back * dt <= top_position(prm):
-        n_end = max(n_end, int(math.ceil(v_back * dt / (0.5 * prm[P_END]))))
+        n_end = max(n_end, int(math.ceil(v_back * dt / (0.5 * TOP_MARGIN_FRACTION * prm[P_END]))))
     n_max = max(MAX_SUBSTEPS, int(dt / MIN_SUBSTEP_S))
     return min(max(n_rate, n_acc, n_end, 1), n_max)
 
@@ -288,10 +358,12 @@ def _observe(y: np.ndarray, prm: np.ndarray, out: np.ndarray) -> float:
     active = y[S_SECOND_ACTIVE]
     f_p = prm[P_AREA] * (p2 - p1)
     f_dist = disturbance_force(y[S_U1], y[S_V1], prm)
+    f_s = stop_force(y[S_U1], y[S_V1], prm)
     f_c = contact_force(y, prm, active)
-    f_abs = f_p + f_dist  # Eq. (28)
+    f_abs = f_p + f_dist + f_s  # Eq. (28), with the end stop
     f_opt = optimal_force(y[S_U1], y[S_V1], f_c, prm)
     out[O_FORCE_ABS] = f_abs
+    out[O_FORCE_STOP] = f_s
     out[O_FORCE_PNEU] = f_p
     out[O_FORCE_OPT] = f_opt
     out[O_FORCE_CONTACT] = f_c
@@ -316,7 +388,8 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     t_contact = prm[P_T_CONTACT]
     t0 = y[S_TIME]
     t_end = t0 + dt
-    end_pos = prm[P_STROKE] - prm[P_END]
+    end_pos = crush_position(prm)
+    face = stop_face(prm)
     arrives = y[S_SECOND_ACTIVE] < 0.5 and t_contact < t_end and prm[P_MASS2] > 0.0
     n = substep_count(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
     err_prev = _observe(y, prm, out)
@@ -344,8 +417,12 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
         n_seg = max(1, int(math.ceil(n * seg_len / dt - 1e-9)))
         h = seg_len / n_seg
         for _ in range(n_seg):
+            u_before = y[S_U1]
+            ke_before = 0.5 * prm[P_MASS1] * y[S_V1] ** 2 + 0.5 * prm[P_MASS2] * y[S_V2] ** 2
             _rk4(y, prm, area_m2, y[S_SECOND_ACTIVE], h, k, tmp)
             y[S_TIME] += h
+            if u_before < face <= y[S_U1]:  # arrival at the end stop (energy at the sub-step before the touch)
+                y[S_STOP_KE] = max(y[S_STOP_KE], ke_before)
             err = _observe(y, prm, out)
             err_sum += 0.5 * (err + err_prev) * h
             elapsed += h
@@ -355,7 +432,7 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
                 reached_end = True
                 break
     if reached_end and y[S_TIME] < t_end:
-        y[S_TIME] = t_end  # frozen at the stroke end for the rest of the step
+        y[S_TIME] = t_end  # frozen at the crushed stop (or the top end) for the rest of the step
     out[O_ERR2_MEAN] = err_sum / elapsed if elapsed > 0.0 else err_prev
     out[O_PEAK_FORCE] = peak
     out[O_KINETIC] = 0.5 * prm[P_MASS1] * y[S_V1] ** 2 + 0.5 * prm[P_MASS2] * y[S_V2] ** 2

@@ -17,7 +17,9 @@ integration bounds) are ours and say why.
 | discharge_coefficient      | 1.0        | -      | not in the paper; 1.0 makes A_v the effective area    |
 | valve_area_max_m2          | 30e-6      | m^2    | ours, see below                                       |
 | laminar_pressure_ratio     | 0.99       | -      | ours, flow regularisation (see ``flow.py``)          |
-| end_margin_m               | 0.25e-3    | m      | ours, stroke end = stroke_m - end_margin_m            |
+| end_margin_m               | 2e-3       | m      | ours, the end stop's free thickness (see below)       |
+| stop_stiffness_n_m         | 2.6e9      | N/m^1.5| ours, the end stop's stiffness (see below)            |
+| stop_damping_n_s_m2        | 3.7e9      | N s/m^2.5 | ours, its mixed stiffness-damping term (see below) |
 
 ``valve_area_max_m2``: the held-constant phase of the nominal case (5 kg at 5 m/s) needs at most about
 13.4 mm^2 of effective area in mid-stroke (``shared/reference/facts.md``). The required opening scales
@@ -27,6 +29,24 @@ force (a smaller pressure difference must pass the same flow). Measured: the ora
 randomization (``RandomizationSpec``) opens at most 19.1 mm^2 (median 13.0, 95th percentile 15.8). 30 mm^2
 leaves that margin and lets the final full opening equalise the chambers quickly, while keeping the valve's
 authority per unit of action fine-grained.
+
+The end stop (``end_margin_m``, ``stop_stiffness_n_m``, ``stop_damping_n_s_m2``). Table 2's bottom chamber is
+exactly the 94 mm stroke (no dead volume), so no real absorber can reach ``u = d``: the piston meets an end
+stop first, and a stiff steel stop would turn even a 5 cm/s touch into kilonewtons (``v sqrt(k M)``). Ours is
+the standard end cushion of pneumatic cylinders, a polyurethane bumper ring of ``end_margin_m`` = 2 mm free
+thickness on the cylinder bottom (its own volume, a thin ring, neglected): the piston meets its face at
+``stop_position_m = d - end_margin`` = 92 mm, the usable stroke, which is the ``d`` of Eq. (29) every
+controller aims at (the realisable optimum of the nominal case: 809.5 N over 94 mm, about 827 N over 92 mm).
+It pushes back with the kernel's Hunt-Crossley law ``F_s = delta^1.5 (k_s + c_s d(delta)/dt)``, ``delta = u - d_s``
+(an elastomer stiffening as it is compressed; never pulling). ``k_s`` = 2.6e9 N/m^1.5: the 52.6 J with which a
+fully open valve reaches the stop on the nominal case (the hardest bottom-out of the paper's cases)
+compress it by 1.2 mm (60 %, peak about 1.1e5 N), its secant stiffness at 10 % strain is 2.3e7 N/m (a 4 cm^2
+ring of about 110 MPa compression modulus, hard polyurethane), and a 5 kg object touching it at 5 cm/s feels
+about 450 N. ``c_s = alpha k_s`` with ``alpha`` = 1.43 s/m: a coefficient of restitution of 0.5 at 1 m/s
+(polyurethane; for this law ``e`` depends only on ``alpha v_in``: 0.94 at 0.04 m/s, 0.21 at 4.6 m/s).
+Compressed to 80 % of its thickness (``kernel.crush_position``, 106 J stored) the stop is crushed and the
+episode ends there (far outside the paper's cases: e.g. the default randomization's worst, 181 J into a
+wide-open valve).
 """
 
 from __future__ import annotations
@@ -52,7 +72,9 @@ class AbsorberParams:
     discharge_coefficient: float = 1.0
     valve_area_max_m2: float = 30e-6
     laminar_pressure_ratio: float = 0.99
-    end_margin_m: float = 0.25e-3
+    end_margin_m: float = 2e-3
+    stop_stiffness_n_m: float = 2.6e9
+    stop_damping_n_s_m2: float = 3.7e9
 
     def __post_init__(self) -> None:
         positive = (
@@ -65,6 +87,7 @@ class AbsorberParams:
             "gas_constant_j_kgk",
             "discharge_coefficient",
             "valve_area_max_m2",
+            "stop_stiffness_n_m",
         )
         for f in fields(self):
             value = getattr(self, f.name)
@@ -73,6 +96,8 @@ class AbsorberParams:
         for name in positive:
             if getattr(self, name) <= 0.0:
                 raise ValueError(f"AbsorberParams.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.stop_damping_n_s_m2 < 0.0:
+            raise ValueError(f"AbsorberParams.stop_damping_n_s_m2 must be >= 0, got {self.stop_damping_n_s_m2!r}")
         if not 1.0 < self.kappa <= 5.0 / 3.0:
             raise ValueError(f"AbsorberParams.kappa must be in (1, 5/3], got {self.kappa!r}")
         if not 0.9 <= self.laminar_pressure_ratio < 1.0:
@@ -83,21 +108,24 @@ class AbsorberParams:
             raise ValueError(
                 f"AbsorberParams.end_margin_m must be in (0, {0.1 * self.stroke_m:g}) m, got {self.end_margin_m!r}"
             )
-        # The episode ends at u = stroke - end_margin: the bottom chamber must keep at least half the margin's
-        # volume there (Table 2's 118.12 cm^3 is the whole 94 mm stroke, so it keeps the whole margin's).
-        vol_end = self.bottom_volume0_m3 - self.piston_area_m2 * (self.stroke_m - self.end_margin_m)
-        if vol_end < 0.5 * self.piston_area_m2 * self.end_margin_m:
+        # The stop's face is at u = stroke - end_margin and it is crushed at 80 % of the margin: the bottom
+        # chamber must keep gas there (Table 2's 118.12 cm^3 is the whole 94 mm stroke: the whole margin).
+        vol_min = self.piston_area_m2 * (self.stroke_m - 0.1 * self.end_margin_m)
+        if self.bottom_volume0_m3 < vol_min:
             raise ValueError(
-                "AbsorberParams.bottom_volume0_m3 must hold the stroke up to the end margin "
-                f"(>= piston area * (stroke - end_margin / 2) = "
-                f"{self.piston_area_m2 * (self.stroke_m - 0.5 * self.end_margin_m):.6g} m^3), "
-                f"got {self.bottom_volume0_m3!r}"
+                "AbsorberParams.bottom_volume0_m3 must hold the stroke up to the crushed end stop "
+                f"(>= piston area * (stroke - end_margin / 10) = {vol_min:.6g} m^3), got {self.bottom_volume0_m3!r}"
             )
 
     @property
     def piston_area_m2(self) -> float:
         """Piston area A = pi D^2 / 4 [m^2], the same for both chambers (rodless piston)."""
         return math.pi * self.piston_diameter_m**2 / 4.0
+
+    @property
+    def stop_position_m(self) -> float:
+        """Where the piston meets the end stop, ``d - end_margin`` [m]: the usable stroke, Eq. (29)'s ``d``."""
+        return self.stroke_m - self.end_margin_m
 
     @property
     def cv_j_kgk(self) -> float:
@@ -123,14 +151,16 @@ P_LEAK_AREA = 19  # parasitic orifice between the chambers [m^2], added to the v
 # Reward normalisation: F_ref [N], T_ref [s], impact energy [J], clip of the normalised error.
 P_FREF, P_TREF, P_EIMP, P_ERR_CAP = 20, 21, 22, 23
 P_BONDED = 24  # 1.0: the contact spring-damper also pulls once object II has arrived (Scenario.contact_bonded)
-N_PARAMS = 25
+P_STOP_K, P_STOP_C = 25, 26  # end stop: stiffness [N/m^1.5], mixed stiffness-damping coefficient [N s/m^2.5]
+N_PARAMS = 27
 
 # Column layout of the kernel state row (float64).
 S_U1, S_V1, S_U2, S_V2, S_M1, S_M2, S_T1, S_T2 = 0, 1, 2, 3, 4, 5, 6, 7
-S_W_DIST, S_W_CONTACT = 8, 9  # energy accumulators [J]: work of disturbance minus external force, of contact
+S_W_DIST, S_W_CONTACT = 8, 9  # energy accumulators [J]: work of disturbance and end stop minus external force; contact
 N_ODE = 10  # integrated variables: the above
 S_TIME, S_SECOND_ACTIVE = 10, 11  # time since first contact [s]; 1.0 once object II has arrived
-N_STATE = 12
+S_STOP_KE = 12  # largest kinetic energy of the objects on arriving at the end stop [J] (-1: never arrived)
+N_STATE = 13
 
 
 def absorber_row(params: AbsorberParams) -> np.ndarray:
@@ -145,6 +175,8 @@ def absorber_row(params: AbsorberParams) -> np.ndarray:
     row[P_R] = params.gas_constant_j_kgk
     row[P_CD] = params.discharge_coefficient
     row[P_RLAM] = params.laminar_pressure_ratio
+    row[P_STOP_K] = params.stop_stiffness_n_m
+    row[P_STOP_C] = params.stop_damping_n_s_m2
     return row
 
 
@@ -156,4 +188,5 @@ def initial_state(params: AbsorberParams, velocity_m_s: float, second_velocity_m
     state[S_V2] = second_velocity_m_s
     state[S_M1], state[S_M2] = m_top, m_bottom
     state[S_T1] = state[S_T2] = params.temperature0_k
+    state[S_STOP_KE] = -1.0
     return state

@@ -1,7 +1,7 @@
 # Experiment (README, Agents): PPO as agents/hyperparams/ppo.yml, with the 'model' feature set (the hold opening, agents/features.py).
 #   impact-gym train --algo ppo --seed 0 --out runs/ppo_model --conf-file agents/hyperparams/experiments/ppo_model.yml \
 #       --eval-freq 1000000 --eval-episodes 40
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 32
   n_timesteps: !!float 1.2e7
   policy: 'MlpPolicy'

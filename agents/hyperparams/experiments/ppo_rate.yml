@@ -2,7 +2,7 @@
 #   impact-gym train --algo ppo --seed 0 --out runs/ppo_rate --conf-file agents/hyperparams/experiments/ppo_rate.yml \
 #       --eval-freq 1000000 --eval-episodes 40
 # valve_action is ours (impact-gym train), not an rl-zoo3 key: rl-zoo3 would pass it to the algorithm.
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 32
   n_timesteps: !!float 1.2e7
   policy: 'MlpPolicy'

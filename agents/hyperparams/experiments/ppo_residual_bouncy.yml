@@ -4,7 +4,7 @@
 #   impact-gym train --algo ppo --seed 0 --out runs/ppo_residual_bouncy --conf-file agents/hyperparams/experiments/ppo_residual_bouncy.yml \
 #       --eval-freq 1000000 --eval-episodes 40 --checkpoint-freq 1000000
 # valve_action is ours (impact-gym train), not an rl-zoo3 key: rl-zoo3 would pass it to the algorithm.
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 32
   env_kwargs:
     randomization:

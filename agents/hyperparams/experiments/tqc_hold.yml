@@ -2,7 +2,7 @@
 #   impact-gym train --algo tqc --seed 0 --out runs/tqc_hold --conf-file agents/hyperparams/experiments/tqc_hold.yml \
 #       --eval-freq 100000 --eval-episodes 40
 # valve_action is ours (impact-gym train), not an rl-zoo3 key: rl-zoo3 would pass it to the algorithm.
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 4
   n_timesteps: !!float 1e6
   policy: 'MlpPolicy'
