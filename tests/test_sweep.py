@@ -15,7 +15,7 @@ from impact_gym.agents.sweep_config import apply_overrides, load_sweep_config, p
 from impact_gym.baselines.cli import main  # noqa: E402
 
 BASE = """\
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 2
   n_timesteps: 256
   policy: 'MlpPolicy'
