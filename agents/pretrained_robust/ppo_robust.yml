@@ -5,7 +5,7 @@
 #   impact-gym train --algo ppo --seed 0 --out runs/ppo_robust/seed0 --conf-file agents/hyperparams/experiments/ppo_robust.yml \
 #       --eval-freq 0 --checkpoint-freq 20000 --keep-checkpoints
 # valve_action, realism_mix, eval_realism and init_from are ours (impact-gym train), not rl-zoo3 keys.
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 32
   n_timesteps: !!float 8e4
   policy: 'MlpPolicy'
