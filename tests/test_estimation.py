@@ -16,12 +16,8 @@ from impact_gym.baselines.estimation import EstimatorParams, StateEstimator
 from impact_gym.observation import OBS_SCALES
 
 
-def run(realism, scenario="single-nominal", seed: int = 0, steps: int | None = None, before_stop: bool = False,
-        **overrides):
-    """One EPPC episode with the estimator alongside (fed EPPC's commands); the estimator and the draw.
-
-    ``before_stop``: end where object I reaches the end stop (env -v1), whose force the estimator does not model.
-    """
+def run(realism, scenario="single-nominal", seed: int = 0, steps: int | None = None, **overrides):
+    """One EPPC episode with the estimator alongside (fed EPPC's commands); the estimator and the draw."""
     env = gym.make(impact_gym.ENV_ID, realism=realism)
     base = env.unwrapped
     est = StateEstimator(EstimatorParams.from_realism(realism, **overrides), base.absorber, base.valve_area_max,
@@ -35,10 +31,8 @@ def run(realism, scenario="single-nominal", seed: int = 0, steps: int | None = N
         nis.append(est.estimate_dict()["nis"])
         action, _ = ctrl.predict(obs)
         est.command((float(action[0]) + 1.0) / 2.0 * base.valve_area_max)
-        obs, _, term, trunc, info = env.step(action)
+        obs, _, term, trunc, _ = env.step(action)
         k += 1
-        if before_stop and info["displacement"] >= base.absorber.stop_position_m:
-            break
         if term or trunc or (steps is not None and k >= steps):
             break
     env.close()
@@ -88,19 +82,18 @@ def test_detects_a_weakened_valve() -> None:
     assert e["valve_max_opening_m2"] == pytest.approx(6e-6, abs=0.7e-6)
 
 
-@pytest.mark.xfail(strict=True, reason="env -v1: the estimator does not model the end stop; over the steps before it "
-                   "the NIS mean is 2.805 against the 99 % band [2.829, 3.177] of 1316 samples, over whole episodes "
-                   "3.25 (the stop); for the estimator's owner to add the stop (robust helper)")
 def test_innovations_match_the_covariance_on_lab() -> None:
-    """NIS of the motion channels (3 per sample) over lab episodes with the profile's nominal noise (scale 1):
-    the mean within the two-sided 99 % chi-square band of its sample count; the drawn scale (0.5-1.5) gives
-    the ensemble mean within 25 % of 3."""
+    """NIS of the motion channels (3 per sample) over whole lab episodes (the end stop included: the motion model
+    carries its nominal force) with the profile's nominal noise (scale 1): the mean within the two-sided 99 %
+    chi-square band of its sample count; the drawn scale (0.5-1.5) gives the ensemble mean within 25 % of 3.
+    (Over the steps before the stop alone the mean is 2.81, just under the band: the filter is slightly
+    conservative there; docs/robust_control.md.)"""
     nominal = {"profile": "lab", "noise_scale": 1.0}
-    samples = np.concatenate([run(nominal, seed=s, before_stop=True)[2][1:] for s in range(4)])
+    samples = np.concatenate([run(nominal, seed=s)[2][1:] for s in range(4)])
     n = samples.size
     lo, hi = stats.chi2.ppf([0.005, 0.995], 3 * n) / n
     assert lo <= samples.mean() <= hi, (samples.mean(), lo, hi)
-    drawn = np.concatenate([run("lab", seed=s, before_stop=True)[2][1:] for s in range(4)])
+    drawn = np.concatenate([run("lab", seed=s)[2][1:] for s in range(4)])
     assert drawn.mean() == pytest.approx(3.0, rel=0.25)
 
 

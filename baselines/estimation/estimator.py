@@ -45,7 +45,7 @@ import numpy as np
 from numba import njit
 
 from impact_gym.physics.flow import mass_flow
-from impact_gym.physics.kernel import N_OUT, step_one
+from impact_gym.physics.kernel import N_OUT, step_one, stop_force
 from impact_gym.physics.params import (
     N_PARAMS,
     N_STATE,
@@ -117,12 +117,20 @@ EST_NAMES = ("displacement_m", "velocity_m_s", "acceleration_m_s2", "pressure_to
 
 @njit(cache=True)
 def _set_prm(prm: np.ndarray, x: np.ndarray, f: float, leak: float, mu_min: float) -> None:
-    """The kernel row of the estimated single-object model: mass ``1 / mu``, a constant force giving ``a``."""
+    """The kernel row of the estimated single-object model: mass ``1 / mu``, a constant force giving ``a``.
+
+    ``f``: the absorber's force on object I now [N] (pneumatic and end stop, ``_absorber_force``)."""
     mu = max(x[X_MU], mu_min)
     m = 1.0 / mu
     prm[P_MASS1] = m
     prm[P_F_EXT] = m * (-x[X_MU] * f - x[X_D]) + f  # (F_ext - F) / M is the estimated acceleration now
     prm[P_LEAK_AREA] = leak
+
+
+@njit(cache=True, inline="always")
+def _absorber_force(p1: float, p2: float, u: float, v: float, prm: np.ndarray, cfg: np.ndarray) -> float:
+    """The absorber's force on object I [N]: pneumatic ``A (p2 - p1)`` and the end stop's (env -v1, nominal law)."""
+    return cfg[K_AREA] * (p2 - p1) + stop_force(u, v, prm)
 
 
 @njit(cache=True)
@@ -181,7 +189,7 @@ def _initialise(z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, g: n
     s[E_NIS] = nis
     s[E_NIS_SUM] = nis
     s[E_N_SAMPLES] = 1.0
-    s[E_F_PREV] = cfg[K_AREA] * (g[1, 0] - g[0, 0])
+    s[E_F_PREV] = cfg[K_AREA] * (g[1, 0] - g[0, 0])  # u = 0: the end stop is far
     s[E_M2_0] = cfg[K_P0] * cfg[K_V2] / (cfg[K_R] * cfg[K_T0])
     _set_state(state, x[X_U], x[X_V], g, 0.0, cfg)
 
@@ -256,7 +264,7 @@ def _sample(j: int, z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, 
         predicted = (p1, p2, state[S_T1], state[S_T2])[c]
         nis_gas += channel_update(g, gp, c, predicted, (rel * predicted) ** 2, z[3 + c], rvar[3 if c < 2 else 4])
     s[E_NIS_GAS] = nis_gas
-    f1 = cfg[K_AREA] * (g[1, 0] - g[0, 0])
+    f1 = _absorber_force(g[0, 0], g[1, 0], state[S_U1], state[S_V1], prm, cfg)  # at the kernel's predicted motion
     # Motion, driven by the estimated pneumatic force.
     mu_scale = max(x[X_MU], cfg[K_MU_MIN])
     q[:] = 0.0
@@ -343,7 +351,7 @@ def estimate(z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, g: np.n
     vol2 = max(cfg[K_V2] - cfg[K_AREA] * work[S_U1], 1e-12)
     p1 = work[S_M1] * cfg[K_R] * work[S_T1] / vol1
     p2 = work[S_M2] * cfg[K_R] * work[S_T2] / vol2
-    f = cfg[K_AREA] * (p2 - p1)
+    f = _absorber_force(p1, p2, work[S_U1], work[S_V1], prm, cfg)
     est[EST_U] = work[S_U1]
     est[EST_V] = work[S_V1]
     est[EST_A] = -x[X_MU] * f - x[X_D]

@@ -1,7 +1,8 @@
 """Kalman filter of object I's motion driven by the measured pneumatic force (compiled, one call per sample).
 
 Model (per control period ``dt``, sample ``j`` at the end of step ``j``): the deceleration is affine in the
-pneumatic force ``F = A (p2 - p1)`` (from the gas filter, an *input*, not a state),
+absorber's force ``F = A (p2 - p1) + F_stop`` (the pneumatic force from the gas filter and the end stop's at the
+predicted motion, env -v1: an *input*, not a state),
 
     a = -mu F - d,
 
