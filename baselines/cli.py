@@ -62,7 +62,8 @@ from typing import Any
 #: (module, function) pairs that add subcommands when importable (``train`` from the agents package).
 PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("impact_gym.agents.cli", "add_train_parser"),
                                                ("impact_gym.agents.cli", "add_sweep_parser"),
-                                               ("impact_gym.agents.cli", "add_tune_parser"))
+                                               ("impact_gym.agents.cli", "add_tune_parser"),
+                                               ("impact_gym.baselines.benchmark_cli", "add_benchmark_parser"))
 
 DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-contact", "eppc-optimal", "hpc", "hpc-analog",
                                      "passive", "passive-tuned", "pretrained", "pretrained-ppo")
@@ -88,7 +89,7 @@ class CLIError(Exception):
 def _console():
     from rich.console import Console
 
-    return Console(width=max(160, int(os.environ.get("COLUMNS", "0") or 0)))
+    return Console(width=max(176, int(os.environ.get("COLUMNS", "0") or 0)))
 
 
 def _add_realism_arg(p: Any) -> None:

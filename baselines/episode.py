@@ -25,6 +25,8 @@ Record (one episode; SI units):
 | peak_force              | largest total force [N] over the episode, at sub-step resolution (env ``peak_force``) |
 | oracle_peak_force       | the oracle's peak on the same scenario, absorber and control period, ideal [N]      |
 | peak_force_ratio        | ``peak_force / oracle_peak_force`` (1.0: the realisable optimum, facts.md)          |
+| track_reference_peak_force | ``oracle-realism``'s peak on the same scenario and realism draw [N] (ideal: oracle's) |
+| track_peak_force_ratio  | ``peak_force / track_reference_peak_force``: the track's ratio (``baselines.tracks``)  |
 | max_displacement        | largest stroke used [m]                                                              |
 | bottomed_out            | reached the stroke end with more than 2 % of the impact energy                       |
 | residual_energy         | kinetic energy left at the end [J]; ``impact_energy`` the scenario's [J]               |
@@ -213,6 +215,8 @@ def run_episode(
         "peak_force": peak,
         "oracle_peak_force": math.nan if oracle_peak_force is None else float(oracle_peak_force),
         "peak_force_ratio": math.nan if oracle_peak_force is None else peak / float(oracle_peak_force),
+        "track_reference_peak_force": math.nan,  # filled by ``evaluate`` (``track_reference``)
+        "track_peak_force_ratio": math.nan,
         "max_displacement": float(info["max_displacement"]),
         "bottomed_out": bool(info["bottomed_out"]),
         "residual_energy": float(info["residual_energy"]),

@@ -31,6 +31,7 @@ from .journal import EvalJournal, journal_header
 from .oracle_reference import _ORACLE_PEAKS, oracle_key
 from .runfiles import RunResult, json_safe
 from .suites import SuiteEntry
+from .track_reference import _TRACK_PEAKS, track_key
 
 
 def _warm_up(env: gym.Env, controller: Any, scenario: Scenario) -> None:
@@ -88,6 +89,7 @@ def evaluate(
     """
     from .controllers import make_controller
     from .oracle import Oracle
+    from .oracle_realism import RealismOracle
 
     entries = list(scenarios)
     if not entries:
@@ -105,6 +107,9 @@ def evaluate(
     # The reference is the realisable optimum of the scenario itself: the oracle always runs on the ideal
     # absorber (no realism), so under realism the ratios show what the sensors, valve and faults cost.
     ref_env = make_env(control_period_s, **{k: v for k, v in env_kwargs.items() if k != "realism"})
+    # The track reference: oracle-realism on the controllers' absorber, the same realism draw (the same seed).
+    track_env = make_env(control_period_s, **env_kwargs)
+    ideal = track_env.unwrapped.config.realism.is_ideal
     envs: dict[str, gym.Env] = {}
     jr: EvalJournal | None = None
     prog = None
@@ -120,23 +125,32 @@ def evaluate(
                     results[p] = done.pop(0)
             for i, peak in jr.references.items():
                 _ORACLE_PEAKS.setdefault(oracle_key(ref_env, entries[i].scenario), peak)
+            for i, peak in jr.track_references.items():
+                _TRACK_PEAKS.setdefault(track_key(track_env, entries[i].scenario, seeds[i]), peak)
         n_resumed = sum(r is not None for r in results)
         pending = [p for p, r in enumerate(results) if r is None]
         ctrls: dict[str, Any] = {}
         for name in names:
-            if name != "oracle" and any(plan[p][0] == name for p in pending):
+            if name != "oracle" and (name != "oracle-realism" or ideal) and any(plan[p][0] == name for p in pending):
                 envs[name] = make_env(control_period_s, **env_kwargs)
                 ctrls[name] = make_controller(name, envs[name], trust_model=trust_model)
         oracle_plan = {plan[p][1]: p for p in pending if plan[p][0] == "oracle"}  # entry index -> plan index
         ref_runs = {i for i, e in enumerate(entries)
                     if i in oracle_plan or oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS}
-        prog = _progress(progress, len(pending) + sum(i not in oracle_plan for i in ref_runs))
+        track_plan = {} if ideal else {plan[p][1]: p for p in pending if plan[p][0] == "oracle-realism"}
+        track_runs = set() if ideal else {i for i, e in enumerate(entries) if i in track_plan
+                                          or track_key(track_env, e.scenario, seeds[i]) not in _TRACK_PEAKS}
+        prog = _progress(progress, len(pending) + sum(i not in oracle_plan for i in ref_runs)
+                         + sum(i not in track_plan for i in track_runs))
 
         def finish(p: int, res: EpisodeResult) -> None:
             name, i = plan[p]
             ref = _ORACLE_PEAKS[oracle_key(ref_env, entries[i].scenario)]
+            track = _TRACK_PEAKS[track_key(track_env, entries[i].scenario, seeds[i])]
             res.record["oracle_peak_force"] = ref
             res.record["peak_force_ratio"] = res.record["peak_force"] / ref
+            res.record["track_reference_peak_force"] = track
+            res.record["track_peak_force_ratio"] = res.record["peak_force"] / track
             trace = res.trace if keep_traces else None
             if jr is not None:
                 jr.add_episode(res.record, trace)
@@ -144,22 +158,36 @@ def evaluate(
             if prog is not None:
                 prog.update(prog.task_ids[0], advance=1, what=f"{name} on {entries[i].name}")
 
-        # References first: the oracle's peak on every scenario (from the oracle's own run when it is evaluated).
+        # References first: the oracle's peak on every scenario (from the oracle's own run when it is evaluated),
+        # then the track reference on every scenario and realism draw (the oracle's peak under ideal).
         if ref_runs:
             oracle = Oracle.from_env(ref_env)
             _warm_up(ref_env, oracle, entries[0].scenario)
+        if track_runs:
+            realism_oracle = RealismOracle.from_env(track_env)
+            _warm_up(track_env, realism_oracle, entries[0].scenario)
         for i, e in enumerate(entries):
-            key = oracle_key(ref_env, e.scenario)
+            key, tkey = oracle_key(ref_env, e.scenario), track_key(track_env, e.scenario, seeds[i])
             if i in ref_runs:
                 res = run_episode(ref_env, oracle, e.scenario, controller_name="oracle", scenario_name=e.name,
                                   group=e.group, seed=seeds[i])
                 _ORACLE_PEAKS[key] = res.record["peak_force"]
+            if ideal:
+                _TRACK_PEAKS.setdefault(tkey, _ORACLE_PEAKS[key])
+            if i in track_runs:
+                track_res = run_episode(track_env, realism_oracle, e.scenario, controller_name="oracle-realism",
+                                        scenario_name=e.name, group=e.group, seed=seeds[i])
+                _TRACK_PEAKS[tkey] = track_res.record["peak_force"]
             if jr is not None and i not in jr.references:
-                jr.add_reference(i, e.name, _ORACLE_PEAKS[key])
+                jr.add_reference(i, e.name, _ORACLE_PEAKS[key], _TRACK_PEAKS[tkey])
             if i in oracle_plan:
                 finish(oracle_plan[i], res)
             elif i in ref_runs and prog is not None:
                 prog.update(prog.task_ids[0], advance=1, what=f"oracle reference {e.name}")
+            if i in track_plan:
+                finish(track_plan[i], track_res)
+            elif i in track_runs and prog is not None:
+                prog.update(prog.task_ids[0], advance=1, what=f"track reference {e.name}")
         for name, ctrl in ctrls.items():
             env = envs[name]
             _warm_up(env, ctrl, entries[0].scenario)
@@ -176,6 +204,7 @@ def evaluate(
         for env in envs.values():
             env.close()
         ref_env.close()
+        track_env.close()
         if prog is not None:
             prog.stop()
         if jr is not None:

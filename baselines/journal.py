@@ -9,8 +9,9 @@ line flushed and fsynced before the next episode starts:
   SHA-256 of their model files, the
   per-controller suite restriction, the control period [s], the realism (as ``RealismParams`` fields), the
   other env arguments, whether traces are kept);
-- ``{"type": "reference", "index": i, "scenario_name": ..., "oracle_peak_force": ...}``: the oracle reference
-  of suite entry ``i`` (so a resumed run does not play the reference episodes again);
+- ``{"type": "reference", "index": i, "scenario_name": ..., "oracle_peak_force": ...,
+  "track_reference_peak_force": ...}``: the oracle's and the track reference's peaks on suite entry ``i`` (so a
+  resumed run does not play the reference episodes again);
 - ``{"type": "episode", "record": {...}, "trace_npz": ...}``: one finished episode: its record (before
   ``trace_index``; non-finite floats as JSON ``NaN``/``Infinity``, so they come back exactly) and its trace,
   the bytes of a compressed npz (arrays ``TRACE_FIELDS``) in base64, inside the same line (``null`` without
@@ -135,10 +136,11 @@ class EvalJournal:
     ``add_reference`` / ``add_episode``; ``episodes`` and ``references`` hold what a resumed journal had."""
 
     def __init__(self, path: Path, episodes: dict[tuple[str, str, Any], list[EpisodeResult]],
-                 references: dict[int, float]) -> None:
+                 references: dict[int, float], track_references: dict[int, float] | None = None) -> None:
         self.path = path
         self.episodes = episodes
         self.references = references
+        self.track_references = {} if track_references is None else track_references
         self.n_loaded = sum(len(v) for v in episodes.values())
         self.n_written = 0
         self._fh = path.open("a", encoding="utf-8")
@@ -190,12 +192,15 @@ class EvalJournal:
                              f"or {restart}")
         episodes: dict[tuple[str, str, Any], list[EpisodeResult]] = {}
         references: dict[int, float] = {}
+        track_references: dict[int, float] = {}
         for n, line in enumerate(lines[1:], start=2):
             try:
                 obj = json.loads(line)
                 kind = obj["type"]
                 if kind == "reference":
                     references[int(obj["index"])] = float(obj["oracle_peak_force"])
+                    if obj.get("track_reference_peak_force") is not None:
+                        track_references[int(obj["index"])] = float(obj["track_reference_peak_force"])
                 elif kind == "episode":
                     rec = obj["record"]
                     tr = _decode_trace(obj["trace_npz"]) if obj.get("trace_npz") is not None else None
@@ -207,17 +212,18 @@ class EvalJournal:
                 raise ValueError(f"journal {path}: line {n} is corrupt ({exc}): {restart}") from exc
         if end < len(data):
             os.truncate(path, end)
-        return cls(path, episodes, references)
+        return cls(path, episodes, references, track_references)
 
     def _append(self, obj: dict[str, Any]) -> None:
         self._fh.write(json.dumps(obj, default=_json_default) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
 
-    def add_reference(self, index: int, scenario_name: str, peak_force: float) -> None:
+    def add_reference(self, index: int, scenario_name: str, peak_force: float, track_peak_force: float) -> None:
         self._append({"type": "reference", "index": index, "scenario_name": scenario_name,
-                      "oracle_peak_force": float(peak_force)})
+                      "oracle_peak_force": float(peak_force), "track_reference_peak_force": float(track_peak_force)})
         self.references[index] = float(peak_force)
+        self.track_references[index] = float(track_peak_force)
 
     def add_episode(self, record: dict[str, Any], trace: dict[str, np.ndarray] | None) -> None:
         self._append({"type": "episode", "record": record,

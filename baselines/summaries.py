@@ -15,6 +15,7 @@ SUMMARY_COLUMNS: tuple[tuple[str, str], ...] = (
     ("n", "n"),
     ("peak_ratio_mean", "peak / oracle (mean)"),
     ("peak_ratio_max", "peak / oracle (max)"),
+    ("track_ratio_mean", "track ratio"),
     ("peak_force_mean", "peak force [N] (mean)"),
     ("bottom_outs", "bottom-outs"),
     ("return_mean", "return (mean)"),
@@ -51,6 +52,8 @@ def summarize(records: Sequence[dict[str, Any]], groups: str = "group") -> list[
                 "n": len(rs),
                 "peak_ratio_mean": nanmean([r["peak_force_ratio"] for r in rs]),
                 "peak_ratio_max": nanmax([r["peak_force_ratio"] for r in rs]),
+                "track_ratio_mean": nanmean([r.get("track_peak_force_ratio") for r in rs]),
+                "track_ratio_max": nanmax([r.get("track_peak_force_ratio") for r in rs]),
                 "peak_force_mean": nanmean([r["peak_force"] for r in rs]),
                 "bottom_outs": int(sum(bool(r["bottomed_out"]) for r in rs)),
                 "return_mean": nanmean([r["return"] for r in rs]),
@@ -70,7 +73,7 @@ def _fmt(key: str, v: Any) -> str:
         return str(v)
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "-"
-    if key.startswith("peak_ratio") or key == "hold_spread_mean":
+    if key.startswith(("peak_ratio", "track_ratio")) or key == "hold_spread_mean":
         return f"{v:.3f}"
     if key in ("peak_force_mean", "decision_time_us"):
         return f"{v:.0f}" if v >= 100 else f"{v:.1f}"
