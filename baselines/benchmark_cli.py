@@ -6,7 +6,9 @@ to choose) on the track's suite (``baselines.tracks``), prints the table (``base
 into ``--out DIR`` (default ``benchmark/``), ``TRACK.json`` (the records, no traces) and ``TRACK.md`` (the
 table); ``--leaderboard FILE.md`` also writes the tables of the tracks run into one file (``docs/leaderboard.md``
 is made with ``--track all --leaderboard docs/leaderboard.md``). Each track run is journalled beside its JSON
-(``TRACK.json.partial.jsonl``), so ``--resume`` finishes an interrupted run. ``--episodes N`` plays only the
+(``TRACK.json.partial.jsonl``), so ``--resume`` finishes an interrupted run (and keeps a finished ``TRACK.json``
+of the same controllers and suite: tracks run as separate processes, then ``--track all --resume
+--leaderboard FILE.md`` gathers them). ``--episodes N`` plays only the
 first N scenarios of each suite (a quick look; the leaderboard is the full suites).
 """
 
@@ -36,7 +38,7 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
     from .benchmark import leaderboard_markdown, lower_bound_violations, track_markdown, track_rows
     from .evaluate import evaluate
     from .journal import journal_path, remove_journal
-    from .runfiles import save_run
+    from .runfiles import load_run, save_run
 
     tracks = list(TRACKS) if args.track == "all" else [get_track(args.track).name]
     names = [c.strip() for c in args.controllers.split(",") if c.strip()] if args.controllers else \
@@ -52,11 +54,19 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         json_path = out / f"{name}.json"
         args.journal = journal_path(json_path)
-        run = evaluate(names, track.suite(args.episodes), progress=not args.no_progress, keep_traces=False,
-                       env_kwargs={"realism": track.realism}, journal=args.journal, resume=args.resume)
-        wall[name] = time.perf_counter() - t0
-        run.meta["track"] = name
-        save_run(run, json_path)
+        suite = track.suite(args.episodes)
+        run = load_run(json_path, traces=False) if args.resume and json_path.is_file() else None
+        if run is not None and (run.meta.get("track") != name or run.meta.get("controllers") != names
+                                or run.meta.get("scenarios") != [e.name for e in suite]):
+            run = None  # another run's file: play this one
+        if run is None:
+            run = evaluate(names, suite, progress=not args.no_progress, keep_traces=False,
+                           env_kwargs={"realism": track.realism}, journal=args.journal, resume=args.resume)
+            run.meta["track"] = name
+            save_run(run, json_path)
+        else:
+            print(f"{name}: the finished run {json_path} is kept (--resume)")
+        wall[name] = float(run.meta.get("wall_time_s", time.perf_counter() - t0))
         rows = track_rows(run.records)
         tables[name] = rows
         md = track_markdown(name, rows)

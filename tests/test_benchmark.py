@@ -48,6 +48,13 @@ def test_benchmark_command_writes_tables_and_leaderboard(tmp_path: Path, capsys)
         assert rows["passive"]["track_ratio_mean"] > 1.0 and math.isfinite(rows["passive"]["decision_time_us"])
         assert not (tmp_path / "b" / f"{track}.json.partial.jsonl").exists()
     assert "impact-gym benchmark --track all --controllers oracle-realism,passive --episodes 2" in md
+    # --resume keeps the finished track files (tracks run as separate processes, then gathered)
+    before = (tmp_path / "b" / "lab.json").read_text()
+    board.unlink()
+    assert main(["benchmark", "--track", "all", "--controllers", "oracle-realism,passive", "--episodes", "2",
+                 "--out", str(tmp_path / "b"), "--leaderboard", str(board), "--no-progress", "--resume"]) == 0
+    assert "the finished run" in capsys.readouterr().out and (tmp_path / "b" / "lab.json").read_text() == before
+    assert board.read_text().split("Machine:")[0] == md.split("Machine:")[0]
     with pytest.raises(SystemExit):
         main(["benchmark", "--track", "wet"])
 
