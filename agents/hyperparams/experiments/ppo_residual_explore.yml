@@ -4,7 +4,7 @@
 #   impact-gym train --algo ppo --seed 0 --out runs/ppo_residual_explore/seed0 \
 #       --conf-file agents/hyperparams/experiments/ppo_residual_explore.yml --eval-freq 0 --checkpoint-freq 20000 --keep-checkpoints
 # valve_action and peak_reward are ours (impact-gym train), not rl-zoo3 keys.
-ImpactGym/PneumaticAbsorber-v0:
+ImpactGym/PneumaticAbsorber-v1:
   n_envs: 32
   n_timesteps: !!float 8e4
   policy: 'MlpPolicy'
