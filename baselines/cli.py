@@ -232,6 +232,35 @@ def _write_outputs(run: Any, args: argparse.Namespace, console: Any) -> None:
         console.print(f"wrote {len(paths)} figure(s) to {args.plots}")
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Every output path of ``eval``/``compare`` writable, before the run starts (``output_paths``)."""
+    from .journal import JOURNAL_SUFFIX
+    from .output_paths import check_distinct, check_output_dir, check_output_file
+    from .run_lock import LOCK_SUFFIX
+    from .runfiles import companion_npz
+
+    outs: dict[str, Path | None] = {}
+    if args.out:
+        outs["--out"] = check_output_file(args.out, "--out", companions=(JOURNAL_SUFFIX, LOCK_SUFFIX))
+        outs["--out's traces"] = check_output_file(companion_npz(args.out), "--out's traces file")
+    for flag, attr in (("--csv", "csv"), ("--markdown", "markdown")):
+        if getattr(args, attr, None):
+            outs[flag] = check_output_file(getattr(args, attr), flag)
+    if args.plots:
+        check_output_dir(args.plots, "--plots")
+    check_distinct(outs, inputs={"--scenarios": Path(args.scenarios) if args.scenarios else None})
+
+
+def _output_lock(out: str | Path | None):
+    """The run lock of ``out`` (``run_lock``): a second run on a live output is refused, an interrupted one's
+    journal is resumable."""
+    import contextlib
+
+    from .run_lock import run_lock
+
+    return contextlib.nullcontext() if out is None else run_lock(out)
+
+
 def _journal(args: argparse.Namespace, out: str | Path | None) -> Path | None:
     """The journal of a run writing ``out`` (``None``: no output path, no journal); kept on ``args`` for the
     interruption message of ``main``."""
@@ -272,8 +301,10 @@ def _done(args: argparse.Namespace) -> None:
 
 
 def cmd_eval(args: argparse.Namespace) -> int:
-    _run_and_report([args.controller], args, f"impact-gym eval: {args.controller}")
-    _done(args)
+    _check_outputs(args)
+    with _output_lock(args.out):
+        _run_and_report([args.controller], args, f"impact-gym eval: {args.controller}")
+        _done(args)
     return 0
 
 
@@ -290,18 +321,22 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from .summaries import summary_markdown
 
     names = _split(args.controllers)
-    _, rows = _run_and_report(names, args, "impact-gym compare")
-    if args.markdown:
-        with atomic_write(args.markdown) as fh:
-            fh.write(summary_markdown(rows))
-    _done(args)
+    _check_outputs(args)
+    with _output_lock(args.out):
+        _, rows = _run_and_report(names, args, "impact-gym compare")
+        if args.markdown:
+            with atomic_write(args.markdown) as fh:
+                fh.write(summary_markdown(rows))
+        _done(args)
     return 0
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
+    from .output_paths import check_output_dir
     from .plots import plot_run
     from .runfiles import load_run
 
+    check_output_dir(args.out, "--out")
     run = load_run(args.run, traces=True)
     paths = plot_run(run, args.out, scenarios=args.scenario)
     if args.scenario and not paths:
@@ -311,6 +346,19 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
+    from .output_paths import check_output_dir
+
+    console = _console()
+    out = check_output_dir(args.out, "--out")
+    names = _split(args.controllers)
+    if args.episodes < 1:
+        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
+    out.mkdir(parents=True, exist_ok=True)
+    with _output_lock(out / "run.json"):
+        return _demo(args, out, names, console)
+
+
+def _demo(args: argparse.Namespace, out: Path, names: list[str], console: Any) -> int:
     from impact_gym.fileio import atomic_write
 
     from .evaluate import evaluate
@@ -319,12 +367,6 @@ def cmd_demo(args: argparse.Namespace) -> int:
     from .suites import build_suite
     from .summaries import summarize, summary_markdown, summary_table
 
-    console = _console()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    names = _split(args.controllers)
-    if args.episodes < 1:
-        raise CLIError(f"--episodes must be >= 1, got {args.episodes}")
     suite = build_suite("paper+random", episodes=args.episodes, seed=args.seed)
     t0 = time.perf_counter()
     journal = _journal(args, out / "run.json")
@@ -373,6 +415,14 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
     print(f"impact-gym: warning: {one_line(message)}", file=sys.stderr)
 
 
+def _resume_hint(args: argparse.Namespace) -> str:
+    journal = getattr(args, "journal", None)
+    if journal is None or not Path(journal).is_file():
+        return ""
+    return (f"; the finished episodes are kept in {journal}: run the same command with --resume to play only the "
+            "rest")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``impact-gym`` console script; returns the exit status."""
     import warnings
@@ -385,16 +435,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         with warnings.catch_warnings():
             warnings.showwarning = _show_warning
             status = args.func(args)
-    except (CLIError, ValueError, FileNotFoundError) as exc:
+    except (CLIError, ValueError) as exc:
         print(f"impact-gym: error: {one_line(exc)}", file=sys.stderr)
         return 2
+    except OSError as exc:  # every I/O error (disk full, permissions, a file gone...): one line, and the way on
+        print(f"impact-gym: error: {one_line(exc)}{_resume_hint(args)}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
-        journal = getattr(args, "journal", None)
-        hint = ""
-        if journal is not None and Path(journal).is_file():
-            hint = (f"; the finished episodes are kept in {journal}: run the same command with --resume to play "
-                    "only the rest")
-        print(f"impact-gym: interrupted{hint}", file=sys.stderr)
+        print(f"impact-gym: interrupted{_resume_hint(args)}", file=sys.stderr)
         return 130
     return int(status or 0)
 

@@ -17,7 +17,13 @@ line flushed and fsynced before the next episode starts:
   the bytes of a compressed npz (arrays ``TRACE_FIELDS``) in base64, inside the same line (``null`` without
   traces): record and trace are written together or not at all.
 
-``resume=True`` reloads the journal (a torn last line, cut off mid-write, is dropped), refuses one written for
+Every line ends with ``"sha256": "<16 hex digits>"``, the first 16 hex digits of the SHA-256 of the line's
+text before that field (``{...`` up to the comma), so a line changed on disk (a flipped bit, a broken trace, a
+hand edit) is recognised (format version 2; version 1 journals had no checksums and are refused).
+
+``resume=True`` reloads the journal (a torn last line, cut off mid-write, is dropped; any other line whose
+checksum, JSON or content is wrong is skipped with a ``JournalWarning`` naming it, and the episode or reference
+it held is played again; the journal is then rewritten without it), refuses one written for
 another run (``ValueError`` naming the fields that differ), takes the episodes it holds, keyed by
 (controller, scenario name, seed), and plays only the others; the records come out in the order of an
 uninterrupted run and equal its records (up to the wall-time ``decision_time_s``). Without ``resume`` an
@@ -29,9 +35,12 @@ from __future__ import annotations
 
 import base64
 import dataclasses
+import hashlib
 import io
 import json
 import os
+import re
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -45,7 +54,9 @@ from .suites import SuiteEntry
 
 JOURNAL_SUFFIX = ".partial.jsonl"
 JOURNAL_FORMAT = "impact-gym evaluation journal"
-JOURNAL_VERSION = 1
+JOURNAL_VERSION = 2
+_CHECK = re.compile(rb'^(\{.*), "sha256": "([0-9a-f]{16})"\}$')
+
 #: Header fields that must match for ``evaluate(..., resume=True)`` to take a journal's episodes.
 JOURNAL_IDENTITY: tuple[str, ...] = ("suite", "controllers", "model_files", "suites_for", "control_period_s",
                                      "realism", "env_kwargs", "keep_traces")
@@ -77,6 +88,30 @@ def _json_default(x: Any) -> Any:
 def _jsonable(x: Any) -> Any:
     """``x`` as it comes back from JSON (tuples to lists, dataclasses to dicts), for comparing headers."""
     return json.loads(json.dumps(x, default=_json_default))
+
+
+class JournalWarning(UserWarning):
+    """A journal line was skipped (its episode is played again)."""
+
+
+def journal_line(obj: dict[str, Any]) -> str:
+    """One journal line (no newline): ``obj`` as JSON with its checksum as the last field."""
+    body = json.dumps(obj, default=_json_default)
+    head = body[:-1]
+    return f'{head}, "sha256": "{hashlib.sha256(head.encode()).hexdigest()[:16]}"}}'
+
+
+def _verified(line: bytes) -> dict[str, Any]:
+    """A journal line's object; ``ValueError`` if its checksum does not match its text."""
+    match = _CHECK.match(line.rstrip(b"\r\n"))
+    if match is None:
+        raise ValueError("no checksum")
+    if hashlib.sha256(match.group(1)).hexdigest()[:16] != match.group(2).decode():
+        raise ValueError("checksum mismatch")
+    obj = json.loads(match.group(1) + b"}")
+    if not isinstance(obj, dict):
+        raise ValueError("not a JSON object")
+    return obj
 
 
 def _model_fingerprints(names: Sequence[str]) -> dict[str, str]:
@@ -131,6 +166,26 @@ def _short(x: Any, n: int = 160) -> str:
     return text if len(text) <= n else text[: n - 3] + "..."
 
 
+def _header_of(path: Path, line: bytes, restart: str) -> dict[str, Any]:
+    """The header of a journal; ``ValueError`` (the run cannot be identified) if it is not a valid one."""
+    try:
+        return_value = _verified(line)
+    except ValueError:
+        try:
+            old = json.loads(line)
+        except ValueError:
+            old = None
+        if isinstance(old, dict) and old.get("format") == JOURNAL_FORMAT and old.get("version") != JOURNAL_VERSION:
+            raise ValueError(f"journal {path}: format version {old.get('version')!r}, this impact-gym writes "
+                             f"{JOURNAL_VERSION}: {restart}") from None
+        raise ValueError(f"journal {path}: its header line is corrupt or missing (it says what run the journal "
+                         f"is of): {restart}") from None
+    if return_value.get("format") != JOURNAL_FORMAT or return_value.get("version") != JOURNAL_VERSION:
+        raise ValueError(f"journal {path}: not an impact-gym evaluation journal of version {JOURNAL_VERSION}: "
+                         f"{restart}")
+    return return_value
+
+
 class EvalJournal:
     """The append-only journal of one ``evaluate`` run (module docstring: format). ``open`` it, then
     ``add_reference`` / ``add_episode``; ``episodes`` and ``references`` hold what a resumed journal had."""
@@ -162,24 +217,16 @@ class EvalJournal:
                     "to start over")
             return cls._load(path, header)
         with atomic_write(path, encoding="utf-8") as fh:
-            fh.write(json.dumps(header) + "\n")
+            fh.write(journal_line(header) + "\n")
         return cls(path, {}, {})
 
     @classmethod
     def _load(cls, path: Path, header: dict[str, Any]) -> EvalJournal:
         data = path.read_bytes()
         end = data.rfind(b"\n") + 1  # complete lines only: a last line cut off mid-write is dropped
-        lines = data[:end].decode("utf-8", errors="replace").splitlines()
+        lines = data[:end].splitlines(keepends=True)
         restart = "delete it to start over"
-        try:
-            stored = json.loads(lines[0]) if lines else None
-        except json.JSONDecodeError:
-            stored = None
-        if not isinstance(stored, dict) or stored.get("format") != JOURNAL_FORMAT:
-            raise ValueError(f"journal {path}: not an impact-gym evaluation journal (no header line): {restart}")
-        if stored.get("version") != JOURNAL_VERSION:
-            raise ValueError(f"journal {path}: format version {stored.get('version')!r}, this impact-gym writes "
-                             f"{JOURNAL_VERSION}: {restart}")
+        stored = _header_of(path, lines[0] if lines else b"", restart)
         diff = [k for k in JOURNAL_IDENTITY if stored.get(k) != header[k]]
         if diff:
             def show(k: str, h: dict[str, Any]) -> str:
@@ -193,9 +240,10 @@ class EvalJournal:
         episodes: dict[tuple[str, str, Any], list[EpisodeResult]] = {}
         references: dict[int, float] = {}
         track_references: dict[int, float] = {}
+        good = [lines[0]]
         for n, line in enumerate(lines[1:], start=2):
             try:
-                obj = json.loads(line)
+                obj = _verified(line)
                 kind = obj["type"]
                 if kind == "reference":
                     references[int(obj["index"])] = float(obj["oracle_peak_force"])
@@ -204,18 +252,22 @@ class EvalJournal:
                 elif kind == "episode":
                     rec = obj["record"]
                     tr = _decode_trace(obj["trace_npz"]) if obj.get("trace_npz") is not None else None
-                    k = cls.key(rec["controller"], rec["scenario_name"], rec["seed"])
+                    k = cls.key(str(rec["controller"]), str(rec["scenario_name"]), rec["seed"])
                     episodes.setdefault(k, []).append(EpisodeResult(rec, tr))
                 else:
                     raise ValueError(f"unknown line type {kind!r}")
-            except (ValueError, KeyError, TypeError, OSError) as exc:
-                raise ValueError(f"journal {path}: line {n} is corrupt ({exc}): {restart}") from exc
-        if end < len(data):
-            os.truncate(path, end)
+            except Exception as exc:  # noqa: BLE001 - any damage to one line costs that line, not the run
+                warnings.warn(f"journal {path}: line {n} is corrupt ({type(exc).__name__}: {_short(str(exc), 80)}); "
+                              "skipped, its episode is played again", JournalWarning, stacklevel=3)
+                continue
+            good.append(line)
+        if len(good) < len(lines) or end < len(data):  # the journal without what could not be read
+            with atomic_write(path, "wb") as fh:
+                fh.write(b"".join(good))
         return cls(path, episodes, references, track_references)
 
     def _append(self, obj: dict[str, Any]) -> None:
-        self._fh.write(json.dumps(obj, default=_json_default) + "\n")
+        self._fh.write(journal_line(obj) + "\n")
         self._fh.flush()
         os.fsync(self._fh.fileno())
 

@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from impact_gym.fileio import atomic_write
+
 from .episode import RELEASED_FRACTION, absorbed_energy_j
 
 MASS_CLIP_KG = 1e3
@@ -143,9 +145,11 @@ def plot_scenario(
     ax_d.legend(fontsize=7, loc="best")
     fig.suptitle(f"impact-gym: {scenario_name}")
     out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out_path, dpi=dpi)
-    plt.close(fig)
+    try:
+        with atomic_write(out_path, "wb") as fh:  # a run killed mid-figure leaves no torn PNG
+            fig.savefig(fh, dpi=dpi, format="png")
+    finally:
+        plt.close(fig)
     return out_path
 
 

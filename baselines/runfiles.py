@@ -4,6 +4,11 @@ Run files (``save_run``/``load_run``): ``FILE.json`` holds ``{"meta": ..., "reco
 are kept, the companion ``FILE.npz`` beside it holds the traces, array ``"{trace_index:05d}/{field}"`` for the
 record whose ``trace_index`` it is (``impact_gym.baselines.plots`` reads both). Both are written atomically
 (``impact_gym.fileio.atomic_write``), the npz before the JSON that names it.
+
+The two files of a run share a run id (``meta["run_id"]`` in the JSON, array ``run_id`` in the npz; a new one
+at every ``save_run``): two renames cannot be one atomic step, so a run killed between them leaves the new npz
+beside the old JSON, and ``load_run`` (hence ``plot``) refuses such a pair instead of drawing one run's traces
+under the other's labels. Files written before run ids existed (neither has one) are read as before.
 """
 
 from __future__ import annotations
@@ -11,6 +16,9 @@ from __future__ import annotations
 import csv
 import json
 import math
+import uuid
+import zipfile
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,8 +65,9 @@ def save_run(run: RunResult, json_path: str | Path) -> Path | None:
 
     Both files are written atomically (``atomic_write``), the npz first."""
     json_path = Path(json_path)
+    run_id = uuid.uuid4().hex
     records = []
-    arrays: dict[str, np.ndarray] = {}
+    arrays: dict[str, np.ndarray] = {"run_id": np.array(run_id)}
     for i, (rec, tr) in enumerate(zip(run.records, run.traces or [None] * len(run.records), strict=False)):
         rec = dict(rec)
         if tr is not None:
@@ -67,13 +76,13 @@ def save_run(run: RunResult, json_path: str | Path) -> Path | None:
                 arrays[f"{i:05d}/{k}"] = np.asarray(v)
         records.append(rec)
     npz = None
-    if arrays:
+    if len(arrays) > 1:
         npz = companion_npz(json_path)
         with atomic_write(npz, "wb") as fh:  # the traces first: the JSON names them
             np.savez_compressed(fh, **arrays)
-        meta = {**run.meta, "traces": npz.name}
+        meta = {**run.meta, "traces": npz.name, "run_id": run_id}
     else:
-        meta = dict(run.meta)
+        meta = {**run.meta, "run_id": run_id}
     with atomic_write(json_path) as fh:
         fh.write(json.dumps(json_safe({"meta": meta, "records": records}), indent=1))
     return npz
@@ -85,20 +94,44 @@ def load_run(json_path: str | Path, traces: bool = True) -> RunResult:
     data = read_json_file(json_path, "run file")
     if not isinstance(data, dict) or "records" not in data:
         raise ValueError(f"run file {json_path}: expected an object with 'records' (written by impact-gym eval)")
-    records = data["records"]
+    records, meta = data["records"], data.get("meta", {})
+    if not isinstance(records, list) or not all(isinstance(r, dict) for r in records) or not isinstance(meta, dict):
+        raise ValueError(f"run file {json_path}: 'records' must be a list of objects and 'meta' an object")
     out: list[dict[str, np.ndarray] | None] = [None] * len(records)
     if traces:
-        npz = companion_npz(json_path)
-        if not npz.is_file():
-            raise ValueError(f"run file {json_path}: its traces file {npz} is missing (eval/compare write it beside "
-                             "the JSON)")
-        with np.load(npz) as z:
+        out = _load_traces(json_path, records, meta.get("run_id"))
+    return RunResult(records, out, meta)
+
+
+def _load_traces(json_path: Path, records: list[dict[str, Any]], run_id: str | None) -> list[Any]:
+    npz = companion_npz(json_path)
+    if not npz.is_file():
+        raise ValueError(f"run file {json_path}: its traces file {npz} is missing (eval/compare write it beside "
+                         "the JSON)")
+    out: list[dict[str, np.ndarray] | None] = [None] * len(records)
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            npz_id = str(z["run_id"]) if "run_id" in z.files else None
+            if npz_id != run_id:
+                raise ValueError(f"run file {json_path} and its traces file {npz} are of different runs (run ids "
+                                 f"{run_id} and {npz_id}): a run was interrupted between writing them, or one was "
+                                 "copied over the other; run the command again (with --resume if its journal is "
+                                 "still there)")
             for i, rec in enumerate(records):
                 idx = rec.get("trace_index")
                 if idx is None:
                     continue
-                out[i] = {k: z[f"{idx:05d}/{k}"] for k in TRACE_FIELDS if f"{idx:05d}/{k}" in z}
-    return RunResult(records, out, data.get("meta", {}))
+                out[i] = {k: z[f"{int(idx):05d}/{k}"] for k in TRACE_FIELDS if f"{int(idx):05d}/{k}" in z.files}
+                if not out[i]:
+                    raise ValueError(f"run file {json_path}: the trace of record {i} is not in {npz}")
+    except (OSError, EOFError, KeyError, TypeError, zipfile.BadZipFile, zlib.error) as exc:
+        raise ValueError(f"run file {json_path}: its traces file {npz} is not readable ({type(exc).__name__}: "
+                         f"{exc})") from None
+    except ValueError as exc:
+        if str(exc).startswith("run file"):
+            raise
+        raise ValueError(f"run file {json_path}: its traces file {npz} is not readable ({exc})") from None
+    return out
 
 
 def flat_record(rec: dict[str, Any]) -> dict[str, Any]:

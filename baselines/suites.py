@@ -13,6 +13,7 @@ lag, faults, leakage): different for every entry of a suite, the same on every r
 
 from __future__ import annotations
 
+import collections
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -96,7 +97,8 @@ def file_suite(path: str | Path) -> list[SuiteEntry]:
             raise ValueError(f"scenarios file {path}: entry {i}: {exc}") from exc
         out.append(SuiteEntry(name, sc, "file", i))
     names = [e.name for e in out]
-    dup = sorted({n for n in names if names.count(n) > 1})
+    counts = collections.Counter(names)  # linear: a 100 000-entry file is checked in milliseconds
+    dup = sorted(n for n, c in counts.items() if c > 1)
     if dup:
         raise ValueError(f"scenarios file {path}: duplicate scenario names {dup}")
     return out

@@ -249,8 +249,10 @@ def test_demo_refuses_a_journal_it_was_not_asked_to_resume(tmp_path: Path, capsy
     out = tmp_path / "demo"
     out.mkdir()
     journal = out / "run.json.partial.jsonl"
-    journal.write_text('{"type": "header", "format": "impact-gym evaluation journal", "version": 1, '
-                       '"controllers": ["hpc"]}\n')
+    from impact_gym.baselines.journal import JOURNAL_FORMAT, JOURNAL_VERSION, journal_line
+
+    journal.write_text(journal_line({"type": "header", "format": JOURNAL_FORMAT, "version": JOURNAL_VERSION,
+                                     "controllers": ["hpc"]}) + "\n")
     args = ["demo", "--out", str(out), "--episodes", "1", "--controllers", "passive", "--no-progress"]
     assert main(args) == 2
     assert "--resume" in capsys.readouterr().err

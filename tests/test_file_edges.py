@@ -116,3 +116,247 @@ def test_run_lock_tells_a_live_run_from_an_ended_one(tmp_path: Path) -> None:
     with run_lock(out):
         pass
     assert time.monotonic() - t0 < 5
+
+
+# --------------------------------------------------------------------------------------------- the CLI
+
+
+def _scenarios(tmp_path: Path, n: int = 2) -> Path:
+    p = tmp_path / "scenarios.json"
+    p.write_text(json.dumps([{"name": "light fast", "mass": 3.5, "velocity": 5.5},
+                             {"name": "light/fast", "mass": 7.0, "velocity": 4.0, "damping": 30.0}][:n]))
+    return p
+
+
+def _one_line(capsys, *needles: str) -> str:
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.startswith("impact-gym: error:")]
+    assert len(lines) == 1 and "Traceback" not in err, err
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    return lines[0]
+
+
+def test_bad_output_paths_fail_before_the_run(tmp_path: Path, capsys, monkeypatch) -> None:
+    from impact_gym.baselines import evaluate as evaluate_mod
+    from impact_gym.baselines.cli import main
+
+    def no_run(*a, **kw):
+        raise AssertionError("the run started")
+
+    monkeypatch.setattr(evaluate_mod, "evaluate", no_run)
+    scen = _scenarios(tmp_path)
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "dir").mkdir()
+    common = ["compare", "--controllers", "passive", "--scenarios", str(scen), "--no-progress"]
+    cases = [
+        (["--out", str(tmp_path / "dir")], ["--out", "is a directory"]),
+        (["--csv", str(tmp_path / "dir")], ["--csv", "is a directory"]),
+        (["--markdown", str(tmp_path / "file" / "t.md")], ["--markdown", "is a file, not a directory"]),
+        (["--plots", str(tmp_path / "file")], ["--plots", "not a directory"]),
+        (["--out", str(tmp_path / ("n" * 240 + ".json"))], ["--out", "too long"]),
+        (["--out", str(tmp_path / "a.json"), "--csv", str(tmp_path / "a.json")], ["the same file as --out"]),
+        (["--out", str(scen)], ["the same file as --scenarios"]),
+    ]
+    ro = _read_only_dir()
+    if ro is not None:
+        cases += [(["--out", str(ro / "r.json")], ["--out", "cannot write in"]),
+                  (["--plots", str(ro / "figs")], ["--plots", "cannot write in"])]
+    for extra, needles in cases:
+        assert main([*common, *extra]) == 2, extra
+        _one_line(capsys, *needles)
+    assert main(["demo", "--out", str(tmp_path / "file"), "--episodes", "1", "--no-progress"]) == 2
+    _one_line(capsys, "--out", "not a directory")
+    assert main(["plot", "--run", str(tmp_path / "x.json"), "--out", str(tmp_path / "file")]) == 2
+    _one_line(capsys, "--out", "not a directory")
+
+
+def test_io_errors_during_a_run_are_one_line_with_the_way_on(tmp_path: Path, capsys, monkeypatch) -> None:
+    """A disk that fills up while the outputs are written: one line, exit 2, the journal kept for --resume."""
+    import errno
+
+    from impact_gym.baselines import runfiles
+    from impact_gym.baselines.cli import main
+
+    def full(*a, **kw):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "run.csv"))
+
+    monkeypatch.setattr(runfiles, "save_csv", full)
+    args = ["eval", "--controller", "passive", "--scenarios", str(_scenarios(tmp_path)), "--no-progress",
+            "--out", str(tmp_path / "run.json"), "--csv", str(tmp_path / "run.csv")]
+    assert main(args) == 2
+    _one_line(capsys, "No space left on device", "--resume")
+    monkeypatch.undo()
+    assert main([*args, "--resume"]) == 0
+    assert (tmp_path / "run.csv").is_file() and not (tmp_path / "run.json.partial.jsonl").exists()
+
+
+def test_run_files_are_bound_by_their_run_id(tmp_path: Path, capsys) -> None:
+    from impact_gym.baselines.cli import main
+    from impact_gym.baselines.runfiles import load_run
+
+    scen = _scenarios(tmp_path)
+    for name, ctrl in (("a", "passive"), ("b", "hpc")):
+        assert main(["eval", "--controller", ctrl, "--scenarios", str(scen), "--no-progress", "--out",
+                     str(tmp_path / f"{name}.json")]) == 0
+    a, b = load_run(tmp_path / "a.json"), load_run(tmp_path / "b.json")
+    assert a.meta["run_id"] != b.meta["run_id"]
+    # b's traces beside a's records (a kill between the two renames): refused, by plot too.
+    (tmp_path / "a.npz").write_bytes((tmp_path / "b.npz").read_bytes())
+    with pytest.raises(ValueError, match="are of different runs"):
+        load_run(tmp_path / "a.json")
+    assert main(["plot", "--run", str(tmp_path / "a.json"), "--out", str(tmp_path / "figs")]) == 2
+    _one_line(capsys, "different runs")
+    assert not (tmp_path / "figs").exists() or not list((tmp_path / "figs").iterdir())
+    # A torn or foreign npz: one line.
+    for content in ((tmp_path / "b.npz").read_bytes()[:300], b"not an npz"):
+        (tmp_path / "a.npz").write_bytes(content)
+        assert main(["plot", "--run", str(tmp_path / "a.json"), "--out", str(tmp_path / "figs")]) == 2
+        _one_line(capsys, "a.npz")
+    # Files from before run ids (neither has one) are read as before.
+    data = json.loads((tmp_path / "b.json").read_text())
+    del data["meta"]["run_id"]
+    (tmp_path / "old.json").write_text(json.dumps(data))
+    import numpy as np
+
+    with np.load(tmp_path / "b.npz") as z:
+        np.savez(tmp_path / "old.npz", **{k: z[k] for k in z.files if k != "run_id"})
+    assert len(load_run(tmp_path / "old.json").traces) == len(b.traces)
+
+
+def _journal_after_episodes(tmp_path: Path, args: list[str]) -> Path:
+    from faults import run_killed
+
+    from impact_gym.baselines.journal import journal_path
+
+    assert run_killed("replace", 2, args)  # dies at the npz rename: every episode is in the journal
+    return journal_path(Path(args[args.index("--out") + 1]))
+
+
+@pytest.mark.parametrize("damage", ["checksum", "trace", "not json"])
+def test_a_corrupt_journal_line_costs_its_episode_only(tmp_path: Path, damage: str, capsys) -> None:
+    from faults import comparable_records
+
+    from impact_gym.baselines import evaluate as evaluate_mod
+    from impact_gym.baselines.cli import main
+
+    common = ["compare", "--controllers", "passive,hpc", "--scenarios", str(_scenarios(tmp_path)), "--no-progress"]
+    assert main([*common, "--out", str(tmp_path / "ref.json")]) == 0
+    args = [*common, "--out", str(tmp_path / "run.json")]
+    journal = _journal_after_episodes(tmp_path, args)
+    lines = journal.read_bytes().splitlines(keepends=True)
+    i = next(n for n, ln in enumerate(lines) if b'"controller": "hpc"' in ln)
+    if damage == "checksum":
+        lines[i] = lines[i].replace(b'"return": -', b'"return": -1', 1)
+    elif damage == "trace":
+        a = lines[i].index(b'"trace_npz": "') + 40
+        lines[i] = lines[i][:a] + b"!!!!" + lines[i][a + 4:]
+    else:
+        lines[i] = b"{ broken\n"
+    journal.write_bytes(b"".join(lines))
+    played = []
+    real = evaluate_mod.run_episode
+
+    def spy(*a, **kw):
+        played.append((kw["controller_name"], kw["scenario_name"]))
+        return real(*a, **kw)
+
+    evaluate_mod.run_episode = spy
+    try:
+        assert main([*args, "--resume"]) == 0
+    finally:
+        evaluate_mod.run_episode = real
+    err = capsys.readouterr().err
+    assert f"impact-gym: warning: journal {journal}: line {i + 1} is corrupt" in err and "Traceback" not in err
+    assert [p for p in played if p[0] != "oracle"] == [("hpc", "light fast")]  # only the damaged episode again
+    assert comparable_records(tmp_path / "run.json") == comparable_records(tmp_path / "ref.json")
+    assert not journal.exists()
+
+
+def test_a_corrupt_journal_header_is_refused(tmp_path: Path, capsys) -> None:
+    from impact_gym.baselines.cli import main
+
+    args = ["eval", "--controller", "passive", "--scenarios", str(_scenarios(tmp_path)), "--no-progress",
+            "--out", str(tmp_path / "run.json")]
+    journal = _journal_after_episodes(tmp_path, args)
+    lines = journal.read_bytes().splitlines(keepends=True)
+    journal.write_bytes(lines[0][:30] + b"\n" + b"".join(lines[1:]))
+    assert main([*args, "--resume"]) == 2
+    _one_line(capsys, "header line is corrupt", "delete it to start over")
+
+
+def test_a_live_run_is_told_apart_from_an_interrupted_one(tmp_path: Path, capsys) -> None:
+    from impact_gym.baselines.cli import main
+
+    out = tmp_path / "run.json"
+    args = ["eval", "--controller", "passive", "--scenarios", str(_scenarios(tmp_path)), "--no-progress",
+            "--out", str(out)]
+    ctx = multiprocessing.get_context("fork")
+    ready, release = ctx.Event(), ctx.Event()
+    holder = ctx.Process(target=_hold, args=(str(out), ready, release))
+    holder.start()
+    try:
+        assert ready.wait(30)
+        assert main(args) == 2
+        _one_line(capsys, "being written by another impact-gym run now", f"pid {holder.pid}")
+        assert not (tmp_path / "run.json.partial.jsonl").exists()  # refused before anything was written
+    finally:
+        release.set()
+        holder.join(30)
+    _journal_after_episodes(tmp_path, args)  # a run killed after its episodes
+    assert main(args) == 2
+    _one_line(capsys, "an interrupted run of this output left it", "--resume")
+    assert main([*args, "--resume"]) == 0
+
+
+def test_kills_at_every_stage_of_writing_lose_and_mix_nothing(tmp_path: Path, monkeypatch) -> None:
+    """A compare run (JSON, npz, CSV, figures, markdown) killed at each of its file operations in turn, over an
+    output holding an older run: the pair on disk is never one run's traces under another's records (it reads
+    consistently or is refused), and ``--resume`` ends with exactly the uninterrupted run's records. (Figures
+    are written as placeholders through the same atomic write: drawing them would take 1-3 s each;
+    ``benchmarks/fault_attacks.py`` kills runs drawing real ones.)"""
+    import numpy as np
+    from faults import comparable_records, run_killed
+
+    from impact_gym.baselines import plots
+    from impact_gym.baselines.cli import main
+    from impact_gym.baselines.runfiles import load_run
+    from impact_gym.fileio import atomic_write
+
+    def placeholder(name, runs, out_path, **kw):
+        with atomic_write(out_path, "wb") as fh:
+            fh.write(name.encode())
+        return out_path
+
+    monkeypatch.setattr(plots, "plot_scenario", placeholder)
+
+    scen = _scenarios(tmp_path)
+    common = ["compare", "--controllers", "passive,hpc", "--scenarios", str(scen), "--no-progress"]
+
+    def outputs(d: Path) -> list[str]:
+        return ["--out", str(d / "run.json"), "--csv", str(d / "run.csv"), "--plots", str(d / "figs"),
+                "--markdown", str(d / "t.md")]
+
+    ref_dir = tmp_path / "ref"
+    assert main([*common, *outputs(ref_dir)]) == 0
+    reference = comparable_records(ref_dir / "run.json")
+    stages = 0
+    for mode in ("replace", "unlink", "journal", "torn"):
+        for k in range(1, 40):
+            d = tmp_path / f"{mode}{k}"
+            older = ["compare", "--controllers", "hpc", "--scenarios", str(scen), "--no-progress"]
+            assert main([*older, *outputs(d)]) == 0  # the output holds an older, different run
+            if not run_killed(mode, k, [*common, *outputs(d)]):
+                break
+            stages += 1
+            try:
+                run = load_run(d / "run.json")
+            except ValueError as exc:
+                assert "different runs" in str(exc), exc
+            else:
+                for rec, tr in zip(run.records, run.traces, strict=True):
+                    assert abs(float(np.sum(tr["reward"])) - rec["return"]) <= 1e-9 * max(1.0, abs(rec["return"]))
+            assert main([*common, *outputs(d), "--resume"]) == 0, (mode, k)
+            assert comparable_records(d / "run.json") == reference, (mode, k)
+            assert len(load_run(d / "run.json").traces) == len(reference)
+    assert stages >= 20
