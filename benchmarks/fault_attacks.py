@@ -14,11 +14,12 @@ Three families, each CLI call in its own process (``python -m impact_gym.baselin
    another run, missing/corrupt traces, a journal with a corrupt line or a broken trace, a second run on a live
    ``--out``. Counted: raw tracebacks (``Traceback`` on stderr, or an exit status other than 0 and 2), and
    errors not on one line.
-3. **Kills at every stage of writing**: a ``compare --out --csv --plots --markdown`` run is killed
-   (``os._exit``, no clean-up, as ``kill -9``) at its k-th file operation (every ``os.replace``, ``os.unlink``,
-   journal line, half-written journal line), for every k, and also by a real ``SIGKILL`` after each finished
-   episode; then the output pair is checked (``plot``/``load_run`` either read a consistent pair or refuse) and
-   the same command with ``--resume`` finishes it. Counted: records lost or different from an uninterrupted
+3. **Kills at every stage of writing**: a ``compare --out --csv --plots --markdown`` run over an output that
+   holds an older run is killed (``os._exit``, no clean-up, as ``kill -9``: ``tests/faults.py``) at its k-th
+   file operation (every ``os.replace``, ``os.unlink``, journal line, half-written journal line), for every k,
+   and also by a real ``SIGKILL`` after each finished episode; then the output pair is checked
+   (``plot``/``load_run`` either read a consistent pair or refuse) and the same command with ``--resume``
+   finishes it. Counted: records lost or different from an uninterrupted
    run (all fields but the wall times), and mismatched pairs read without an error.
 
 Prints one table per family and the totals; ``--out`` writes them as JSON.
@@ -254,11 +255,12 @@ def fault_attacks(work: Path) -> list[dict[str, Any]]:
 
 
 def _journal_of(out: Path, common: list[str]) -> Path:
-    """A finished run's journal (the run killed after its episodes, before its outputs)."""
+    """A finished run's journal (the run killed after its episodes, at its npz rename)."""
+    from faults import run_killed
+
     from impact_gym.baselines.journal import journal_path
 
-    child = [sys.executable, __file__, "--child", "replace", "99", "--", *common, "--out", str(out)]
-    subprocess.run(child, capture_output=True, text=True, timeout=600)  # dies at the npz rename
+    run_killed("replace", 2, [*common, "--out", str(out)])
     return journal_path(out)
 
 
@@ -290,55 +292,6 @@ def _corrupt_header(journal: Path) -> None:
 # -------------------------------------------------------------------------------------------------- 3. kills
 
 
-def child(mode: str, k: int, argv: list[str]) -> None:
-    """Run the CLI, dying (``os._exit(137)``, nothing cleaned up) at the ``k``-th file operation of kind
-    ``mode``: ``replace`` (os.replace), ``unlink``, ``journal`` (after the k-th journal line), ``torn`` (in the
-    middle of the k-th journal line)."""
-    from impact_gym.baselines import journal as journal_mod
-    from impact_gym.baselines.cli import main
-
-    count = [0]
-
-    def tick() -> bool:
-        count[0] += 1
-        return count[0] == k
-
-    if mode in ("replace", "unlink"):
-        real = getattr(os, mode)
-
-        def dying(*a, **kw):
-            if tick():
-                os._exit(137)
-            return real(*a, **kw)
-
-        setattr(os, mode, dying)
-    else:
-        real_append = journal_mod.EvalJournal._append
-
-        def append(self, obj):
-            if mode == "torn" and count[0] + 1 == k:
-                text = json.dumps(obj)
-                self._fh.write(text[: len(text) // 2])
-                self._fh.flush()
-                os.fsync(self._fh.fileno())
-                os._exit(137)
-            real_append(self, obj)
-            if mode == "journal" and tick():
-                os._exit(137)
-            if mode == "torn":
-                count[0] += 1
-
-        journal_mod.EvalJournal._append = append
-    status = main(argv)
-    os._exit(status if count[0] < k else 0)
-
-
-def _records(path: Path) -> dict[tuple, dict[str, Any]]:
-    data = json.loads(path.read_text())
-    return {(r["controller"], r["scenario_name"], r["seed"]): {k: v for k, v in r.items() if k not in WALL_FIELDS}
-            for r in data["records"]}
-
-
 def _pair_state(out: Path) -> str:
     """``consistent``, ``refused`` (a clear error) or ``MISMATCHED`` (a pair of two runs read without error)."""
     from impact_gym.baselines.runfiles import load_run
@@ -367,31 +320,31 @@ def kill_attacks(work: Path) -> list[dict[str, Any]]:
         return ["--out", str(d / "run.json"), "--csv", str(d / "run.csv"), "--plots", str(d / "figs"),
                 "--markdown", str(d / "table.md")]
 
+    from faults import comparable_records, run_killed
+
     ref_out = outputs("reference")
     assert run_cli([*common, *ref_out])["status"] == 0
-    reference = _records(Path(ref_out[1]))
+    reference = comparable_records(Path(ref_out[1]))
+    older = ["compare", "--controllers", "hpc", "--scenarios", str(scen), "--no-progress"]
     rows = []
-    plans = [(m, k) for m in ("replace", "unlink") for k in range(1, 12)] + \
-            [(m, k) for m in ("journal", "torn") for k in range(1, 2 * len(SCENARIOS) + 5)]
-    for mode, k in plans:
+    for mode, k in [(m, k) for m in ("replace", "unlink", "journal", "torn") for k in range(1, 40)]:
         tag = f"kill_{mode}_{k}"
         args = [*common, *outputs(tag)]
-        proc = subprocess.run([sys.executable, __file__, "--child", mode, str(k), "--", *args], capture_output=True,
-                              text=True, timeout=600)
-        killed = proc.returncode == 137
+        assert run_cli([*older, *outputs(tag)])["status"] == 0  # the output holds an older, different run
+        killed = run_killed(mode, k, args)
+        if not killed:
+            continue  # past this kind's last operation: the run finished
         out = Path(args[args.index("--out") + 1])
         pair = _pair_state(out)
         plot = run_cli(["plot", "--run", str(out), "--out", str(work / tag / "replot")]) if out.exists() else None
         resumed = run_cli([*args, "--resume"])
-        got = _records(out) if out.exists() else {}
+        got = comparable_records(out) if out.exists() else {}
         lost = sum(key not in got for key in reference)
         differ = sum(key in got and got[key] != reference[key] for key in reference)
         rows.append({"attack": f"kill at {mode} #{k}", "killed": killed, "pair_after_kill": pair,
                      "plot_traceback": bool(plot and plot["traceback"]), "resume_status": resumed["status"],
                      "resume_traceback": resumed["traceback"], "records_lost": lost, "records_differ": differ,
                      "stderr": resumed["stderr"][-300:]})
-        if not killed and mode in ("replace", "unlink"):
-            break  # past the last operation of this kind: the run finished
     # Real SIGKILLs after each finished episode.
     from impact_gym.baselines.journal import journal_path
 
@@ -409,7 +362,7 @@ def kill_attacks(work: Path) -> list[dict[str, Any]]:
             time.sleep(0.01)
         proc.wait()
         resumed = run_cli([*args, "--resume"])
-        got = _records(out) if out.exists() else {}
+        got = comparable_records(out) if out.exists() else {}
         rows.append({"attack": f"SIGKILL after {n_done} episode(s)", "killed": proc.returncode == -9,
                      "pair_after_kill": "-", "plot_traceback": False, "resume_status": resumed["status"],
                      "resume_traceback": resumed["traceback"],
@@ -427,11 +380,7 @@ def main() -> int:
     p.add_argument("--workdir", default=None)
     p.add_argument("--out", default=None)
     p.add_argument("--only", choices=("code", "faults", "kills"), default=None)
-    p.add_argument("--child", nargs=2, metavar=("MODE", "K"), default=None, help=argparse.SUPPRESS)
-    p.add_argument("argv", nargs="*", help=argparse.SUPPRESS)
     args = p.parse_args()
-    if args.child:
-        child(args.child[0], int(args.child[1]), args.argv)
     work = Path(args.workdir or tempfile.mkdtemp(prefix="impact-gym-attacks-"))
     work.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {"workdir": str(work)}
