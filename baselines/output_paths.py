@@ -12,6 +12,7 @@ but the probe.
 
 from __future__ import annotations
 
+import errno
 import os
 import tempfile
 from collections.abc import Sequence
@@ -31,6 +32,13 @@ def _as_path(path: str | os.PathLike, flag: str) -> Path:
         raise _invalid(flag, text, "empty path")
     if "\0" in str(text):
         raise _invalid(flag, text, "invalid path (NUL byte)")
+    try:
+        os.stat(text)
+    except FileNotFoundError:
+        pass
+    except OSError as exc:  # a name too long, a loop of links, a parent that is a file...
+        if exc.errno != errno.ENOTDIR:
+            raise _invalid(flag, text, f"invalid path ({exc.strerror})") from None
     return Path(text)
 
 

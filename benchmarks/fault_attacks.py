@@ -174,7 +174,7 @@ def fault_attacks(work: Path) -> list[dict[str, Any]]:
     ro = _read_only_dir() or work / "no-read-only-dir-here"
     (work / "a_file").write_text("x")
     (work / "a_dir").mkdir(exist_ok=True)
-    long = "n" * 250
+    long = "n" * 260  # longer than any file system's NAME_MAX (255)
     rows = []
 
     def attack(name: str, args: list[str], expect: int = 2) -> dict[str, Any]:

@@ -40,6 +40,7 @@ def test_output_file_checks(tmp_path: Path) -> None:
         (str(tmp_path / "a\0b.json"), "NUL byte"),
         (tmp_path / "run.json" / "x.json", "is a file, not a directory"),
         (tmp_path / ("n" * 250 + ".json"), "too long for the file system"),
+        (tmp_path / ("n" * 300 + ".json"), "invalid path (File name too long)"),
     ]
     ro = _read_only_dir()
     if ro is not None:
