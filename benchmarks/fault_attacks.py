@@ -311,14 +311,14 @@ def _pair_state(out: Path) -> str:
 
 def kill_attacks(work: Path) -> list[dict[str, Any]]:
     scen = work / "kill_scenarios.json"
-    scen.write_text(json.dumps(SCENARIOS))
+    scen.write_text(json.dumps(SCENARIOS[1:]))  # two names that are not file names (distinct figure names)
     common = ["compare", "--controllers", "passive,hpc", "--scenarios", str(scen), "--no-progress"]
 
-    def outputs(tag: str) -> list[str]:
+    def outputs(tag: str, plots: bool = True) -> list[str]:
         d = work / tag
         d.mkdir(exist_ok=True)
-        return ["--out", str(d / "run.json"), "--csv", str(d / "run.csv"), "--plots", str(d / "figs"),
-                "--markdown", str(d / "table.md")]
+        return ["--out", str(d / "run.json"), "--csv", str(d / "run.csv"), "--markdown", str(d / "table.md"),
+                *(["--plots", str(d / "figs")] if plots else [])]
 
     from faults import comparable_records, run_killed
 
@@ -327,16 +327,22 @@ def kill_attacks(work: Path) -> list[dict[str, Any]]:
     reference = comparable_records(Path(ref_out[1]))
     older = ["compare", "--controllers", "hpc", "--scenarios", str(scen), "--no-progress"]
     rows = []
+    finished = set()
     for mode, k in [(m, k) for m in ("replace", "unlink", "journal", "torn") for k in range(1, 40)]:
+        if mode in finished:
+            continue
         tag = f"kill_{mode}_{k}"
-        args = [*common, *outputs(tag)]
-        assert run_cli([*older, *outputs(tag)])["status"] == 0  # the output holds an older, different run
+        # Kills while writing the outputs draw real figures; kills during the episodes (journal lines) need none.
+        plots = mode in ("replace", "unlink")
+        args = [*common, *outputs(tag, plots)]
+        assert run_cli([*older, *outputs(tag, plots)])["status"] == 0  # the output holds an older, different run
         killed = run_killed(mode, k, args)
         if not killed:
-            continue  # past this kind's last operation: the run finished
+            finished.add(mode)  # past this kind's last operation: the run finished
+            continue
         out = Path(args[args.index("--out") + 1])
         pair = _pair_state(out)
-        plot = run_cli(["plot", "--run", str(out), "--out", str(work / tag / "replot")]) if out.exists() else None
+        plot = run_cli(["plot", "--run", str(out), "--out", str(work / tag / "replot")]) if plots else None
         resumed = run_cli([*args, "--resume"])
         got = comparable_records(out) if out.exists() else {}
         lost = sum(key not in got for key in reference)
@@ -348,9 +354,9 @@ def kill_attacks(work: Path) -> list[dict[str, Any]]:
     # Real SIGKILLs after each finished episode.
     from impact_gym.baselines.journal import journal_path
 
-    for n_done in range(1, 2 * len(SCENARIOS)):
+    for n_done in (1, 2, 3):
         tag = f"sigkill_{n_done}"
-        args = [*common, *outputs(tag)]
+        args = [*common, *outputs(tag, plots=False)]
         out = Path(args[args.index("--out") + 1])
         proc = subprocess.Popen([*CLI, *args], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         journal = journal_path(out)
