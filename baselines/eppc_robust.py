@@ -19,8 +19,8 @@ Per decision:
    interval. With an ideal valve (no lag, no rate) the command is EPPC's opening less the leak.
 
 On ideal sensors the estimator's measurement noise is at its floor, so its estimate is the measurement and
-``eppc-robust`` makes EPPC's decisions. ``memory`` holds EPPC's entries (on the estimated state) plus the
-estimator's (``estimate_*``: ``EST_NAMES``) and ``"valve_fault"``.
+``eppc-robust`` makes EPPC's decisions. ``memory`` holds EPPC's entries (on the estimated state) and
+``"valve_fault"``; ``controller.estimate(index)`` gives sub-env ``index``'s last estimate by name (``EST_NAMES``).
 
 Parameters: those of ``EPPC``, plus ``estimator`` (an ``EstimatorParams``; ``from_env`` reads the nominal values
 documented by the env's realism profile, never its draws) and ``compensate_valve`` (False: EPPC's opening is
