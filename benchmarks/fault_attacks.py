@@ -309,6 +309,25 @@ def _pair_state(out: Path) -> str:
     return "consistent"
 
 
+def _cli_here(args: list[str]) -> dict[str, Any]:
+    """``run_cli`` in this process (no interpreter start-up: the kill stages run many commands)."""
+    import contextlib
+    import io
+
+    from impact_gym.baselines.cli import main
+
+    err = io.StringIO()
+    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
+        try:
+            status = main([str(a) for a in args])
+        except BaseException as exc:  # noqa: BLE001 - counted as a raw traceback
+            status = f"raised {type(exc).__name__}"
+    text = err.getvalue()
+    lines = [ln for ln in text.splitlines() if ln.startswith("impact-gym: error:")]
+    return {"status": status, "stderr": text.strip(), "traceback": "Traceback" in text or status not in (0, 2),
+            "one_line": status != 2 or len(lines) == 1}
+
+
 def kill_attacks(work: Path) -> list[dict[str, Any]]:
     scen = work / "kill_scenarios.json"
     scen.write_text(json.dumps(SCENARIOS[1:]))  # two names that are not file names (distinct figure names)
@@ -323,7 +342,7 @@ def kill_attacks(work: Path) -> list[dict[str, Any]]:
     from faults import comparable_records, run_killed
 
     ref_out = outputs("reference")
-    assert run_cli([*common, *ref_out])["status"] == 0
+    assert _cli_here([*common, *ref_out])["status"] == 0
     reference = comparable_records(Path(ref_out[1]))
     older = ["compare", "--controllers", "hpc", "--scenarios", str(scen), "--no-progress"]
     rows = []
@@ -335,15 +354,15 @@ def kill_attacks(work: Path) -> list[dict[str, Any]]:
         # Kills while writing the outputs draw real figures; kills during the episodes (journal lines) need none.
         plots = mode in ("replace", "unlink")
         args = [*common, *outputs(tag, plots)]
-        assert run_cli([*older, *outputs(tag, plots)])["status"] == 0  # the output holds an older, different run
+        assert _cli_here([*older, *outputs(tag, plots)])["status"] == 0  # the output holds an older, different run
         killed = run_killed(mode, k, args)
         if not killed:
             finished.add(mode)  # past this kind's last operation: the run finished
             continue
         out = Path(args[args.index("--out") + 1])
         pair = _pair_state(out)
-        plot = run_cli(["plot", "--run", str(out), "--out", str(work / tag / "replot")]) if plots else None
-        resumed = run_cli([*args, "--resume"])
+        plot = _cli_here(["plot", "--run", str(out), "--out", str(work / tag / "replot")]) if plots else None
+        resumed = _cli_here([*args, "--resume"])
         got = comparable_records(out) if out.exists() else {}
         lost = sum(key not in got for key in reference)
         differ = sum(key in got and got[key] != reference[key] for key in reference)
