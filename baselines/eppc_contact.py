@@ -49,7 +49,11 @@ Until object II is identified the controller is EPPC to the bit: single impacts,
 the contact, are EPPC's. If no fit ever counts (no contact, or one the model does not describe) it stays EPPC.
 
 Limits. The contact law is the model's assumption: a contact of another form (Hertzian, plastic) fits worse,
-and then the observer leaves EPPC alone, or, if the fit passes, steers by a biased estimate. The estimates come
+and then the observer leaves EPPC alone, or, if the fit passes, steers by a biased estimate. On the paper's
+Hunt-Crossley presets of env -v1 (Figs. 7 and 10, ``impact_gym.scenario``) both happen: on the three low-damping
+ones no fit passes and it is EPPC (1.38-1.43 of the oracle); on the high and intermediate ones a fit passes with
+M_II = 1.77 and 1.09 kg (true 2 kg) and it does worse than EPPC (2.72 and 10.3 of the oracle, the latter
+bottoming out, against EPPC's 1.01 and 1.12). Use it on linear contacts (the bouncing suite). The estimates come
 from object I's acceleration and position over a few milliseconds, so they need clean sensors: under the
 ``lab`` and ``harsh`` realism profiles (noise, a low-passed accelerometer, delay) no fit passes the gates and
 the controller is EPPC to the bit (README, "Real sensors and valves"). A second impact within the first

@@ -14,7 +14,7 @@ from .observation import OBS_FIELDS, decode_observation, encode_observation
 from .physics.params import AbsorberParams
 from .realism import REALISM_PROFILES, RealismParams
 from .reward import RewardParams
-from .scenario import PRESETS, SCENARIO_KEYS, RandomizationSpec, Scenario, resolve_scenario
+from .scenario import BOUNCING_PRESETS, PRESETS, SCENARIO_KEYS, RandomizationSpec, Scenario, resolve_scenario
 
 try:
     __version__: str = _dist_version("impact-gym")  # one source: pyproject.toml's version, via the installed metadata
@@ -34,6 +34,7 @@ __all__ = [
     "ENV_ID",
     "__version__",
     "OBS_FIELDS",
+    "BOUNCING_PRESETS",
     "PRESETS",
     "REALISM_PROFILES",
     "SCENARIO_KEYS",

@@ -18,15 +18,27 @@ single impact):
 | contact_stiffness | N/m    | > 0                 | contact spring between the objects                          |
 | contact_damping   | N s/m  | >= 0                | contact damper: high = perfectly inelastic (paper Fig. 5)   |
 | contact_bonded    | -      | bool                | the objects stay joined once they touch (see below)         |
+| contact_law       | -      | linear, hunt-crossley | the contact force law (see below)                         |
+| contact_exponent  | -      | [1, 3]              | Hunt-Crossley exponent n (1.5: Hertz)                       |
 
 Contact defaults: 1e6 N/m and 4000 N s/m. For the paper's pair (4 kg and 2 kg, reduced mass 1.33 kg) that is
 a damping ratio of 1.7: the objects move together after the collision (perfectly inelastic, Fig. 5). The
-"non-perfectly inelastic" presets use 1000, 400 and 150 N s/m (damping ratios 0.43, 0.17, 0.065; Fig. 7).
+"non-perfectly inelastic" presets of Figs. 7 and 10 use the paper's Hunt-Crossley contact (below,
+``PRESETS``); the linear contact at 1000, 400 and 150 N s/m (damping ratios 0.43, 0.17, 0.065), on which object
+II bounces off and hits again late, is the harder ``BOUNCING_PRESETS`` suite.
 
 The contact is unilateral by default: it pushes, never pulls, so with little damping object II bounces off and
 hits again later. ``contact_bonded=True`` keeps the objects joined once they touch (a coupling, or the
 "joint movement" the paper assumes in section 5.2): the same spring-damper then acts in tension too, and
 the objects oscillate against each other instead of separating. The paper does not say which it used.
+
+``contact_law="hunt-crossley"`` is the paper's contact (section 5.2: "a stiffness term and a mixed
+stiffness-damping term"): ``F_c = delta^n (k_c + c_c d(delta)/dt)`` (Hunt and Crossley 1975), unilateral, zero at
+the touch, its damping growing with the overlap; ``contact_stiffness`` is then ``k_c`` [N/m^n] and
+``contact_damping`` ``c_c`` [N s/m^(n+1)]. Its coefficient of restitution depends only on ``alpha v_in``,
+``alpha = c_c / k_c`` (0.94, 0.75, 0.59, 0.41, 0.20 at ``alpha v_in`` = 0.1, 0.5, 1, 2, 5). Not with
+``contact_bonded``. The Fig. 7 and Fig. 10 presets use it (``docs/paper.md`` says how their values were chosen);
+the linear spring-damper stays the default.
 """
 
 from __future__ import annotations
@@ -41,6 +53,8 @@ import numpy as np
 
 DEFAULT_CONTACT_STIFFNESS_N_M = 1e6
 DEFAULT_CONTACT_DAMPING_N_S_M = 4000.0
+CONTACT_LAWS = ("linear", "hunt-crossley")
+CONTACT_EXPONENT_RANGE = (1.0, 3.0)
 
 
 def _check(name: str, value: Any, *, low: float | None = None, strict: bool = False, owner: str) -> float:
@@ -71,6 +85,8 @@ class Scenario:
     contact_stiffness: float = DEFAULT_CONTACT_STIFFNESS_N_M
     contact_damping: float = DEFAULT_CONTACT_DAMPING_N_S_M
     contact_bonded: bool = False
+    contact_law: str = "linear"
+    contact_exponent: float = 1.5
 
     def __post_init__(self) -> None:
         own = "scenario"
@@ -78,6 +94,16 @@ class Scenario:
         if not isinstance(self.contact_bonded, (bool, np.bool_)):
             raise ValueError(f"scenario.contact_bonded must be true or false, got {self.contact_bonded!r}")
         set_(self, "contact_bonded", bool(self.contact_bonded))
+        if self.contact_law not in CONTACT_LAWS:
+            raise ValueError(f"scenario.contact_law must be one of {list(CONTACT_LAWS)}, got {self.contact_law!r}")
+        lo, hi = CONTACT_EXPONENT_RANGE
+        n = _check("contact_exponent", self.contact_exponent, owner=own)
+        if not lo <= n <= hi:
+            raise ValueError(f"scenario.contact_exponent must be in [{lo:g}, {hi:g}], got {self.contact_exponent!r}")
+        set_(self, "contact_exponent", n)
+        if self.contact_bonded and self.contact_law != "linear":
+            raise ValueError("scenario.contact_bonded needs contact_law 'linear' (the Hunt-Crossley contact is "
+                             f"unilateral), got {self.contact_law!r}")
         set_(self, "mass", _check("mass", self.mass, low=0.0, strict=True, owner=own))
         set_(self, "velocity", _check("velocity", self.velocity, low=0.0, strict=True, owner=own))
         for name in ("stiffness", "damping", "friction", "contact_damping"):
@@ -137,16 +163,31 @@ class Scenario:
 SCENARIO_KEYS: tuple[str, ...] = tuple(f.name for f in fields(Scenario))
 
 
-def _paper_double(t_c: float, contact_damping: float = DEFAULT_CONTACT_DAMPING_N_S_M, **kw: float) -> Scenario:
+def _paper_double(t_c: float, contact_damping: float = DEFAULT_CONTACT_DAMPING_N_S_M, **kw: Any) -> Scenario:
     # Table 3: M_I = 4 kg at 4.5 m/s, M_II = 2 kg at 5 m/s.
     return Scenario(mass=4.0, velocity=4.5, second_mass=2.0, second_velocity=5.0, second_time=t_c,
                     contact_damping=contact_damping, **kw)
 
 
+#: The paper's contact for the non-perfectly inelastic presets (Figs. 7, 10): Hunt-Crossley with n = 1.5 and
+#: k_c = 1e8 N/m^1.5 (Hertz's (4/3) E* sqrt(R) for a hard polymer pad, E* about 0.5 GPa, R = 25 mm, between the
+#: objects; the paper gives no value); the damping as ``alpha = c_c / k_c`` [s/m], whose restitution at the
+#: closing speed of Table 3's pair at 10.4 ms (about 1.7 m/s) is about 0.06 (alpha 10, high), 0.15 (4,
+#: intermediate) and 0.35 (1.5, low). ``docs/paper.md`` shows how they were chosen and the sensitivity to k_c.
+HC_STIFFNESS_N_M15 = 1e8
+HC_ALPHA_S_M = {"high": 10.0, "intermediate": 4.0, "low": 1.5}
+
+
+def _hc_double(level: str, **kw: float) -> Scenario:
+    return _paper_double(10.4e-3, HC_ALPHA_S_M[level] * HC_STIFFNESS_N_M15, contact_law="hunt-crossley",
+                         contact_exponent=1.5, contact_stiffness=HC_STIFFNESS_N_M15, **kw)
+
+
 #: Named scenarios of the paper (Table 2 absorber). Section 5.1: single impact of 5 kg at 5 m/s (Table 2) with
 #: an elastic (k = 2000 N/m) or viscous (c = 40 N s/m) disturbance; section 5.2: double impact of Table 3 at the
-#: collision intervals of Fig. 5 (6.8, 10.4, 13.4 ms), perfectly and non-perfectly inelastic (Fig. 7); section
-#: 5.3: the double impact with the disturbances of 5.1 (Figs. 8, 10).
+#: collision intervals of Fig. 5 (6.8, 10.4, 13.4 ms), perfectly inelastic (Fig. 5, the linear contact of
+#: 4000 N s/m) and non-perfectly inelastic (Fig. 7, the paper's Hunt-Crossley contact); section 5.3: the double
+#: impact with the disturbances of 5.1 (Figs. 8, 10).
 PRESETS: dict[str, Scenario] = {
     "single-nominal": Scenario(mass=5.0, velocity=5.0),
     "single-elastic": Scenario(mass=5.0, velocity=5.0, stiffness=2000.0),
@@ -154,21 +195,35 @@ PRESETS: dict[str, Scenario] = {
     "double-6.8ms": _paper_double(6.8e-3),
     "double-10.4ms": _paper_double(10.4e-3),
     "double-13.4ms": _paper_double(13.4e-3),
-    "double-10.4ms-contact-high": _paper_double(10.4e-3, 1000.0),
-    "double-10.4ms-contact-intermediate": _paper_double(10.4e-3, 400.0),
-    "double-10.4ms-contact-low": _paper_double(10.4e-3, 150.0),
+    "double-10.4ms-contact-high": _hc_double("high"),
+    "double-10.4ms-contact-intermediate": _hc_double("intermediate"),
+    "double-10.4ms-contact-low": _hc_double("low"),
     "double-elastic": _paper_double(10.4e-3, stiffness=2000.0),
     "double-viscous": _paper_double(10.4e-3, damping=40.0),
-    "double-elastic-contact-low": _paper_double(10.4e-3, 150.0, stiffness=2000.0),
-    "double-viscous-contact-low": _paper_double(10.4e-3, 150.0, damping=40.0),
+    "double-elastic-contact-low": _hc_double("low", stiffness=2000.0),
+    "double-viscous-contact-low": _hc_double("low", damping=40.0),
+}
+
+#: A harder suite beyond the paper: the linear unilateral contact of 1e6 N/m at 1000, 400 and 150 N s/m (damping
+#: ratios 0.43, 0.17, 0.065), on which object II bounces off and hits again late (the Fig. 7 and Fig. 10 presets
+#: of env -v0). Resolvable by name, not in the paper suite.
+BOUNCING_PRESETS: dict[str, Scenario] = {
+    "bouncing-10.4ms-contact-high": _paper_double(10.4e-3, 1000.0),
+    "bouncing-10.4ms-contact-intermediate": _paper_double(10.4e-3, 400.0),
+    "bouncing-10.4ms-contact-low": _paper_double(10.4e-3, 150.0),
+    "bouncing-elastic-contact-low": _paper_double(10.4e-3, 150.0, stiffness=2000.0),
+    "bouncing-viscous-contact-low": _paper_double(10.4e-3, 150.0, damping=40.0),
 }
 
 
 def resolve_scenario(spec: str | Mapping[str, Any] | Scenario) -> Scenario:
     """A preset name, a scenario dict, or a ``Scenario`` to a validated ``Scenario``."""
     if isinstance(spec, str):
+        if spec in BOUNCING_PRESETS:
+            return BOUNCING_PRESETS[spec]
         if spec not in PRESETS:
-            raise ValueError(f"unknown scenario preset {spec!r}; presets are {sorted(PRESETS)}")
+            known = sorted(PRESETS) + sorted(BOUNCING_PRESETS)
+            raise ValueError(f"unknown scenario preset {spec!r}; presets are {known}")
         return PRESETS[spec]
     return Scenario.from_dict(spec)
 

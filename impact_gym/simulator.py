@@ -20,6 +20,7 @@ from .physics.params import (
     N_STATE,
     P_BONDED,
     P_C_CONTACT,
+    P_CONTACT_EXP,
     P_DAMP,
     P_EIMP,
     P_ERR_CAP,
@@ -172,6 +173,7 @@ class AbsorberBatch:
         row[P_K_CONTACT] = scenario.contact_stiffness
         row[P_C_CONTACT] = scenario.contact_damping
         row[P_BONDED] = 1.0 if scenario.contact_bonded else 0.0
+        row[P_CONTACT_EXP] = scenario.contact_exponent if scenario.contact_law == "hunt-crossley" else 0.0
         if scenario.has_second_impact:
             row[P_MASS2] = scenario.second_mass
             row[P_VEL2_0] = scenario.second_velocity

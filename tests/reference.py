@@ -70,6 +70,7 @@ class Model:
     k_contact: float
     c_contact: float
     bonded: bool
+    contact_exponent: float  # 0: the linear spring-damper; n > 0: Hunt-Crossley
     stop_k: float  # end stop stiffness [N/m^1.5]
     stop_alpha: float  # its damping per stiffness c_s / k_s [s/m]
 
@@ -100,6 +101,7 @@ class Model:
             k_contact=scenario.contact_stiffness,
             c_contact=scenario.contact_damping,
             bonded=scenario.contact_bonded,
+            contact_exponent=scenario.contact_exponent if scenario.contact_law == "hunt-crossley" else 0.0,
             stop_k=absorber.stop_stiffness_n_m,
             stop_alpha=absorber.stop_damping_n_s_m2 / absorber.stop_stiffness_n_m,
         )
@@ -177,6 +179,11 @@ def contact(m: Model, y, active: bool) -> float:
     if not active:
         return 0.0
     overlap = y[IU2] - y[IU1]
+    if m.contact_exponent > 0.0:  # Hunt-Crossley, written k delta^n (1 + alpha d(delta)/dt), alpha = c / k
+        if overlap <= 0.0:
+            return 0.0
+        alpha = m.c_contact / m.k_contact
+        return max(0.0, m.k_contact * overlap**m.contact_exponent * (1.0 + alpha * (y[IV2] - y[IV1])))
     if m.bonded:  # joined once touched: the spring-damper acts in tension too
         return m.k_contact * overlap + m.c_contact * (y[IV2] - y[IV1])
     if overlap < 0.0:  # at zero overlap (the arrival) the right limit: c_c times the closing speed, if closing

@@ -473,7 +473,7 @@ def test_eppc_residual_agent_at_zero_scores_as_eppc() -> None:
     agent = AgentController(Zero(), {"valve_action": "eppc-residual", "features": "eppc", "frame_stack": 2})
     env = gym.make(impact_gym.ENV_ID)
     eppc = EPPC.from_env(env)
-    for name in ("single-nominal", "double-10.4ms-contact-high"):
+    for name in ("single-nominal", "bouncing-10.4ms-contact-high"):
         ours, theirs = run_episode(env, agent, name).record, run_episode(env, eppc, name).record
         assert ours["peak_force"] == theirs["peak_force"] > 500.0
         assert ours["valve_travel"] == theirs["valve_travel"]

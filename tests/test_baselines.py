@@ -279,8 +279,8 @@ def test_reactive_oracle_equals_the_oracle_unless_object_two_bounces(env: gym.En
         a = run_episode(env, oracle, name).record["peak_force"]
         b = run_episode(env, reactive, name).record["peak_force"]
         assert abs(a - b) / a < 1e-9
-    a = run_episode(env, oracle, "double-10.4ms-contact-low").record
-    b = run_episode(env, reactive, "double-10.4ms-contact-low").record
+    a = run_episode(env, oracle, "bouncing-10.4ms-contact-low").record
+    b = run_episode(env, reactive, "bouncing-10.4ms-contact-low").record
     # 1.48x measured (v1: the late return of object II reaches even the oracle near the end stop, 3091 N)
     assert b["peak_force"] > 1.3 * a["peak_force"] and not a["bottomed_out"] and not b["bottomed_out"]
 

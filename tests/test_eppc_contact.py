@@ -15,9 +15,11 @@ from impact_gym.baselines.episode import run_episode
 from impact_gym.baselines.eppc import EPPC
 from impact_gym.baselines.eppc_contact import EPPCContact, fit_contact
 from impact_gym.baselines.oracle_reference import oracle_peak_force
-from impact_gym.scenario import PRESETS, Scenario
+from impact_gym.scenario import BOUNCING_PRESETS, PRESETS, Scenario
 
-DOUBLES = [name for name, sc in PRESETS.items() if sc.has_second_impact]
+# The observer's model is the linear spring-damper contact: the paper presets with it, and the bouncing suite.
+DOUBLES = [name for name, sc in PRESETS.items() if sc.has_second_impact and sc.contact_law == "linear"]
+DOUBLES += list(BOUNCING_PRESETS)
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +99,7 @@ def test_single_impacts_are_eppc_to_the_bit(env: gym.Env, scenario: str) -> None
     assert math.isnan(ctrl.memory(0)["second_mass_estimate"])
 
 
-@pytest.mark.parametrize("scenario", ["double-10.4ms", "double-10.4ms-contact-low", "double-elastic-contact-low",
+@pytest.mark.parametrize("scenario", ["double-10.4ms", "bouncing-10.4ms-contact-low", "bouncing-elastic-contact-low",
                                       "double-viscous"])
 def test_identifies_the_second_object(env: gym.Env, scenario: str) -> None:
     """Object II of Table 3 (2 kg at 5 m/s) identified from object I's observation within 4 % and 1 %, whether it
@@ -126,12 +128,11 @@ def test_bonded_objects_are_identified_too(env: gym.Env) -> None:
 
 
 V1_STOP_XFAIL = pytest.mark.xfail(strict=True, reason="env -v1: object II's late return on the bouncing presets "
-                                   "drives object I into the end stop (measured 1.27 and 1.22); to be revisited with "
-                                   "the presets of issue 13 item 1")
+                                   "drives object I into the end stop (measured 1.27 and 1.22)")
 
 
-@pytest.mark.parametrize("scenario", [pytest.param(s, marks=V1_STOP_XFAIL) if s in ("double-10.4ms-contact-low",
-                                      "double-viscous-contact-low") else s for s in DOUBLES])
+@pytest.mark.parametrize("scenario", [pytest.param(s, marks=V1_STOP_XFAIL) if s in ("bouncing-10.4ms-contact-low",
+                                      "bouncing-viscous-contact-low") else s for s in DOUBLES])
 def test_within_115_of_the_oracle_on_every_double_preset(env: gym.Env, scenario: str) -> None:
     """Issue 3's bound: every double-impact preset within 1.15 of the oracle's peak, within the stroke (measured
     1.003-1.019, README)."""
@@ -143,14 +144,15 @@ def test_within_115_of_the_oracle_on_every_double_preset(env: gym.Env, scenario:
 def test_memory_is_per_episode_and_per_sub_env(env: gym.Env) -> None:
     """A batch of two sub-envs keeps two observers; a new episode starts a new one."""
     ctrl = EPPCContact.from_env(env)
-    run_episode(env, ctrl, "double-10.4ms-contact-low")
+    run_episode(env, ctrl, "bouncing-10.4ms-contact-low")
     assert ctrl.memory(0)["contact_detected"] is True
     run_episode(env, ctrl, "single-nominal")
     assert ctrl.memory(0)["contact_detected"] is False
     vec = gym.make_vec(impact_gym.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
-    obs, _ = vec.reset(seed=0, options={"scenarios": [PRESETS["double-10.4ms-contact-low"], PRESETS["single-nominal"]]})
+    bouncy = BOUNCING_PRESETS["bouncing-10.4ms-contact-low"]
+    obs, _ = vec.reset(seed=0, options={"scenarios": [bouncy, PRESETS["single-nominal"]]})
     single = EPPCContact.from_env(env)
-    sobs, _ = env.reset(seed=0, options={"scenario": PRESETS["double-10.4ms-contact-low"]})
+    sobs, _ = env.reset(seed=0, options={"scenario": BOUNCING_PRESETS["bouncing-10.4ms-contact-low"]})
     state = single_state = None
     for step in range(200):
         action, state = ctrl.predict(obs, state=state, episode_start=np.full(2, step == 0))
@@ -187,7 +189,7 @@ def test_a_new_episode_without_episode_start_gets_a_new_observer(env: gym.Env) -
                 return np.array(areas)
 
     reused = EPPCContact.from_env(env)
-    play(reused, "double-10.4ms-contact-low")
+    play(reused, "bouncing-10.4ms-contact-low")
     assert reused.memory(0)["contact_detected"] is True
     again = play(reused, "double-10.4ms")
     np.testing.assert_array_equal(again, play(EPPCContact.from_env(env), "double-10.4ms"))
@@ -212,9 +214,9 @@ def test_a_coarse_control_period_leaves_it_eppc() -> None:
     """At a 1 ms control period a contact gives too few samples for a fit: no estimate, EPPC's openings to the bit
     (README: it needs 0.2 ms or less)."""
     slow = gym.make(impact_gym.ENV_ID, control_period_s=1e-3)
-    a = run_episode(slow, EPPC.from_env(slow), "double-10.4ms-contact-low")
+    a = run_episode(slow, EPPC.from_env(slow), "bouncing-10.4ms-contact-low")
     ctrl = EPPCContact.from_env(slow)
-    b = run_episode(slow, ctrl, "double-10.4ms-contact-low")
+    b = run_episode(slow, ctrl, "bouncing-10.4ms-contact-low")
     assert math.isnan(ctrl.memory(0)["second_mass_estimate"])
     np.testing.assert_array_equal(a.trace["valve_area"], b.trace["valve_area"])
     slow.close()
@@ -241,7 +243,7 @@ def test_bad_parameters_name_the_field(env: gym.Env, kwargs: dict, field: str) -
         EPPCContact.from_env(env, **kwargs)
 
 
-@pytest.mark.parametrize("scenario", ["double-10.4ms", "double-10.4ms-contact-low"])
+@pytest.mark.parametrize("scenario", ["double-10.4ms", "bouncing-10.4ms-contact-low"])
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_with_lab_sensors_it_falls_back_to_eppc(scenario: str, seed: int) -> None:
     """Under the ``lab`` realism profile (noise, delay, a low-passed accelerometer) no fit passes the gates in
@@ -258,9 +260,10 @@ def test_with_lab_sensors_it_falls_back_to_eppc(scenario: str, seed: int) -> Non
 
 def test_no_first_estimate_after_the_engage_window(env: gym.Env) -> None:
     """With a window shorter than the fits need (0.5 ms) the observer never steers: EPPC's openings to the bit."""
-    a = run_episode(env, EPPC.from_env(env), "double-10.4ms-contact-low")
+    a = run_episode(env, EPPC.from_env(env), "bouncing-10.4ms-contact-low")
     ctrl = EPPCContact.from_env(env, engage_window_s=5e-4)
-    b = run_episode(env, ctrl, "double-10.4ms-contact-low")
+    b = run_episode(env, ctrl, "bouncing-10.4ms-contact-low")
     assert ctrl.memory(0)["contact_detected"] is True
     assert math.isnan(ctrl.memory(0)["second_mass_estimate"])
     np.testing.assert_array_equal(a.trace["valve_area"], b.trace["valve_area"])
+

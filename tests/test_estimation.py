@@ -123,7 +123,7 @@ def test_estimator_rejects_a_bad_control_period() -> None:
         StateEstimator(EstimatorParams(), None, 30e-6, 0.0)
 
 
-@pytest.mark.parametrize("scenario", ["single-viscous", "double-10.4ms-contact-low"])
+@pytest.mark.parametrize("scenario", ["single-viscous", "bouncing-10.4ms-contact-low"])
 def test_on_ideal_sensors_the_estimate_is_the_measurement(scenario: str) -> None:
     """No realism (noise at its floor, no delay): displacement, velocity, deceleration and pressures estimated
     equal the measured ones, through a second impact's transient too (the filter's constraints stay consistent)."""

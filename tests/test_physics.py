@@ -96,10 +96,13 @@ def random_states(rng: np.random.Generator, n: int) -> np.ndarray:
     return y
 
 
-def test_kernel_rhs_equals_reference_rhs_at_random_states() -> None:
+@pytest.mark.parametrize("law", ["linear", "hunt-crossley"])
+def test_kernel_rhs_equals_reference_rhs_at_random_states(law: str) -> None:
     # Every disturbance and a second object present, so every term of the right-hand side is exercised.
+    contact = {"contact_damping": 1500.0} if law == "linear" else {
+        "contact_law": law, "contact_stiffness": 1e8, "contact_damping": 2e8, "contact_exponent": 1.5}
     scenario = Scenario(mass=4.0, velocity=4.5, stiffness=2000.0, damping=40.0, friction=15.0, external_force=30.0,
-                        second_mass=2.0, second_velocity=5.0, second_time=5e-3, contact_damping=1500.0)
+                        second_mass=2.0, second_velocity=5.0, second_time=5e-3, **contact)
     prm = kernel_row(scenario)
     model = ref.Model.build(ABSORBER, scenario)
     rng = np.random.default_rng(20231128)
@@ -231,11 +234,13 @@ def test_upstream_bottom_chamber_is_isentropic_with_the_valve_open() -> None:
         ("single-nominal", [7.3e-6]),
         (Scenario(mass=5.0, velocity=5.0, stiffness=2000.0, damping=40.0, friction=20.0, external_force=50.0),
          varying_areas(2000, seed=5)),
+        ("bouncing-10.4ms-contact-low", varying_areas(2000, seed=7, mean=6e-6)),
         ("double-10.4ms-contact-low", varying_areas(2000, seed=7, mean=6e-6)),
         (Scenario(mass=4.0, velocity=4.5, second_mass=2.0, second_velocity=5.0, second_time=10.4e-3,
                   contact_damping=150.0, contact_bonded=True), varying_areas(2000, seed=7, mean=6e-6)),
     ],
-    ids=["open-7.3mm2", "all-disturbances-varying", "double-impact-soft-contact", "double-impact-bonded"],
+    ids=["open-7.3mm2", "all-disturbances-varying", "double-impact-soft-contact", "double-impact-hunt-crossley",
+         "double-impact-bonded"],
 )
 def test_energy_balance_eq21_holds_with_the_accumulators(scenario, areas) -> None:
     sc = impact_gym.resolve_scenario(scenario)
@@ -270,6 +275,8 @@ ENV_CASES = {
          "contact_damping": 400.0},
         varying_areas(2000, seed=14),
     ),
+    "double-hunt-crossley-low-varying": ("double-10.4ms-contact-low", varying_areas(2000, seed=16)),
+    "double-hunt-crossley-high-fixed-5mm2": ("double-10.4ms-contact-high", [5e-6]),
     "double-bonded-soft-contact-varying": (
         {"mass": 4.0, "velocity": 4.5, "second_mass": 2.0, "second_velocity": 5.0, "second_time": 10.4e-3,
          "contact_damping": 150.0, "contact_bonded": True},

@@ -36,13 +36,13 @@ from impact_gym.baselines.eppc import EPPC
 from impact_gym.baselines.eppc_contact import EPPCContact
 from impact_gym.baselines.oracle_reference import oracle_peak_force
 from impact_gym.baselines.suites import random_suite
-from impact_gym.scenario import PRESETS
+from impact_gym.scenario import BOUNCING_PRESETS, PRESETS
 
 #: Collision detection: object I pushed (not decelerating) while the pneumatic force is this large [N] and the
 #: object still moving [m/s]; before any contact of object II the force always decelerates object I.
 PUSH_FORCE_N, MOVING_M_S = 50.0, 0.05
-SOFT = ("double-10.4ms-contact-high", "double-10.4ms-contact-intermediate", "double-10.4ms-contact-low",
-        "double-elastic-contact-low", "double-viscous-contact-low")
+SOFT = ("bouncing-10.4ms-contact-high", "bouncing-10.4ms-contact-intermediate", "bouncing-10.4ms-contact-low",
+        "bouncing-elastic-contact-low", "bouncing-viscous-contact-low")
 
 
 class FilteredEPPC(EPPC):
@@ -150,7 +150,8 @@ def markdown(rows: list[dict[str, Any]], presets: list[str]) -> str:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--variants", default=",".join(variants()), help="comma-separated (default: all)")
-    p.add_argument("--presets", default=",".join(PRESETS), help="comma-separated paper presets (default: all)")
+    p.add_argument("--presets", default=",".join([*PRESETS, *BOUNCING_PRESETS]),
+                   help="comma-separated presets (default: the paper's and the bouncing suite)")
     p.add_argument("--episodes", type=int, default=50, help="random scenarios of the default randomization")
     p.add_argument("--seed", type=int, default=0)
     args = p.parse_args(argv)
@@ -159,9 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         p.error(f"unknown variant(s) {unknown}; known: {list(variants())}")
     presets = [n for n in args.presets.split(",") if n]
-    bad = sorted(set(presets) - set(PRESETS))
+    bad = sorted(set(presets) - set(PRESETS) - set(BOUNCING_PRESETS))
     if bad:
-        p.error(f"unknown preset(s) {bad}; known: {list(PRESETS)}")
+        p.error(f"unknown preset(s) {bad}; known: {[*PRESETS, *BOUNCING_PRESETS]}")
     print(markdown(study(names, presets, args.episodes, args.seed), presets))
     return 0
 

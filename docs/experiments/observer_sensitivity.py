@@ -35,8 +35,8 @@ from impact_gym.baselines.eppc_contact import EPPCContact
 from impact_gym.baselines.oracle_reference import oracle_peak_force
 from impact_gym.realism import REALISM_PROFILES
 
-PRESETS = ("double-10.4ms", "double-10.4ms-contact-high", "double-10.4ms-contact-intermediate",
-           "double-10.4ms-contact-low", "double-elastic-contact-low", "double-viscous-contact-low")
+PRESETS = ("double-10.4ms", "bouncing-10.4ms-contact-high", "bouncing-10.4ms-contact-intermediate",
+           "bouncing-10.4ms-contact-low", "bouncing-elastic-contact-low", "bouncing-viscous-contact-low")
 NOISE_FACTORS = (0.01, 0.03, 0.1, 0.3, 1.0)
 
 

@@ -63,6 +63,7 @@ from .params import (
     P_BONDED,
     P_C_CONTACT,
     P_CD,
+    P_CONTACT_EXP,
     P_DAMP,
     P_END,
     P_ERR_CAP,
@@ -196,14 +197,18 @@ def stop_force(u1: float, v1: float, prm: np.ndarray) -> float:
 
 @njit(cache=True, inline="always")
 def contact_force(y: np.ndarray, prm: np.ndarray, active: float) -> float:
-    """Spring-damper contact force of object II on object I [N].
+    """Contact force of object II on object I [N].
 
-    Unilateral by default (>= 0, never pulls: the objects may separate and hit again); with ``P_BONDED`` the
-    objects stay joined once object II has arrived and the same spring-damper acts in tension too.
+    ``P_CONTACT_EXP`` = 0: the linear spring-damper ``k_c delta + c_c d(delta)/dt``, unilateral by default (>= 0,
+    never pulls: the objects may separate and hit again); with ``P_BONDED`` the objects stay joined once object
+    II has arrived and the same spring-damper acts in tension too. ``P_CONTACT_EXP`` = n > 0: the Hunt-Crossley
+    law ``delta^n (k_c + c_c d(delta)/dt)`` (``hunt_crossley``; unilateral, zero at the touch).
     """
     if active < 0.5:
         return 0.0
     overlap = y[S_U2] - y[S_U1]
+    if prm[P_CONTACT_EXP] > 0.0:
+        return hunt_crossley(overlap, y[S_V2] - y[S_V1], prm[P_K_CONTACT], prm[P_C_CONTACT], prm[P_CONTACT_EXP])
     if prm[P_BONDED] > 0.5:
         return prm[P_K_CONTACT] * overlap + prm[P_C_CONTACT] * (y[S_V2] - y[S_V1])
     # ``< 0``, not ``<= 0``: at the arrival of object II the overlap is exactly 0 while the objects close at
@@ -315,7 +320,19 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
     rate = max(rate, omega_gas)
     if contact:
         inv_mu = 1.0 / prm[P_MASS1] + 1.0 / prm[P_MASS2]
-        rate = max(rate, math.sqrt(prm[P_K_CONTACT] * inv_mu), prm[P_C_CONTACT] * inv_mu)
+        n_c = prm[P_CONTACT_EXP]
+        if n_c > 0.0:
+            # Hunt-Crossley: the tangent stiffness n k delta^(n-1) and damping c delta^n at the deepest overlap the
+            # step can reach: the overlap now (and as much again: the load it carries) plus what the closing
+            # speed's energy compresses.
+            k_c = prm[P_K_CONTACT]
+            closing = abs(y[S_V2] - y[S_V1]) + abs(y[S_V1]) + max(y[S_V2], 0.0)
+            e_rel = 0.5 * closing * closing / inv_mu
+            depth = 2.0 * max(y[S_U2] - y[S_U1], 0.0) + ((n_c + 1.0) * e_rel / k_c) ** (1.0 / (n_c + 1.0))
+            rate = max(rate, math.sqrt(n_c * k_c * depth ** (n_c - 1.0) * inv_mu),
+                       prm[P_C_CONTACT] * depth**n_c * inv_mu)
+        else:
+            rate = max(rate, math.sqrt(prm[P_K_CONTACT] * inv_mu), prm[P_C_CONTACT] * inv_mu)
     # The disturbance's own rates: the smoothed Coulomb friction is a damper of F_fric / v_eps near v = 0, plus
     # the viscous c and the spring k; light objects with strong friction would make RK4 unstable at the stop.
     m1 = prm[P_MASS1]

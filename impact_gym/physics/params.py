@@ -152,7 +152,8 @@ P_LEAK_AREA = 19  # parasitic orifice between the chambers [m^2], added to the v
 P_FREF, P_TREF, P_EIMP, P_ERR_CAP = 20, 21, 22, 23
 P_BONDED = 24  # 1.0: the contact spring-damper also pulls once object II has arrived (Scenario.contact_bonded)
 P_STOP_K, P_STOP_C = 25, 26  # end stop: stiffness [N/m^1.5], mixed stiffness-damping coefficient [N s/m^2.5]
-N_PARAMS = 27
+P_CONTACT_EXP = 27  # contact law: 0 the linear spring-damper, n > 0 Hunt-Crossley k delta^n + c delta^n d(delta)/dt
+N_PARAMS = 28
 
 # Column layout of the kernel state row (float64).
 S_U1, S_V1, S_U2, S_V2, S_M1, S_M2, S_T1, S_T2 = 0, 1, 2, 3, 4, 5, 6, 7
