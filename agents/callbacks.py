@@ -28,7 +28,7 @@ class CheckpointRunCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last >= self.every:
-            from .train import save_run
+            from .checkpoints import save_run
 
             vecnorm = self.model.get_vec_normalize_env()
             save_run(self.model, vecnorm, self.out, self.meta, self.replay)
@@ -133,7 +133,7 @@ class SuiteEvalCallback(BaseCallback):
         os.replace(tmp, self.curve_path)
         score = self._score(summary)
         if score < self._best and vecnorm is not None:
-            from .train import save_run
+            from .checkpoints import save_run
 
             self._best = score
             save_run(model, vecnorm, self.out / "best", {**self.meta, "eval": summary}, replay=False)

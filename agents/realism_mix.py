@@ -10,7 +10,7 @@ ranges as ``[low, high]`` lists, an optional ``profile`` base; a name that is a 
       harsh: {weight: 0.4, valve_tau_s: [0.3e-3, 0.8e-3]}   # the harsh profile with a wider valve lag
 
 At each reset of sub-env ``i`` a component generator (a child of its realism generator, itself derived from
-the env's ``np_random``, so from the seed ``seed + i``; ``impact_gym.realism.derive_generator``) draws the
+the env's ``np_random``, so from the seed ``seed + i``; ``impact_gym.realism_batch.derive_generator``) draws the
 component, then the realism generator draws that component's episode realism (``RealismParams.sample``) as
 a plain profile env would: a run is reproducible from its seed, sub-env ``i`` does not depend on how many
 sub-envs share the batch, and a mix of one profile is that profile bit for bit.
@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from impact_gym.realism import REALISM_PROFILES, RealismBatch, RealismParams
+from impact_gym.realism import REALISM_PROFILES, RealismParams
+from impact_gym.realism_batch import RealismBatch
 from impact_gym.sensors import SensorBatch
 from impact_gym.valve import ValveBatch
 

@@ -60,7 +60,7 @@ class SweepJob:
 
 
 def base_section(cfg: SweepConfig) -> dict[str, Any]:
-    from .train import load_hyperparams
+    from .zoo_config import load_hyperparams
 
     return load_hyperparams(cfg.algo, cfg.hyperparams)
 

@@ -1,18 +1,11 @@
 """Train a stable-baselines3 agent on the optimal-path reward (``impact-gym train``).
 
-Also ``python -m impact_gym.agents.train``.
-
-Hyperparameters come from rl-zoo3-format YAML under ``agents/hyperparams/`` (top-level key the env id;
-``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``normalize``, ``frame_stack``, ``env_wrapper`` and
-the algorithm's own arguments), so the same file also drives ``python -m rl_zoo3.train``.
-
-The training env is the native vector env through ``NativeVecEnv`` (SB3 same-step autoreset semantics),
-then ``VecMonitor`` (raw episode returns), the valve map if any (``VecValveMap``, ``VecIncrementalValve``),
-``VecAbsorberFeatures``, ``VecFrameStack`` and ``VecNormalize``
-(observations only: the reward is already normalised by the scenario). Every checkpoint writes the model,
-the normalisation statistics (``vecnormalize.json``) and, for off-policy algorithms, the replay buffer
-(``replay_buffer.npz``), each through a temporary file and a rename, so an interrupted run leaves no torn file
-and ``--resume DIR`` continues where it stopped.
+Also ``python -m impact_gym.agents.train``. The loop: the hyperparameters of an rl-zoo3 YAML
+(``impact_gym.agents.zoo_config``), the training env (``impact_gym.agents.training_env``) with ``VecNormalize``
+(observations only), a new model or one resumed from a run directory, ``learn`` with the checkpoint and suite
+evaluation callbacks (``impact_gym.agents.callbacks``), and the final checkpoint (``impact_gym.agents.checkpoints``:
+model, ``vecnormalize.json``, ``agent.json`` and, off-policy, ``replay_buffer.npz``, each written atomically, so
+an interrupted run leaves no torn file and ``--resume DIR`` continues where it stopped).
 
 Files are data (``docs/security.md``): the YAML's ``policy_kwargs`` and ``normalize`` strings are parsed by
 ``impact_gym.agents.literal_kwargs`` (never evaluated), and ``--resume`` loads the model, statistics and buffer without
@@ -28,159 +21,18 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 from impact_gym import ENV_ID
 
+from .checkpoints import save_run
 from .literal_kwargs import parse_kwargs
-from .normalization import JSON_NAME, save_stats
 from .policy import ALGOS, AgentController, algo_class
+from .training_env import make_vec_env
+from .zoo_config import algo_kwargs_from, feature_set_of, load_hyperparams, normalize_kwargs
 
-HYPERPARAMS_DIR = Path(__file__).parent / "hyperparams"
 OFF_POLICY = ("sac", "td3", "tqc")
-ZOO_ONLY_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "frame_stack", "env_wrapper", "policy_kwargs",
-                 "callback", "vec_env_wrapper", "normalize_kwargs", "noise_type", "noise_std", "valve_increment",
-                 "valve_action", "realism_mix", "eval_realism", "init_from",
-                 "peak_reward")
 #: Constructor arguments a resumed model takes from the YAML rather than from its zip's pickled entries.
 RESUMED_FROM_YAML = ("learning_rate", "clip_range", "clip_range_vf", "action_noise", "train_freq")
-
-
-def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str, Any]:
-    """The env's section of an rl-zoo3 YAML file (``agents/hyperparams/<algo>.yml`` by default)."""
-    import yaml
-
-    path = Path(conf_file) if conf_file else HYPERPARAMS_DIR / f"{algo}.yml"
-    if not path.is_file():
-        raise FileNotFoundError(f"no hyperparameter file {path}")
-    data = yaml.safe_load(path.read_text())
-    if not isinstance(data, dict) or ENV_ID not in data:
-        raise ValueError(f"{path}: expected a top-level key {ENV_ID!r} (rl-zoo3 format)")
-    return dict(data[ENV_ID])
-
-
-NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma", "epsilon")
-
-
-def normalize_kwargs(spec: Any) -> dict[str, Any]:
-    """VecNormalize arguments from rl-zoo3's ``normalize`` (a bool, or a dict or dict-string of arguments);
-    ours default to observations only."""
-    kwargs = {"norm_obs": bool(spec), "norm_reward": False}
-    if isinstance(spec, (str, dict)):
-        given = parse_kwargs(spec, "normalize")
-        unknown = sorted(set(given) - set(NORMALIZE_KEYS))
-        if unknown:
-            raise ValueError(f"normalize: unknown keys {unknown}; accepted: {list(NORMALIZE_KEYS)}")
-        kwargs.update(given)
-    return kwargs
-
-
-def algo_kwargs_from(hp: dict[str, Any]) -> dict[str, Any]:
-    """The algorithm's constructor arguments from an rl-zoo3 section: its own keys, with rl-zoo3's
-    ``lin_<value>`` schedules and ``noise_type``/``noise_std`` action noise turned into SB3 objects."""
-    kwargs = {k: v for k, v in hp.items() if k not in ZOO_ONLY_KEYS and k != "env_kwargs"}
-    for key in ("learning_rate", "clip_range"):
-        if isinstance(kwargs.get(key), str) and kwargs[key].startswith("lin_"):
-            start = float(kwargs[key][4:])
-            kwargs[key] = lambda progress, s=start: progress * s
-    if hp.get("noise_type") == "normal":
-        from stable_baselines3.common.noise import NormalActionNoise
-
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(1), float(hp.get("noise_std", 0.1)) * np.ones(1))
-    return kwargs
-
-
-def feature_set_of(hp: dict[str, Any]) -> str:
-    """The ``feature_set`` of ``AbsorberFeatures`` in rl-zoo3's ``env_wrapper`` entry ("basic" by default).
-
-    rl-zoo3 takes a class path, or a list of class paths and ``{class path: kwargs}`` dicts.
-    """
-    from .features import check_feature_set
-
-    spec = hp.get("env_wrapper")
-    entries = spec if isinstance(spec, list) else [spec]
-    for entry in entries:
-        if isinstance(entry, dict):
-            for path, kwargs in entry.items():
-                if str(path).endswith("AbsorberFeatures") and kwargs:
-                    return check_feature_set(str(kwargs.get("feature_set", "basic")))
-    return "basic"
-
-
-def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", valve_increment: float = 0.0,
-                 feature_set: str = "basic", valve_action: str = "absolute", realism_mix: Any = None,
-                 peak_reward: float = 0.0, **env_kwargs: Any):
-    """The training vec env before normalisation: native (or DummyVecEnv) -> monitor -> features -> stack."""
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor
-
-    from .features import AbsorberFeatures, VecAbsorberFeatures
-    from .vec_adapter import NativeVecEnv
-
-    if vec == "native":
-        native = NativeVecEnv(n_envs, seed=seed, **env_kwargs)
-        if realism_mix is not None:  # domain randomisation over realism (agents/realism_mix.py)
-            from .realism_mix import install_realism_mix
-
-            install_realism_mix(native.venv, realism_mix)
-        base = native.venv.unwrapped
-        venv = VecMonitor(native)
-        if peak_reward:  # a reward term on the peak force (agents/peak_reward.py); VecMonitor logs the env's
-            from .peak_reward import VecPeakReward
-
-            venv = VecPeakReward(venv, base.simulator, peak_reward)
-        if valve_increment:
-            from .actions import VecIncrementalValve
-
-            venv = VecIncrementalValve(venv, base.valve_area_max, float(valve_increment))
-        if valve_action != "absolute":
-            from .actions import VecValveMap
-
-            venv = VecValveMap(venv, base.absorber, valve_action, base.config.control_period_s)
-        venv = VecAbsorberFeatures(venv, absorber=base.absorber, feature_set=feature_set,
-                                   control_period_s=base.config.control_period_s)
-    elif vec == "dummy":
-        import gymnasium as gym
-        from stable_baselines3.common.monitor import Monitor
-
-        def make(i: int):
-            return lambda: AbsorberFeatures(Monitor(gym.make(ENV_ID, **env_kwargs)), feature_set)
-
-        venv = DummyVecEnv([make(i) for i in range(n_envs)])
-        venv.seed(seed)
-    else:
-        raise ValueError(f"vec must be 'native' or 'dummy', got {vec!r}")
-    if (realism_mix is not None or peak_reward) and vec != "native":
-        raise ValueError("realism_mix and peak_reward need the native vector env (--vec native)")
-    if frame_stack > 1:
-        venv = VecFrameStack(venv, n_stack=frame_stack)
-    return venv
-
-
-def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    write(tmp)
-    os.replace(tmp, path)
-
-
-def save_run(model: Any, venv: Any, out: Path, meta: dict[str, Any], replay: bool) -> None:
-    """Model, normalisation, metadata (and replay buffer) into ``out``, each written atomically."""
-    out.mkdir(parents=True, exist_ok=True)
-    # SB3 appends ".zip" unless the name ends with it, so the temporary name keeps the suffix.
-    tmp_model = out / "model.tmp.zip"
-    model.save(str(tmp_model))
-    os.replace(tmp_model, out / "model.zip")
-    _atomic_write(out / JSON_NAME, lambda p: save_stats(venv, p))
-    if replay and getattr(model, "replay_buffer", None) is not None:
-        from .replay_buffer import NPZ_NAME, save_buffer
-
-        # np.savez appends ".npz" to a path without it: the temporary name keeps the suffix.
-        tmp = out / "replay_buffer.tmp.npz"
-        save_buffer(model.replay_buffer, tmp)
-        os.replace(tmp, out / NPZ_NAME)
-    meta = {**meta, "num_timesteps": int(model.num_timesteps)}
-    _atomic_write(out / "agent.json", lambda p: p.write_text(json.dumps(meta, indent=2)))
 
 
 def train(

@@ -57,7 +57,7 @@ def zoo_command(args: argparse.Namespace) -> list[str]:
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')} must be an integer >= 1, got {getattr(args, name)}")
     from .literal_kwargs import check_zoo_section
-    from .train import HYPERPARAMS_DIR, load_hyperparams
+    from .zoo_config import HYPERPARAMS_DIR, load_hyperparams
 
     conf = Path(args.conf_file) if args.conf_file else HYPERPARAMS_DIR / f"{args.algo}.yml"
     if not conf.is_file():

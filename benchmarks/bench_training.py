@@ -24,7 +24,8 @@ def measure(algo: str, vec: str, steps: int, n_envs: int) -> float:
 
     from impact_gym.agents.literal_kwargs import parse_kwargs
     from impact_gym.agents.policy import algo_class
-    from impact_gym.agents.train import algo_kwargs_from, load_hyperparams, make_vec_env
+    from impact_gym.agents.training_env import make_vec_env
+    from impact_gym.agents.zoo_config import algo_kwargs_from, load_hyperparams
 
     torch.set_num_threads(1)
     hp = load_hyperparams(algo)
@@ -50,7 +51,7 @@ def main() -> int:
     args = p.parse_args()
     rows = []
     for algo, steps in (("ppo", args.ppo_steps), ("sac", args.sac_steps)):
-        from impact_gym.agents.train import load_hyperparams
+        from impact_gym.agents.zoo_config import load_hyperparams
 
         n_envs = int(load_hyperparams(algo).get("n_envs", 1))
         native = measure(algo, "native", steps, n_envs)

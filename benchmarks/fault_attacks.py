@@ -85,7 +85,7 @@ def code_execution_attacks(work: Path) -> list[dict[str, Any]]:
     from hostile import hostile_yaml, serialized_zip, torch_zip, write_pickle
 
     import impact_gym
-    from impact_gym.agents.train import load_hyperparams
+    from impact_gym.agents.zoo_config import load_hyperparams
 
     clean = _model(work)
     scen = work / "one.json"

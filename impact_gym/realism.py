@@ -65,6 +65,9 @@ of the vector env equals a single env seeded ``seed + i``. At every reset that g
 order, the episode's ranges, the fault, the biases and a 64-bit noise key (``sensors.py``). The values drawn
 for the current episode of env ``i`` are ``env.unwrapped.simulator.realism.draws[i]`` (a ``RealismDraw``;
 privileged, for analysis: a controller must not read them).
+
+This module is the schema (``RealismParams``, ``RealismDraw``, the profiles); the checks of the fields are in
+``impact_gym.realism_fields``, the runtime batch and the realism generator in ``impact_gym.realism_batch``.
 """
 
 from __future__ import annotations
@@ -76,86 +79,24 @@ from typing import Any
 
 import numpy as np
 
-from .observation import N_OBS, OBS_FIELDS
-from .physics.params import P_LEAK_AREA
-from .sensors import SensorBatch
-from .valve import FAULT_NONE, FAULT_REDUCED, FAULT_STUCK, ValveBatch
+from .observation import N_OBS
+from .realism_fields import (
+    CHANNEL_FIELDS,
+    INT_RANGE_FIELDS,
+    PROBABILITY_FIELDS,
+    RANGE_FIELDS,
+    Channels,
+    IntRange,
+    Range,
+    check_channels,
+    check_int_range,
+    check_number,
+    check_range,
+)
+from .valve import FAULT_NONE, FAULT_REDUCED, FAULT_STUCK
 
-Range = tuple[float, float]
-IntRange = tuple[int, int]
-Channels = tuple[float, ...]
 ZERO_CHANNELS: Channels = (0.0,) * N_OBS
-REALISM_SPAWN_KEY = 0x5E45  # spawn-key word of the realism generator in the env's seed sequence
 FAULT_NAMES = {FAULT_NONE: "none", FAULT_STUCK: "stuck", FAULT_REDUCED: "reduced_max"}
-
-# Accepted values of the range fields: (low, high, unit) and the integer ones.
-_RANGES: dict[str, tuple[float, float, str]] = {
-    "noise_scale": (0.0, 10.0, ""),
-    "accel_filter_tau_s": (0.0, 0.1, " s"),
-    "valve_tau_s": (0.0, 0.1, " s"),
-    "valve_full_stroke_time_s": (0.0, 1.0, " s"),
-    "valve_min_opening_frac": (0.0, 1.0, " (fraction of A_max)"),
-    "leak_area_m2": (0.0, 1e-4, " m^2"),
-    "fault_time_s": (0.0, 10.0, " s"),
-    "fault_max_opening_frac": (0.0, 1.0, " (fraction of A_max)"),
-}
-_INT_RANGES: dict[str, tuple[int, int]] = {"sensor_delay_steps": (0, 100), "valve_dead_steps": (0, 100)}
-_CHANNELS = ("noise_std", "bias", "quantization")
-_PROBABILITIES = ("p_valve_stuck", "p_valve_reduced")
-
-
-def _number(owner: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{owner} must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{owner} must be finite, got {value!r}")
-    return value
-
-
-def _range(name: str, value: Any) -> Range:
-    lo_ok, hi_ok, unit = _RANGES[name]
-    accepted = f"a number or a (low, high) pair within [{lo_ok:g}, {hi_ok:g}]{unit}"
-    pair = (value, value) if not isinstance(value, (tuple, list, np.ndarray)) else tuple(value)
-    if len(pair) != 2:
-        raise ValueError(f"realism.{name} must be {accepted}, got {value!r}")
-    lo, hi = (_number(f"realism.{name}", v) for v in pair)
-    if not (lo_ok <= lo <= hi <= hi_ok):
-        raise ValueError(f"realism.{name} must be {accepted} with low <= high, got {value!r}")
-    return (lo, hi)
-
-
-def _int_range(name: str, value: Any) -> IntRange:
-    lo_ok, hi_ok = _INT_RANGES[name]
-    accepted = f"an integer or a (low, high) pair of integers within [{lo_ok}, {hi_ok}] control periods"
-    pair = (value, value) if not isinstance(value, (tuple, list, np.ndarray)) else tuple(value)
-    if len(pair) != 2:
-        raise ValueError(f"realism.{name} must be {accepted}, got {value!r}")
-    out = []
-    for v in pair:
-        if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
-            raise ValueError(f"realism.{name} must be {accepted}, got {value!r}")
-        out.append(int(v))
-    lo, hi = out
-    if not (lo_ok <= lo <= hi <= hi_ok):
-        raise ValueError(f"realism.{name} must be {accepted} with low <= high, got {value!r}")
-    return (lo, hi)
-
-
-def _channels(name: str, value: Any) -> Channels:
-    accepted = f"{N_OBS} numbers >= 0 (SI units, OBS_FIELDS order) or a dict keyed by {list(OBS_FIELDS)}"
-    if isinstance(value, Mapping):
-        unknown = sorted(set(value) - set(OBS_FIELDS))
-        if unknown:
-            raise ValueError(f"realism.{name}: unknown channel(s) {unknown}; channels are {list(OBS_FIELDS)}")
-        value = tuple(value.get(c, 0.0) for c in OBS_FIELDS)
-    if not isinstance(value, (tuple, list, np.ndarray)) or len(value) != N_OBS:
-        raise ValueError(f"realism.{name} must be {accepted}, got {value!r}")
-    out = tuple(_number(f"realism.{name}[{OBS_FIELDS[j]}]", v) for j, v in enumerate(value))
-    for j, v in enumerate(out):
-        if v < 0.0:
-            raise ValueError(f"realism.{name}[{OBS_FIELDS[j]}] must be >= 0, got {v!r} (accepted: {accepted})")
-    return out
 
 
 def _pick(r: Range, u: float) -> float:
@@ -210,14 +151,14 @@ class RealismParams:
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        for name in _CHANNELS:
-            set_(self, name, _channels(name, getattr(self, name)))
-        for name in _RANGES:
-            set_(self, name, _range(name, getattr(self, name)))
-        for name in _INT_RANGES:
-            set_(self, name, _int_range(name, getattr(self, name)))
-        for name in _PROBABILITIES:
-            p = _number(f"realism.{name}", getattr(self, name))
+        for name in CHANNEL_FIELDS:
+            set_(self, name, check_channels(name, getattr(self, name)))
+        for name in RANGE_FIELDS:
+            set_(self, name, check_range(name, getattr(self, name)))
+        for name in INT_RANGE_FIELDS:
+            set_(self, name, check_int_range(name, getattr(self, name)))
+        for name in PROBABILITY_FIELDS:
+            p = check_number(f"realism.{name}", getattr(self, name))
             if not 0.0 <= p <= 1.0:
                 raise ValueError(f"realism.{name} must be a probability in [0, 1], got {p!r}")
             set_(self, name, p)
@@ -334,64 +275,3 @@ REALISM_PROFILES: dict[str, RealismParams] = {
         fault_max_opening_frac=(0.3, 0.7),
     ),
 }
-
-
-def derive_generator(parent: np.random.Generator) -> np.random.Generator:
-    """The realism generator of an env: a child of ``parent``'s seed sequence, without drawing from ``parent``."""
-    ss = getattr(parent.bit_generator, "seed_seq", None)
-    if not isinstance(ss, np.random.SeedSequence):  # not built from a seed sequence: take a seed from it instead
-        ss = np.random.SeedSequence(int(parent.integers(0, 2**63)))
-    child = np.random.SeedSequence(
-        ss.entropy, spawn_key=(*ss.spawn_key, REALISM_SPAWN_KEY), pool_size=ss.pool_size
-    )
-    return np.random.Generator(np.random.PCG64(child))
-
-
-class RealismBatch:
-    """Valves, sensors and leakage of ``n`` absorbers; used by ``AbsorberBatch`` only when not ideal."""
-
-    def __init__(self, n: int, params: RealismParams, valve_area_max_m2: float, control_period_s: float) -> None:
-        self.n = n
-        self.params = params
-        self.valve = ValveBatch(n, valve_area_max_m2, control_period_s, params.valve_dead_steps[1])
-        self.sensors = SensorBatch(n, control_period_s, np.array(params.quantization), params.sensor_delay_steps[1])
-        self.draws: list[RealismDraw | None] = [None] * n
-        self._parents: list[np.random.Generator | None] = [None] * n
-        self._rngs: list[np.random.Generator | None] = [None] * n
-
-    @classmethod
-    def create(cls, params: RealismParams | None, n: int, valve_area_max_m2: float,
-               control_period_s: float) -> RealismBatch | None:
-        """The batch for ``params``, or None when they have no effect (the ideal path)."""
-        if params is None or params.is_ideal:
-            return None
-        return cls(n, params, valve_area_max_m2, control_period_s)
-
-    def generator(self, i: int, parent: np.random.Generator | None) -> np.random.Generator:
-        """Env ``i``'s realism generator, derived anew whenever its ``np_random`` was replaced (reseeded)."""
-        if parent is not None and parent is not self._parents[i]:
-            self._parents[i] = parent
-            self._rngs[i] = derive_generator(parent)
-        if self._rngs[i] is None:
-            self._rngs[i] = np.random.default_rng()
-        return self._rngs[i]
-
-    def load(self, i: int, parent_rng: np.random.Generator | None, batch: Any) -> None:
-        """Draw env ``i``'s episode realism; set its leak, valve and sensors, and measure its reset observation."""
-        d = self.params.sample(self.generator(i, parent_rng))
-        self.draws[i] = d
-        batch.prm[i, P_LEAK_AREA] = d.leak_area_m2
-        fault = {v: k for k, v in FAULT_NAMES.items()}[d.fault]
-        batch.area[i] = self.valve.load(i, d.valve_tau_s, d.valve_full_stroke_time_s, d.valve_min_opening_frac,
-                                        d.valve_dead_steps, fault, d.fault_time_s, d.fault_max_opening_frac)
-        self.sensors.load(i, np.array(d.noise_std), np.array(d.bias), d.accel_filter_tau_s, d.sensor_delay_steps,
-                          d.noise_key)
-        self.sensors.measure(batch.state, batch.out, batch.area, batch.obs, row=i)
-
-    def actuate(self, command_m2: np.ndarray, time_s: np.ndarray) -> np.ndarray:
-        """Valve areas the kernel holds over the coming step [m^2] for the commanded ones."""
-        return self.valve.step(command_m2, time_s)
-
-    def sense(self, batch: Any) -> None:
-        """Replace every row of ``batch.obs`` by its measured observation after a step."""
-        self.sensors.measure(batch.state, batch.out, batch.area, batch.obs)

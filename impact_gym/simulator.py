@@ -46,7 +46,8 @@ from .physics.params import (
     absorber_row,
     initial_state,
 )
-from .realism import RealismBatch, RealismParams
+from .realism import RealismParams
+from .realism_batch import RealismBatch
 from .reward import (
     RewardParams,
     end_rewards,

@@ -15,8 +15,9 @@ import yaml
 
 import impact_gym
 from impact_gym.agents.policy import AgentController
-from impact_gym.agents.train import HYPERPARAMS_DIR, load_hyperparams, train
+from impact_gym.agents.train import train
 from impact_gym.agents.vec_adapter import NativeVecEnv
+from impact_gym.agents.zoo_config import HYPERPARAMS_DIR, load_hyperparams
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 REPO = Path(__file__).resolve().parents[1]
@@ -356,7 +357,7 @@ def test_hold_relative_actions_scale_the_hold_opening(tmp_path: Path) -> None:
 
 
 def test_feature_set_comes_from_the_rl_zoo_env_wrapper_entry() -> None:
-    from impact_gym.agents.train import feature_set_of
+    from impact_gym.agents.zoo_config import feature_set_of
 
     assert feature_set_of({}) == "basic"
     assert feature_set_of({"env_wrapper": "impact_gym.agents.features.AbsorberFeatures"}) == "basic"
@@ -370,7 +371,7 @@ def test_feature_set_comes_from_the_rl_zoo_env_wrapper_entry() -> None:
 def test_experiment_configs_parse(path: Path) -> None:
     """The README's experiment configs load, and their feature set and valve action are known ones."""
     from impact_gym.agents.actions import check_valve_action
-    from impact_gym.agents.train import algo_kwargs_from, feature_set_of
+    from impact_gym.agents.zoo_config import algo_kwargs_from, feature_set_of
 
     hp = load_hyperparams(path.stem.split("_")[0], path)
     assert feature_set_of(hp) in ("model", "eppc")

@@ -28,7 +28,7 @@ from impact_gym.physics.params import (
     absorber_row,
     initial_state,
 )
-from impact_gym.realism import derive_generator
+from impact_gym.realism_batch import derive_generator
 from impact_gym.sensors import gaussian
 from impact_gym.valve import _advance
 from impact_gym.vector_env import PARALLEL_MIN_ENVS

@@ -17,7 +17,8 @@ import impact_gym
 from impact_gym.agents import realism_mix as rm
 from impact_gym.agents.policy import AgentController
 from impact_gym.agents.realism_mix import MixedRealismBatch, RealismMix, install_realism_mix, run_realism_mix
-from impact_gym.agents.train import load_hyperparams, train
+from impact_gym.agents.train import train
+from impact_gym.agents.zoo_config import load_hyperparams
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 MIX = {"ideal": 0.2, "lab": 0.4, "harsh": 0.4}

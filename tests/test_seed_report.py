@@ -12,7 +12,8 @@ import yaml
 import impact_gym
 from impact_gym.agents.seed_eval import evaluate_run, policies_of
 from impact_gym.agents.seed_report import goals, markdown, report
-from impact_gym.agents.train import load_hyperparams, train
+from impact_gym.agents.train import train
+from impact_gym.agents.zoo_config import load_hyperparams
 from impact_gym.baselines.seed_stats import iqm
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")

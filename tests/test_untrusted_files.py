@@ -162,7 +162,7 @@ def test_trust_model_is_the_only_way_and_it_warns(clean_zip: Path, marker: Path,
 
 
 def test_hostile_yaml_runs_no_shell_command(marker: Path, tmp_path: Path, capsys) -> None:
-    from impact_gym.agents.train import load_hyperparams
+    from impact_gym.agents.zoo_config import load_hyperparams
 
     base = load_hyperparams("ppo")
     for field in ("policy_kwargs", "normalize"):
@@ -244,7 +244,7 @@ def test_tune_hands_rl_zoo3_only_data(marker: Path, tmp_path: Path, capsys) -> N
     names: the file is vetted first (refused in one line before rl-zoo3 starts; nothing runs)."""
     import yaml
 
-    from impact_gym.agents.train import load_hyperparams
+    from impact_gym.agents.zoo_config import load_hyperparams
 
     base = load_hyperparams("ppo")
     tune = ["tune", "--storage", f"sqlite:///{tmp_path / 'db.sqlite'}", "--study-name", "s", "--timesteps", "64",
