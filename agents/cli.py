@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-ALGOS = ("ppo", "sac", "td3", "tqc")
+from .algos import ALGOS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -97,3 +97,11 @@ def _run_tune(args: argparse.Namespace) -> int:
     from .tune import run_tune
 
     return run_tune(args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m impact_gym.agents``: the ``train`` subcommand alone."""
+    parser = argparse.ArgumentParser(prog="python -m impact_gym.agents",
+                                     description="Train a stable-baselines3 agent (PPO, SAC, TD3, TQC) on the env.")
+    add_arguments(parser)
+    return _run(parser.parse_args(argv))

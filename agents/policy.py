@@ -22,26 +22,11 @@ from typing import Any
 import numpy as np
 
 from .actions import VALVE_MAPS, absolute_action, check_valve_action
-from .cli import ALGOS
+from .algos import ALGOS, algo_class
 from .features import absorber_features, check_feature_set, feature_width
 from .normalization import load_stats
 from .sb3_zip import load_model, read_data
 from .trust import UntrustedFileError
-
-
-def algo_class(name: str):
-    """The SB3 (or sb3-contrib) class of an algorithm name."""
-    name = name.lower()
-    if name == "tqc":
-        from sb3_contrib import TQC
-
-        return TQC
-    import stable_baselines3 as sb3
-
-    classes = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}
-    if name not in classes:
-        raise ValueError(f"algo must be one of {list(ALGOS)}, got {name!r}")
-    return classes[name]
 
 
 def _algos_by_policy(model_path: Path) -> list[str]:

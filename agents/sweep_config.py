@@ -29,7 +29,7 @@ from typing import Any
 
 from impact_gym.baselines.tracks import TRACK_EPISODES, TRACKS
 
-from .cli import ALGOS
+from .algos import ALGOS
 
 TRACK_NAMES = tuple(TRACKS)
 KEYS = ("algo", "hyperparams", "timesteps", "n_envs", "eval_freq", "eval_episodes", "grid", "heldout")

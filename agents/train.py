@@ -1,6 +1,6 @@
 """Train a stable-baselines3 agent on the optimal-path reward (``impact-gym train``).
 
-Also ``python -m impact_gym.agents.train``. The loop: the hyperparameters of an rl-zoo3 YAML
+Also ``python -m impact_gym.agents`` (``impact_gym.agents.cli.main``). The loop: the hyperparameters of an rl-zoo3 YAML
 (``impact_gym.agents.zoo_config``), the training env (``impact_gym.agents.training_env``) with ``VecNormalize``
 (observations only), a new model or one resumed from a run directory, ``learn`` with the checkpoint and suite
 evaluation callbacks (``impact_gym.agents.callbacks``), and the final checkpoint (``impact_gym.agents.checkpoints``:
@@ -24,9 +24,10 @@ from pathlib import Path
 
 from impact_gym import ENV_ID
 
+from .algos import ALGOS, algo_class
 from .checkpoints import save_run
 from .literal_kwargs import parse_kwargs
-from .policy import ALGOS, AgentController, algo_class
+from .policy import AgentController
 from .training_env import make_vec_env
 from .zoo_config import algo_kwargs_from, feature_set_of, load_hyperparams, normalize_kwargs
 
@@ -177,15 +178,3 @@ def run_from_args(args: argparse.Namespace) -> int:
     agent = AgentController.load(out)
     print(f"saved {agent.meta['algo']} agent after {agent.model.num_timesteps} steps to {out}")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    from .cli import add_arguments
-
-    parser = argparse.ArgumentParser(prog="python -m impact_gym.agents.train", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    return run_from_args(parser.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

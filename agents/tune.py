@@ -22,7 +22,7 @@ from typing import Any
 
 from impact_gym import ENV_ID
 
-from .cli import ALGOS
+from .algos import ALGOS
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:

@@ -74,10 +74,10 @@ def _demo_controllers() -> tuple[str, ...]:
     files are there."""
     import importlib.util
 
-    from .controllers import PRETRAINED
+    from .controllers import model_file
 
     rl = importlib.util.find_spec("stable_baselines3") is not None
-    return tuple(c for c in DEMO_CONTROLLERS if c not in PRETRAINED or (rl and PRETRAINED[c].is_file()))
+    return tuple(c for c in DEMO_CONTROLLERS if model_file(c) is None or (rl and model_file(c).is_file()))
 DEMO_RANDOM_EPISODES = 50
 DEMO_RANDOM_FIGURES = 6
 

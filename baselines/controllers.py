@@ -1,188 +1,178 @@
-"""Controller registry: ``make_controller(name_or_path, env)`` for the harness and the CLI.
+"""The controller registry: controllers by name, registered by string entry point as Gymnasium registers envs.
 
-| name            | controller                                                      | module (``impact_gym.*``)|
-|-----------------|-----------------------------------------------------------------|----------------------|
-| ``eppc``        | EPPC, sub-optimal analytical strategy (paper section 4)         | ``baselines.eppc``|
-| ``eppc-optimal``| EPPC, optimal strategy with numerical prediction (Eq. 53)       | ``baselines.eppc``|
-| ``eppc-contact``| EPPC with a contact observer that identifies object II          | ``baselines.eppc_contact``|
-| ``eppc-robust`` | EPPC on the state estimator, with the valve's lag, rate, faults | ``baselines.eppc_robust``|
-| ``hpc``         | hybrid prediction control, digital (on/off, hysteresis)         | ``baselines.hpc``|
-| ``hpc-analog``  | hybrid prediction control, analogue (proportional)              | ``baselines.hpc``|
-| ``hpc-robust``  | hpc-analog on the state estimator, with the valve's lag and rate | ``baselines.hpc_robust``|
-| ``passive``     | fixed opening 7.3 mm^2                                          | ``baselines.passive``|
-| ``passive-tuned``| fixed opening with the lowest nominal peak force (cached search)| ``baselines.passive``|
-| ``oracle``      | privileged closed-then-hold on the true model (the reference)   | ``baselines.oracle``|
-| ``oracle-reactive`` | the same, reacting to a bounced object II's return (no anticipation) | ``baselines.oracle``|
-| ``oracle-realism`` | the oracle through the episode's own valve and leak | ``baselines.oracle_realism``|
-| ``PATH.zip``    | a stable-baselines3 model (PPO, SAC, TD3 or sb3-contrib TQC)    | ``agents.policy``|
-| ``pretrained``  | ``agents/pretrained/model.zip``: PPO correcting EPPC (residual) | ``agents.policy``|
-| ``pretrained-ppo`` | ``agents/pretrained_ppo/model.zip``: PPO alone               | ``agents.policy``|
-| ``pretrained-robust`` | ``agents/pretrained_robust``: PPO fine-tuned under ideal/lab/harsh | ``agents.policy``|
+``register(name, entry_point="module:attr", **kwargs)`` records where a controller comes from without importing
+it; ``make_controller(name_or_path, env, **kwargs)`` imports the entry point then and builds the controller for
+``env`` (a class with ``from_env(env, **kwargs)``, or a function ``(env, **kwargs) -> controller``). Learned
+controllers register their loader the same way (``MODEL_LOADER``: a model path or run directory ->
+controller), so the harness reaches the agents only through a string and never imports them.
+
+| name                | controller                                                | entry point                      |
+|---------------------|-----------------------------------------------------------|----------------------------------|
+| ``eppc``            | EPPC, sub-optimal analytical strategy (paper section 4)   | ``eppc:EPPC``                    |
+| ``eppc-optimal``    | EPPC, optimal strategy with numerical prediction (Eq. 53) | ``eppc:EPPCOptimal``             |
+| ``eppc-contact``    | EPPC with a contact observer that identifies object II    | ``eppc_contact:EPPCContact``     |
+| ``eppc-robust``     | EPPC on the state estimator, the valve's lag, rate, faults | ``eppc_robust:EPPCRobust``       |
+| ``hpc``             | hybrid prediction control, digital (on/off, hysteresis)   | ``hpc:HPC``                      |
+| ``hpc-analog``      | hybrid prediction control, analogue (proportional)        | ``hpc:HPCAnalog``                |
+| ``hpc-robust``      | hpc-analog on the state estimator, the valve's lag, rate  | ``hpc_robust:HPCAnalogRobust``   |
+| ``passive``         | fixed opening 7.3 mm^2                                    | ``passive:Passive``              |
+| ``passive-tuned``   | fixed opening, lowest nominal peak force (cached search)  | ``passive_tuning:tuned_passive`` |
+| ``oracle``          | privileged closed-then-hold on the true model (reference) | ``oracle:Oracle``                |
+| ``oracle-reactive`` | the same, reacting to a bounced object II's return only   | ``oracle:Oracle``                |
+| ``oracle-realism``  | the oracle through the episode's own valve and leak       | ``oracle_realism:RealismOracle`` |
+| ``pretrained``      | ``agents/pretrained/``: PPO correcting EPPC (residual)    | ``MODEL_LOADER``                 |
+| ``pretrained-ppo``  | ``agents/pretrained_ppo/``: PPO alone                     | ``MODEL_LOADER``                 |
+| ``pretrained-robust``| ``agents/pretrained_robust/``: PPO tuned on ideal/lab/harsh | ``MODEL_LOADER``          |
+| ``PATH.zip``, DIR   | an SB3 model or run directory (PPO, SAC, TD3, TQC)        | ``MODEL_LOADER``                 |
+
+The entry points of the scripted controllers are modules of ``impact_gym.baselines``.
 
 Every controller is built for the env it will run in (valve range, control period, nominal absorber; the
 oracle also keeps the env to read its true state) and is called through the same SB3-style
-``predict(obs, state, episode_start, deterministic)``, scripted or learned.
-
-SB3 models (``PATH.zip``, a run directory holding ``model.zip``, the shipped agents ``pretrained`` and
-``pretrained-ppo``) are loaded by ``impact_gym.agents.policy.AgentController.load``, the one loader of the project: with
-an ``agent.json`` beside the zip (a run directory of ``impact_gym.agents.train``, or ``agents/pretrained/``:
-``model.zip``, ``vecnormalize.json``, ``agent.json``) it rebuilds the training preprocessing (features, valve map,
-frame stack, normalisation), with the control period of the env it is built for (an ``eppc`` feature or
-``eppc-residual`` map runs EPPC for that env, as the ``eppc`` controller would); a bare zip is taken as a policy
-of the raw observation (no features, no frame stack), its algorithm found by trying PPO, SAC, TD3 and TQC in
-turn (the one its policy names first), normalised by a ``vecnormalize.json`` beside it if there is one. No code
-from these files runs (``docs/security.md``): a pickled ``vecnormalize.pkl``, or a zip entry that only
-unpickling can read, is refused unless ``trust_model=True`` (``--trust-model``). This module adds clear
-errors: no such file, not a loadable SB3 model, a model whose input or action shape does not fit the env
-(naming both shapes), an unreadable or mismatched normalisation file, and the missing ``[rl]`` extras.
+``predict(obs, state, episode_start, deterministic)``, scripted or learned. SB3 models are loaded by
+``impact_gym.agents.loader.load_sb3_controller`` (its docstring: what it rebuilds, the errors it gives, and why
+model files are data: a pickled part only with ``trust_model=True``, ``docs/security.md``).
 """
 
 from __future__ import annotations
 
-import json
+import importlib
+import importlib.util
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+#: The loader of learned controllers: ``(model path or run directory, env) -> controller``.
+MODEL_LOADER = "impact_gym.agents.loader:load_sb3_controller"
 
-SCRIPTED: tuple[str, ...] = ("eppc", "eppc-optimal", "eppc-contact", "eppc-robust", "hpc", "hpc-analog",
-                             "hpc-robust", "passive", "passive-tuned", "oracle", "oracle-reactive", "oracle-realism")
-_AGENTS_DIR = Path(__file__).resolve().parent.parent / "agents"
-#: The shipped agents by controller name (the Agents section of the README).
-PRETRAINED: dict[str, Path] = {
-    "pretrained": _AGENTS_DIR / "pretrained" / "model.zip",
-    "pretrained-ppo": _AGENTS_DIR / "pretrained_ppo" / "model.zip",
-    "pretrained-robust": _AGENTS_DIR / "pretrained_robust" / "model.zip",
-}
-SB3_ALGOS: tuple[str, ...] = ("PPO", "SAC", "TD3", "TQC")
+
+@dataclass(frozen=True)
+class ControllerSpec:
+    """A registered controller: where it comes from and the keyword arguments it is built with.
+
+    ``model_file``: for a shipped learned controller, its model as ``"package:relative/path"`` (built by
+    ``MODEL_LOADER`` from that file; found without importing the package)."""
+
+    name: str
+    entry_point: str
+    kwargs: dict[str, Any] = field(default_factory=dict)
+    model_file: str | None = None
+
+
+_REGISTRY: dict[str, ControllerSpec] = {}
+
+
+def register(name: str, entry_point: str, *, model_file: str | None = None, **kwargs: Any) -> None:
+    """Register controller ``name`` (``entry_point``: ``"module:attr"``; ``kwargs`` given to it on every build)."""
+    module, sep, attr = entry_point.partition(":")
+    if not sep or not module or not attr:
+        raise ValueError(f"register({name!r}): entry_point must be 'module:attr', got {entry_point!r}")
+    if name in _REGISTRY:
+        raise ValueError(f"controller {name!r} is already registered (entry point {_REGISTRY[name].entry_point})")
+    _REGISTRY[name] = ControllerSpec(name, entry_point, dict(kwargs), model_file)
+
+
+def registered() -> dict[str, ControllerSpec]:
+    """Every registered controller by name, in registration order."""
+    return dict(_REGISTRY)
 
 
 def available_controllers() -> list[str]:
     """Names ``make_controller`` accepts besides model paths."""
-    return [*SCRIPTED, *PRETRAINED]
+    return list(_REGISTRY)
 
 
-def _scripted(name: str, env: Any, **kwargs: Any) -> Any:
-    if name in ("eppc", "eppc-optimal"):
-        try:
-            from .eppc import EPPC, EPPCOptimal
-        except ImportError as exc:  # the EPPC module is written separately
-            raise ValueError(f"controller {name!r} is not available: impact_gym.baselines.eppc failed to import "
-                             f"({exc})") from exc
-        return (EPPC if name == "eppc" else EPPCOptimal).from_env(env, **kwargs)
-    if name == "eppc-contact":
-        from .eppc_contact import EPPCContact
+def scripted_controllers() -> list[str]:
+    """The registered controllers that are not learned (no model file)."""
+    return [n for n, s in _REGISTRY.items() if s.model_file is None and s.entry_point != MODEL_LOADER]
 
-        return EPPCContact.from_env(env, **kwargs)
-    if name == "eppc-robust":
-        from .eppc_robust import EPPCRobust
 
-        return EPPCRobust.from_env(env, **kwargs)
-    if name == "hpc":
-        from .hpc import HPC
+def model_file(name: str) -> Path | None:
+    """The model file of a shipped learned controller (``None`` for the others), found without importing it."""
+    spec = _REGISTRY.get(name)
+    if spec is None or spec.model_file is None:
+        return None
+    package, _, rel = spec.model_file.partition(":")
+    found = importlib.util.find_spec(package)
+    if found is None or not found.submodule_search_locations:
+        return Path(rel)
+    return Path(next(iter(found.submodule_search_locations))) / rel
 
-        return HPC.from_env(env, **kwargs)
-    if name == "hpc-analog":
-        from .hpc import HPCAnalog
 
-        return HPCAnalog.from_env(env, **kwargs)
-    if name == "hpc-robust":
-        from .hpc_robust import HPCAnalogRobust
+def load_entry_point(entry_point: str) -> Any:
+    """The object an entry point ``"module:attr"`` names (imported now)."""
+    module, _, attr = entry_point.partition(":")
+    obj: Any = importlib.import_module(module)
+    for part in attr.split("."):
+        obj = getattr(obj, part)
+    return obj
 
-        return HPCAnalogRobust.from_env(env, **kwargs)
-    if name == "passive":
-        from .passive import Passive
 
-        return Passive.from_env(env, **kwargs)
-    if name == "passive-tuned":
-        from .passive import PassiveTuned
+def _build(target: Any, env: Any, kwargs: dict[str, Any]) -> Any:
+    from_env = getattr(target, "from_env", None)
+    return from_env(env, **kwargs) if from_env is not None else target(env, **kwargs)
 
-        return PassiveTuned.from_env(env, **kwargs)
-    if name in ("oracle", "oracle-reactive"):
-        from .oracle import Oracle
 
-        return Oracle.from_env(env, anticipate=name == "oracle", **kwargs)
-    if name == "oracle-realism":
-        from .oracle_realism import RealismOracle
-
-        return RealismOracle.from_env(env, **kwargs)
-    raise AssertionError(name)
+def check_controller(name_or_path: str | Path) -> Path | None:
+    """``make_controller``'s checks that need no building: a registered name, a shipped agent whose model file is
+    there, or an existing model path; ``ValueError`` otherwise. Returns the model file of a learned controller."""
+    key = str(name_or_path)
+    spec = _REGISTRY.get(key)
+    if spec is not None and spec.model_file is not None:
+        path = model_file(key)
+        if path is None or not path.is_file():
+            raise ValueError(f"controller {key!r}: no pretrained agent at {path} (it ships with the agents package "
+                             "once trained; train one or pass a model path PATH.zip)")
+        return path
+    if spec is not None:
+        return None
+    path = Path(key)
+    if path.suffix == ".zip" or path.is_dir() or path.exists():
+        zip_path = path / "model.zip" if path.is_dir() else path
+        if not zip_path.is_file():
+            raise ValueError(f"no SB3 model file at {zip_path}")
+        return path
+    raise ValueError(f"unknown controller {key!r}: expected one of {available_controllers()} or the path of an SB3 "
+                     "model (.zip)")
 
 
 def make_controller(name_or_path: str | Path, env: Any, trust_model: bool = False, **kwargs: Any) -> Any:
-    """A controller for ``env`` by registry name or SB3 model path (module table); clear errors otherwise.
+    """A controller for ``env`` by registered name or SB3 model path (module table); clear errors otherwise.
 
-    ``trust_model``: a model file may also hold pickled content (module docstring; ``--trust-model``)."""
-    spec = str(name_or_path)
-    if spec in SCRIPTED:
-        return _scripted(spec, env, **kwargs)
-    if spec in PRETRAINED:
-        if not PRETRAINED[spec].is_file():
-            raise ValueError(
-                f"controller {spec!r}: no pretrained agent at {PRETRAINED[spec]} (it ships with the agents "
-                "package once trained; train one or pass a model path PATH.zip)"
-            )
-        return load_sb3_controller(PRETRAINED[spec], env)
-    path = Path(spec)
-    if path.suffix == ".zip" or path.is_dir() or path.exists():
-        return load_sb3_controller(path, env, trust_model=trust_model)
-    raise ValueError(
-        f"unknown controller {spec!r}: expected one of {available_controllers()} or the path of an SB3 model "
-        "(.zip)"
-    )
+    ``trust_model``: a model file (not a shipped agent) may also hold pickled content (``--trust-model``)."""
+    key = str(name_or_path)
+    path = check_controller(key)
+    spec = _REGISTRY.get(key)
+    if spec is not None and spec.model_file is None:
+        return _build(_load(spec.entry_point, key), env, {**spec.kwargs, **kwargs})
+    loader = _load(MODEL_LOADER, key)
+    if spec is not None:  # a shipped agent: its files are the project's own data
+        return loader(path, env, **{**spec.kwargs, **kwargs})
+    return loader(path, env, trust_model=trust_model, **kwargs)
 
 
-def load_sb3_controller(path: str | Path, env: Any, trust_model: bool = False) -> Any:
-    """An SB3 model file (or a run directory holding ``model.zip``) as a controller for ``env``.
-
-    ``impact_gym.agents.policy.AgentController.load`` (module docstring); its errors are turned into clear
-    ``ValueError``s.
-    """
-    path = Path(path)
-    zip_path = path / "model.zip" if path.is_dir() else path
-    if not zip_path.is_file():
-        raise ValueError(f"no SB3 model file at {zip_path}")
-    if zip_path.suffix != ".zip":
-        raise ValueError(f"{zip_path}: an SB3 model is a .zip file")
-    base = env.unwrapped if hasattr(env, "unwrapped") else env
-    obs_shape = tuple(getattr(base, "single_observation_space", base.observation_space).shape)
-    act_shape = tuple(getattr(base, "single_action_space", base.action_space).shape)
-    needs = f"{zip_path}: loading an SB3 model needs the agents package and stable-baselines3 (pip install -e '.[rl]')"
+def _load(entry_point: str, name: str) -> Any:
     try:
-        from impact_gym.agents.policy import AgentController
+        return load_entry_point(entry_point)
     except ImportError as exc:
-        raise ValueError(f"{needs}: {exc}") from exc
-    from impact_gym.agents.trust import UntrustedFileError
+        extra = " (learned controllers need the [rl] extra: pip install -e '.[rl]')" if entry_point == MODEL_LOADER \
+            else ""
+        raise ValueError(f"controller {name!r} is not available: {entry_point} failed to import ({exc}){extra}") \
+            from exc
 
-    meta_path = zip_path.parent / "agent.json"
-    try:
-        agent = AgentController.load(zip_path, trust_model=trust_model)
-    except UntrustedFileError:
-        raise
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{meta_path}: not valid JSON: {exc}") from exc
-    except ImportError as exc:
-        raise ValueError(f"{needs}: {exc}") from exc
-    except ValueError as exc:
-        if str(exc).startswith(f"{zip_path} "):  # names the file already
-            raise
-        msg = str(exc).removeprefix(f"{zip_path}: ")
-        if msg.startswith("could not load"):  # every algorithm failed
-            raise ValueError(f"{zip_path} is not a loadable SB3 model ({', '.join(SB3_ALGOS)} tried): {msg}") from exc
-        if "expects observations of shape" in msg:
-            raise ValueError(f"{zip_path}: incompatible model: {msg}; the env gives observations of shape "
-                             f"{obs_shape}") from exc
-        raise ValueError(f"{zip_path}: {msg}") from exc
-    except Exception as exc:  # noqa: BLE001 - the model loaded (errors above): a trusted pickle failed
-        raise ValueError(f"{zip_path} or its vecnormalize.pkl: not loadable: {type(exc).__name__}: {exc}") from exc
-    m_obs = tuple(agent.model.observation_space.shape)
-    m_act = tuple(agent.model.action_space.shape)
-    # Built for the env it will run in, like the scripted controllers: its EPPC prior (the ``eppc`` features and
-    # the ``eppc-residual`` map) plans for the env's control period, not only the one it was trained at.
-    agent.control_period_s = float(base.control_period_s)
-    if m_act != act_shape:
-        raise ValueError(f"{zip_path}: incompatible model: its action space has shape {m_act}, the env's {act_shape}")
-    if agent.obs_rms is not None and tuple(np.shape(agent.obs_rms.mean)) != m_obs:
-        raise ValueError(f"{zip_path.parent}: observation statistics of shape {np.shape(agent.obs_rms.mean)}, the "
-                         f"model expects observations of shape {m_obs}")
-    return agent
+
+register("eppc", "impact_gym.baselines.eppc:EPPC")
+register("eppc-optimal", "impact_gym.baselines.eppc:EPPCOptimal")
+register("eppc-contact", "impact_gym.baselines.eppc_contact:EPPCContact")
+register("eppc-robust", "impact_gym.baselines.eppc_robust:EPPCRobust")
+register("hpc", "impact_gym.baselines.hpc:HPC")
+register("hpc-analog", "impact_gym.baselines.hpc:HPCAnalog")
+register("hpc-robust", "impact_gym.baselines.hpc_robust:HPCAnalogRobust")
+register("passive", "impact_gym.baselines.passive:Passive")
+register("passive-tuned", "impact_gym.baselines.passive_tuning:tuned_passive")
+register("oracle", "impact_gym.baselines.oracle:Oracle", anticipate=True)
+register("oracle-reactive", "impact_gym.baselines.oracle:Oracle", anticipate=False)
+register("oracle-realism", "impact_gym.baselines.oracle_realism:RealismOracle")
+register("pretrained", MODEL_LOADER, model_file="impact_gym.agents:pretrained/model.zip")
+register("pretrained-ppo", MODEL_LOADER, model_file="impact_gym.agents:pretrained_ppo/model.zip")
+register("pretrained-robust", MODEL_LOADER, model_file="impact_gym.agents:pretrained_robust/model.zip")

@@ -62,9 +62,9 @@ import numpy as np
 import impact_gym
 from impact_gym.scenario import Scenario, resolve_scenario
 
-from .passive import STOPPED_ENERGY_FRACTION
-
 HOLD_FRACTION = 0.95
+#: The object counts as stopped when its kinetic energy is at most this fraction of the impact energy.
+STOPPED_ENERGY_FRACTION = 1e-4
 RELEASED_FRACTION = 0.05
 TRACE_FIELDS: tuple[str, ...] = (
     "t",

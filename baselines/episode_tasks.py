@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 from impact_gym.scenario import Scenario
@@ -94,23 +93,9 @@ def play(spec: EpisodeSpec) -> EpisodeResult:
 
 
 def check_controller(name: str) -> None:
-    """The cheap part of ``make_controller``'s checks, for runs that build their controllers in workers only: a
-    registry name, a shipped agent whose file is there, or an existing model path; ``ValueError`` otherwise.
-    (A file that is there but does not load fails in the worker, with ``make_controller``'s message.)"""
-    from .controllers import PRETRAINED, SCRIPTED, available_controllers
+    """The cheap part of ``make_controller``'s checks, for runs that build their controllers in workers only
+    (``controllers.check_controller``). (A file that is there but does not load fails in the worker, with
+    ``make_controller``'s message.)"""
+    from .controllers import check_controller as check
 
-    if name in SCRIPTED:
-        return
-    if name in PRETRAINED:
-        if not PRETRAINED[name].is_file():
-            raise ValueError(f"controller {name!r}: no pretrained agent at {PRETRAINED[name]} (it ships with the "
-                             "agents package once trained; train one or pass a model path PATH.zip)")
-        return
-    path = Path(name)
-    if path.suffix == ".zip" or path.is_dir() or path.exists():
-        zip_path = path / "model.zip" if path.is_dir() else path
-        if not zip_path.is_file():
-            raise ValueError(f"no SB3 model file at {zip_path}")
-        return
-    raise ValueError(f"unknown controller {name!r}: expected one of {available_controllers()} or the path of an "
-                     "SB3 model (.zip)")
+    check(name)

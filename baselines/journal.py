@@ -119,13 +119,13 @@ def _model_fingerprints(names: Sequence[str]) -> dict[str, str]:
     not resumed with a policy that training has overwritten since."""
     import hashlib
 
-    from .controllers import PRETRAINED, SCRIPTED
+    from .controllers import model_file, scripted_controllers
 
     out = {}
     for name in names:
-        if name in SCRIPTED:
+        if name in scripted_controllers():
             continue
-        path = PRETRAINED.get(name, Path(name))
+        path = model_file(name) or Path(name)
         path = path / "model.zip" if path.is_dir() else path
         out[name] = hashlib.sha256(path.read_bytes()).hexdigest() if path.is_file() else "missing"
     return out

@@ -22,8 +22,8 @@ def measure(algo: str, vec: str, steps: int, n_envs: int) -> float:
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
+    from impact_gym.agents.algos import algo_class
     from impact_gym.agents.literal_kwargs import parse_kwargs
-    from impact_gym.agents.policy import algo_class
     from impact_gym.agents.training_env import make_vec_env
     from impact_gym.agents.zoo_config import algo_kwargs_from, load_hyperparams
 

@@ -17,12 +17,13 @@ import pytest
 
 import impact_gym
 from impact_gym import PRESETS
-from impact_gym.baselines.controllers import SCRIPTED, make_controller
+from impact_gym.baselines.controllers import make_controller, scripted_controllers
 from impact_gym.baselines.episode import run_episode
 from impact_gym.baselines.evaluate import evaluate
 from impact_gym.baselines.hpc import HPC, HPCAnalog
 from impact_gym.baselines.oracle import Oracle
-from impact_gym.baselines.passive import DEFAULT_PASSIVE_AREA_M2, Passive, tuned_passive_result
+from impact_gym.baselines.passive import DEFAULT_PASSIVE_AREA_M2, Passive
+from impact_gym.baselines.passive_tuning import tuned_passive_result
 from impact_gym.baselines.suites import paper_suite
 
 STROKE_END_M = impact_gym.AbsorberParams().stop_position_m  # the end stop's face, 92 mm
@@ -171,7 +172,7 @@ def test_eppc_through_the_registry(env: gym.Env, name: str) -> None:
 
 
 def test_registry_builds_every_scripted_controller(env: gym.Env) -> None:
-    for name in SCRIPTED:
+    for name in scripted_controllers():
         ctrl = make_controller(name, env)
         assert ctrl.name == name
         assert ctrl.privileged == name.startswith("oracle")
