@@ -5,8 +5,9 @@ file writes, sits below them all). A module may import modules of its own layer 
 between modules (any layer) must have no circle. String entry points (``register(name, entry_point="m:f")``, as
 Gymnasium registers envs) are not imports: that is how the harness reaches the agents' loader.
 
-``LAYERS`` names every module of the package; a new module must be added to its layer (``check`` reports an
-unclassified one).
+``LAYERS`` names the modules whose layer is not their package's (``DEFAULT_LAYER``: baselines/ modules are
+controllers, agents/ modules agents); a harness or CLI module must be listed, and so must every module of
+``impact_gym`` itself outside ``physics`` (``check`` reports an unclassified one).
 """
 
 from __future__ import annotations
@@ -31,14 +32,27 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                      f"{_B}.oracle", f"{_B}.oracle_realism", f"{_B}.controllers")),
     ("evaluation", (f"{_B}.suites", f"{_B}.episode", f"{_B}.oracle_reference", f"{_B}.journal", f"{_B}.runfiles",
                     f"{_B}.summaries", f"{_B}.evaluate", f"{_B}.plots", f"{_B}.passive_tuning", f"{_B}.tracks",
-                    f"{_B}.episode_tasks", f"{_B}.parallel", f"{_B}.seed_stats")),
+                    f"{_B}.episode_tasks", f"{_B}.parallel", f"{_B}.seed_stats", f"{_B}.benchmark",
+                    f"{_B}.track_reference", f"{_B}.output_paths", f"{_B}.run_lock")),
     ("agents", (_A, f"{_A}.algos", f"{_A}.actions", f"{_A}.features", f"{_A}.policy", f"{_A}.vec_adapter",
                 f"{_A}.callbacks", f"{_A}.checkpoints", f"{_A}.zoo_config", f"{_A}.training_env", f"{_A}.train",
                 f"{_A}.learning_curve", f"{_A}.loader", f"{_A}.literal_kwargs", f"{_A}.normalization",
                 f"{_A}.realism_mix", f"{_A}.replay_buffer", f"{_A}.sb3_zip", f"{_A}.trust", f"{_A}.warm_start")),
-    ("CLI", (f"{_B}.cli", f"{_B}.__main__", f"{_A}.cli", f"{_A}.__main__")),
+    ("CLI", (f"{_B}.cli", f"{_B}.__main__", f"{_B}.benchmark_cli", f"{_A}.cli", f"{_A}.__main__")),
 )
 LAYER_OF: dict[str, int] = {m: i for i, (_, mods) in enumerate(LAYERS) for m in mods}
+_NAMES = [name for name, _ in LAYERS]
+#: Modules not listed take the layer of their package: a new module of baselines/ is a controller (a harness
+#: module must be listed under "evaluation"), of agents/ an agent; impact_gym's own must be listed.
+DEFAULT_LAYER: tuple[tuple[str, int], ...] = ((f"{_G}.physics.", _NAMES.index("physics")),
+                                              (f"{_B}.", _NAMES.index("controllers")),
+                                              (f"{_A}.", _NAMES.index("agents")))
+
+
+def layer_of(module: str, explicit: Mapping[str, int] = LAYER_OF) -> int | None:
+    if module in explicit:
+        return explicit[module]
+    return next((layer for prefix, layer in DEFAULT_LAYER if module.startswith(prefix)), None)
 
 
 def package_sources(repo: Path = REPO) -> dict[str, str]:
@@ -120,16 +134,17 @@ def _cycles(graph: Mapping[str, set[str]]) -> list[list[str]]:
     return comps
 
 
-def check(sources: Mapping[str, str], layer_of: Mapping[str, int] = LAYER_OF) -> list[str]:
+def check(sources: Mapping[str, str], explicit: Mapping[str, int] = LAYER_OF) -> list[str]:
     """Every violation of the rule, one line each (empty: the sources keep it)."""
+    layers = {m: layer_of(m, explicit) for m in sources}
     problems = [f"{m}: not in any layer of tests/layering.py LAYERS (add it to its layer)"
-                for m in sorted(sources) if m not in layer_of]
+                for m in sorted(sources) if layers[m] is None]
     graph = import_graph(sources)
-    names = [name for name, _ in LAYERS]
     for m in sorted(graph):
         for dep in sorted(graph[m]):
-            if m in layer_of and dep in layer_of and layer_of[dep] > layer_of[m]:
-                problems.append(f"{m} ({names[layer_of[m]]}) imports {dep} ({names[layer_of[dep]]}): a higher layer")
+            lm, ld = layers.get(m), layers.get(dep)
+            if lm is not None and ld is not None and ld > lm:
+                problems.append(f"{m} ({_NAMES[lm]}) imports {dep} ({_NAMES[ld]}): a higher layer")
     for comp in _cycles(graph):
         problems.append(f"import circle among {', '.join(comp)}")
     return problems

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from layering import LAYER_OF, check, package_sources
+from layering import check, layer_of, package_sources
 
 _B = "impact_gym.baselines"
 
@@ -12,7 +12,7 @@ def test_the_package_keeps_the_layer_rule() -> None:
 
 
 def test_every_module_is_in_a_layer() -> None:
-    assert set(package_sources()) <= set(LAYER_OF)
+    assert all(layer_of(m) is not None for m in package_sources())
 
 
 def test_a_forbidden_import_is_reported() -> None:
@@ -35,8 +35,11 @@ def test_a_circle_is_reported_even_within_a_layer() -> None:
 
 
 def test_an_unclassified_module_is_reported() -> None:
-    bad = {**package_sources(), f"{_B}.newthing": "import math\n"}
-    assert check(bad) == [f"{_B}.newthing: not in any layer of tests/layering.py LAYERS (add it to its layer)"]
+    bad = {**package_sources(), "impact_gym.newthing": "import math\n"}
+    assert check(bad) == ["impact_gym.newthing: not in any layer of tests/layering.py LAYERS (add it to its layer)"]
+    # A new module of baselines/ is a controller unless listed: one that imports the harness is reported.
+    bad = {**package_sources(), f"{_B}.newharness": "from .episode import run_episode\n"}
+    assert check(bad) == [f"{_B}.newharness (controllers) imports {_B}.episode (evaluation): a higher layer"]
 
 
 def test_controllers_register_by_string_and_import_on_make() -> None:

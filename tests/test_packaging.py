@@ -101,3 +101,18 @@ def test_distribution_metadata() -> None:
     assert torch and all("==" not in r and ">=" in r for r in torch), torch
     assert "torch==" in (REPO / "constraints.txt").read_text()
     assert "-c constraints.txt" in (REPO / "Makefile").read_text()
+
+
+def test_every_package_folder_is_installed() -> None:
+    """pyproject.toml lists the packages (package-dir maps the folders): a new subpackage must be listed too, or a
+    wheel installs without it while the editable install still finds it."""
+    import tomllib
+
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["setuptools"]
+    listed = set(config["packages"])
+    found = set()
+    for package, folder in config["package-dir"].items():
+        for init in (REPO / folder).rglob("__init__.py"):
+            rel = init.parent.relative_to(REPO / folder).parts
+            found.add(".".join([package, *rel]))
+    assert found <= listed, f"packages missing from pyproject.toml [tool.setuptools] packages: {sorted(found - listed)}"
