@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+
+from impact_gym.fileio import atomic_write
 
 EVAL_SUITE_SEED = 20231209  # fixed: every run and every evaluation sees the same scenarios
 
@@ -28,12 +29,12 @@ class CheckpointRunCallback(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last >= self.every:
-            from .checkpoints import save_run
+            from .checkpoints import save_checkpoint
 
             vecnorm = self.model.get_vec_normalize_env()
-            save_run(self.model, vecnorm, self.out, self.meta, self.replay)
+            save_checkpoint(self.model, vecnorm, self.out, self.meta, self.replay)
             if self.keep:
-                save_run(self.model, vecnorm, self.out / "checkpoints" / f"step_{self.num_timesteps}", self.meta,
+                save_checkpoint(self.model, vecnorm, self.out / "checkpoints" / f"step_{self.num_timesteps}", self.meta,
                          replay=False)
             self._last = self.num_timesteps
         return True
@@ -128,13 +129,12 @@ class SuiteEvalCallback(BaseCallback):
         curve = json.loads(self.curve_path.read_text()) if self.curve_path.is_file() else []
         curve = [c for c in curve if c["timesteps"] < entry["timesteps"]] + [entry]
         self.out.mkdir(parents=True, exist_ok=True)
-        tmp = self.curve_path.with_name(self.curve_path.name + ".tmp")
-        tmp.write_text(json.dumps(curve, indent=2))
-        os.replace(tmp, self.curve_path)
+        with atomic_write(self.curve_path) as fh:
+            fh.write(json.dumps(curve, indent=2))
         score = self._score(summary)
         if score < self._best and vecnorm is not None:
-            from .checkpoints import save_run
+            from .checkpoints import save_checkpoint
 
             self._best = score
-            save_run(model, vecnorm, self.out / "best", {**self.meta, "eval": summary}, replay=False)
+            save_checkpoint(model, vecnorm, self.out / "best", {**self.meta, "eval": summary}, replay=False)
         return summary

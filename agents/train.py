@@ -25,7 +25,7 @@ from pathlib import Path
 from impact_gym import ENV_ID
 
 from .algos import ALGOS, algo_class
-from .checkpoints import save_run
+from .checkpoints import save_checkpoint
 from .literal_kwargs import parse_kwargs
 from .policy import AgentController
 from .training_env import make_vec_env
@@ -153,7 +153,7 @@ def train(
         model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress_bar,
                     reset_num_timesteps=reset_num_timesteps, tb_log_name=algo)
     meta["train_wall_time_s"] = time.time() - t0 + previous_wall_time_s
-    save_run(model, venv, out, meta, replay=algo in OFF_POLICY)
+    save_checkpoint(model, venv, out, meta, replay=algo in OFF_POLICY)
     if eval_freq > 0:
         callbacks[-1].evaluate_now(model)
     venv.close()

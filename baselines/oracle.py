@@ -21,7 +21,8 @@ impacts; it does not anticipate object II before that arrives, so on a double im
 just under it. ``d - u_I`` is floored as in the env's Eq. (29) (``kernel.remaining_stroke``) and a
 receding object has no energy to absorb (``v_c <= 0`` gives ``F_ext``).
 
-``oracle-reactive`` (``Oracle(..., anticipate=False)``) counts object II only while it touches object I: after a
+``oracle-reactive`` (``Oracle(..., count_separated=False)``) counts object II only while it touches object I
+(``count_separated=True``, the oracle: also while a bounce has separated them, since it will hit again): after a
 bounce it tracks Eq. (29) for object I alone and, like every controller that sees only object I, reacts to the
 next impact. Identical to the oracle where the objects move together (bonded objects always do, once object II
 has arrived); on the bouncing presets its peak is 1.4-2.9x the oracle's, and EPPC's lies on either side of it
@@ -47,7 +48,7 @@ Rule, at each control step ``[t_i, t_i + dt]`` (``oracle_area``):
 
 For the nominal case (5 kg at 5 m/s) this gives 840.4 N over the 92 mm to the end stop (809-810 N of
 ``facts.md`` over the whole 94 mm; switch at about 41.9 mm, stop at the stop's face). The oracle does not
-anticipate a second impact (it is not clairvoyant):
+count_separated a second impact (it is not clairvoyant):
 its peak on a double impact is the one of re-closing and holding the joint force, like EPPC's target path.
 
 ``memory`` holds ``target_force`` [N] (``F_target`` now), ``phase`` (``"build"``, ``"hold"``, ``"open"``),
@@ -90,16 +91,17 @@ DEFAULT_AREA_TOLERANCE_M2 = 1e-12  # 1e-6 mm^2: far below the float32 action res
 
 
 @njit(cache=True)
-def target_force(state: np.ndarray, prm: np.ndarray, anticipate: bool = True) -> tuple[float, float]:
+def target_force(state: np.ndarray, prm: np.ndarray, count_separated: bool = True) -> tuple[float, float]:
     """``(F_target [N], M [kg])``: the constant total force that stops the objects at the stroke end (module doc).
 
-    Object II counts once it has arrived; without ``anticipate`` only while it touches object I (``u2 >= u1``),
+    Object II counts once it has arrived, also while separated from object I; without ``count_separated`` only
+    while it touches object I (``u2 >= u1``),
     or, bonded (``P_BONDED``), always once arrived: joined objects move together even with the spring stretched.
     """
     m1 = prm[P_MASS1]
     v1 = state[S_V1]
     arrived = state[S_SECOND_ACTIVE] > 0.5 and prm[P_MASS2] > 0.0
-    if arrived and (anticipate or prm[P_BONDED] > 0.5 or state[S_U2] >= state[S_U1]):
+    if arrived and (count_separated or prm[P_BONDED] > 0.5 or state[S_U2] >= state[S_U1]):
         m = m1 + prm[P_MASS2]
         vc = (m1 * v1 + prm[P_MASS2] * state[S_V2]) / m
     else:
@@ -127,7 +129,7 @@ def _valve_mean(x: float, command: float, time_s: float, dt: float, area_max: fl
 
 @njit(cache=True)
 def _gap(command_m2: float, base: np.ndarray, opening_m2: float, prm: np.ndarray, dt: float, area_max_m2: float,
-         valve: np.ndarray, work: np.ndarray, out: np.ndarray, anticipate: bool, horizon: int) -> float:
+         valve: np.ndarray, work: np.ndarray, out: np.ndarray, count_separated: bool, horizon: int) -> float:
     """Predicted ``F_abs - F_target`` after ``horizon`` steps of a command acting on the valve from now (on a copy
     of ``base``)."""
     work[:] = base
@@ -135,13 +137,13 @@ def _gap(command_m2: float, base: np.ndarray, opening_m2: float, prm: np.ndarray
     for _ in range(horizon):
         x, mean = _valve_mean(x, command_m2, work[S_TIME], dt, area_max_m2, valve)
         step_one(work, prm, mean, dt, out)
-    f_target, _ = target_force(work, prm, anticipate)
+    f_target, _ = target_force(work, prm, count_separated)
     return out[O_FORCE_ABS] - f_target
 
 
 @njit(cache=True)
 def planned_area(
-    state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float, anticipate: bool,
+    state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float, count_separated: bool,
     opening_m2: float, pending: np.ndarray, valve: np.ndarray, horizon: int = 1,
 ) -> tuple[float, int, bool]:
     """``(command [m^2], phase, saturated)``: the oracle's rule through a valve model.
@@ -164,16 +166,16 @@ def planned_area(
     for j in range(pending.shape[0]):
         x, mean = _valve_mean(x, pending[j], base[S_TIME], dt, area_max_m2, valve)
         step_one(base, prm, mean, dt, out)
-    if _gap(0.0, base, x, prm, dt, area_max_m2, valve, work, out, anticipate, horizon) <= 0.0:
+    if _gap(0.0, base, x, prm, dt, area_max_m2, valve, work, out, count_separated, horizon) <= 0.0:
         return 0.0, PH_BUILD, False
-    if _gap(area_max_m2, base, x, prm, dt, area_max_m2, valve, work, out, anticipate, horizon) >= 0.0:
+    if _gap(area_max_m2, base, x, prm, dt, area_max_m2, valve, work, out, count_separated, horizon) >= 0.0:
         if work[S_U1] >= stop_face(prm):  # the end stop takes the rest within the step: the final opening
             return area_max_m2, PH_OPEN, False
         return area_max_m2, PH_HOLD, True
     lo, hi = 0.0, area_max_m2  # g(lo) > 0 > g(hi)
     while hi - lo > tol_m2:
         mid = 0.5 * (lo + hi)
-        if _gap(mid, base, x, prm, dt, area_max_m2, valve, work, out, anticipate, horizon) > 0.0:
+        if _gap(mid, base, x, prm, dt, area_max_m2, valve, work, out, count_separated, horizon) > 0.0:
             lo = mid
         else:
             hi = mid
@@ -182,10 +184,10 @@ def planned_area(
 
 @njit(cache=True)
 def oracle_area(
-    state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float, anticipate: bool = True
+    state: np.ndarray, prm: np.ndarray, dt: float, area_max_m2: float, tol_m2: float, count_separated: bool = True
 ) -> tuple[float, int, bool]:
     """``(opening [m^2], phase, saturated)`` for the coming step on the ideal valve (module docstring)."""
-    return planned_area(state, prm, dt, area_max_m2, tol_m2, anticipate, 0.0, NO_PENDING, IDEAL_VALVE)
+    return planned_area(state, prm, dt, area_max_m2, tol_m2, count_separated, 0.0, NO_PENDING, IDEAL_VALVE)
 
 
 class Oracle(Controller):
@@ -207,7 +209,7 @@ class Oracle(Controller):
         env: Any = None,
         env_index: int = 0,
         area_tolerance_m2: float = DEFAULT_AREA_TOLERANCE_M2,
-        anticipate: bool = True,
+        count_separated: bool = True,
     ) -> None:
         super().__init__(valve_area_max_m2, control_period_s, absorber)
         if env is None:
@@ -220,8 +222,8 @@ class Oracle(Controller):
         self._base_env = base
         self.env_index = int(env_index)
         self.area_tolerance_m2 = float(area_tolerance_m2)
-        self.anticipate = bool(anticipate)
-        if not self.anticipate:
+        self.count_separated = bool(count_separated)
+        if not self.count_separated:
             self.name = "oracle-reactive"
 
     @classmethod
@@ -232,7 +234,7 @@ class Oracle(Controller):
 
     def _plan(self, sim: Any, state: np.ndarray, prm: np.ndarray) -> tuple[float, int, bool]:
         """``(command [m^2], phase, saturated)`` for the coming step (the ideal valve)."""
-        return oracle_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2, self.anticipate)
+        return oracle_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2, self.count_separated)
 
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Opening [m^2] from the true state (the measurement is not used)."""
@@ -240,7 +242,7 @@ class Oracle(Controller):
         state = np.ascontiguousarray(sim.state[self.env_index])
         prm = np.ascontiguousarray(sim.prm[self.env_index])
         area, phase, saturated = self._plan(sim, state, prm)
-        f_target, mass = target_force(state, prm, self.anticipate)
+        f_target, mass = target_force(state, prm, self.count_separated)
         memory["target_force"] = f_target
         memory["phase"] = PHASES[phase]
         memory["saturated"] = bool(saturated) or bool(memory.get("saturated", False))

@@ -155,7 +155,7 @@ class RealismOracle(Oracle):
         if realism is None:  # the ideal path: the oracle itself
             return super()._plan(sim, state, prm)
         opening, pending, params = valve_model(realism.valve, i)
-        return planned_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2, self.anticipate,
+        return planned_area(state, prm, sim.dt, self.valve_area_max_m2, self.area_tolerance_m2, self.count_separated,
                             opening, pending, params, horizon)
 
     def _applied(self, command_m2: float) -> float:

@@ -11,7 +11,7 @@ import contextlib
 import json
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -78,3 +78,28 @@ def _fsync_dir(directory: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def atomic_replace(path: str | Path, write: Callable[[Path], None]) -> None:
+    """Write ``path`` all at once or not at all, through a writer that takes a path (``model.save``, ``np.savez``).
+
+    ``write(tmp)`` writes a temporary file in ``path``'s directory whose name ends with ``path``'s suffix (writers
+    that append one, as SB3 does ``.zip`` and numpy ``.npz``, leave it); it is then fsynced and renamed over
+    ``path``. On any exception the temporary file is removed and ``path`` left as it was (``atomic_write``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=f".tmp{path.suffix}")
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        with tmp.open("rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    _fsync_dir(path.parent)
+
