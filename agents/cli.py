@@ -15,6 +15,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="run directory (model.zip, vecnormalize.json, agent.json, tb/)")
     p.add_argument("--conf-file", default=None, help="rl-zoo3 YAML (default agents/hyperparams/<algo>.yml)")
     p.add_argument("--resume", default=None, help="continue the run saved in this directory")
+    p.add_argument("--force", action="store_true", help="train into an --out that holds another run (overwriting it)")
+    p.add_argument("--device", default="cpu", help="torch device: cpu (default), cuda, cuda:N or auto")
     p.add_argument("--n-envs", type=int, default=None)
     p.add_argument("--eval-freq", type=int, default=50_000, help="env steps between suite evaluations (0: none)")
     p.add_argument("--eval-episodes", type=int, default=20)

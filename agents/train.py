@@ -21,6 +21,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from impact_gym import ENV_ID
 
@@ -28,6 +29,7 @@ from .algos import ALGOS, algo_class
 from .checkpoints import save_checkpoint
 from .literal_kwargs import parse_kwargs
 from .policy import AgentController
+from .train_checks import check_algo_kwargs, check_counts, check_run_dirs
 from .training_env import make_vec_env
 from .zoo_config import algo_kwargs_from, feature_set_of, load_hyperparams, normalize_kwargs
 
@@ -53,11 +55,15 @@ def train(
     tensorboard: bool = True,
     verbose: int = 0,
     trust_model: bool = False,
+    force: bool = False,
+    device: str = "cpu",
 ) -> Path:
     """Train (or resume) and save into ``out``; returns the run directory.
 
     ``trust_model``: resuming, also load the pickled files of an older run (``vecnormalize.pkl``,
-    ``replay_buffer.pkl``, zip entries only unpickling reads); only for files the user trusts."""
+    ``replay_buffer.pkl``, zip entries only unpickling reads); only for files the user trusts. ``force``: train
+    into an ``out`` that holds another run (refused otherwise, ``train_checks``). ``device``: torch's (``cpu``,
+    ``cuda``, ``auto``). Ctrl-C saves a checkpoint that ``resume`` continues, then re-raises."""
     import torch
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.vec_env import VecNormalize
@@ -68,8 +74,11 @@ def train(
     algo = algo.lower()
     if algo not in ALGOS:
         raise ValueError(f"--algo must be one of {list(ALGOS)}, got {algo!r}")
-    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
     out = Path(out)
+    check_counts(timesteps=timesteps, n_envs=n_envs, eval_freq=eval_freq, eval_episodes=eval_episodes,
+                 checkpoint_freq=checkpoint_freq)
+    check_run_dirs(algo, out, None if resume is None else Path(resume), force)
+    torch.set_num_threads(int(os.environ.get("OMP_NUM_THREADS", "1")))
     hp = load_hyperparams(algo, conf_file)
     n_envs = int(n_envs or hp.get("n_envs", 1))
     total = int(timesteps if timesteps is not None else float(hp.get("n_timesteps", 100_000)))
@@ -95,6 +104,7 @@ def train(
                         peak_reward=hp.get("peak_reward", 0.0), **env_kwargs)
     algo_kwargs = algo_kwargs_from(hp)
     cls = algo_class(algo)
+    check_algo_kwargs(cls, algo, algo_kwargs, str(conf_file or f"agents/hyperparams/{algo}.yml"))
     tb = str(out / "tb") if tensorboard else None
     # Read before training: resuming in place (--out == --resume), the checkpoints overwrite DIR/agent.json.
     previous_wall_time_s = _previous_wall_time(resume)
@@ -107,14 +117,14 @@ def train(
         # The schedules, noise and training frequency are the YAML's (the zip's pickled ones are not read).
         overrides = {k: v for k, v in algo_kwargs.items() if k in RESUMED_FROM_YAML}
         model = load_model(cls, rdir / "model.zip", trust_model=trust_model, overrides=overrides, env=venv,
-                           device="cpu", tensorboard_log=tb)
+                           device=device, tensorboard_log=tb)
         if algo in OFF_POLICY:
             load_buffer(model, rdir, trust_model=trust_model)
         remaining = max(total - model.num_timesteps, 0)
         reset_num_timesteps = False
     else:
         venv = VecNormalize(venv, gamma=float(hp.get("gamma", 0.99)), **norm_kwargs)
-        model = cls(hp.get("policy", "MlpPolicy"), venv, seed=seed, device="cpu", verbose=verbose,
+        model = cls(hp.get("policy", "MlpPolicy"), venv, seed=seed, device=device, verbose=verbose,
                     tensorboard_log=tb, policy_kwargs=policy_kwargs, **algo_kwargs)
         remaining = total
         reset_num_timesteps = True
@@ -149,15 +159,39 @@ def train(
         callbacks.append(SuiteEvalCallback(out, meta, every=eval_freq, episodes=eval_episodes,
                                            env_kwargs=eval_kwargs))
     t0 = time.time()
-    if remaining > 0:
-        model.learn(total_timesteps=remaining, callback=CallbackList(callbacks), progress_bar=progress_bar,
-                    reset_num_timesteps=reset_num_timesteps, tb_log_name=algo)
+    start = int(model.num_timesteps)
+    callback = CallbackList(callbacks)
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=callback, progress_bar=progress_bar,
+                        reset_num_timesteps=reset_num_timesteps, tb_log_name=algo)
+        else:  # nothing left to train: the callbacks still need the model for the final evaluation
+            callback.init_callback(model)
+    except KeyboardInterrupt:
+        meta["train_wall_time_s"] = time.time() - t0 + previous_wall_time_s
+        save_checkpoint(model, venv, out, {**meta, "interrupted": True}, replay=algo in OFF_POLICY)
+        print(f"impact-gym: training interrupted after {model.num_timesteps} steps: checkpoint saved in {out}; "
+              f"continue with --resume {out}", file=sys.stderr)
+        raise
     meta["train_wall_time_s"] = time.time() - t0 + previous_wall_time_s
+    _say_if_more_than_asked(model, algo, start + remaining, n_envs, hp)
     save_checkpoint(model, venv, out, meta, replay=algo in OFF_POLICY)
     if eval_freq > 0:
         callbacks[-1].evaluate_now(model)
     venv.close()
     return out
+
+
+def _say_if_more_than_asked(model: Any, algo: str, asked: int, n_envs: int, hp: dict[str, Any]) -> None:
+    """SB3 trains whole rollouts (on-policy: ``n_steps x n_envs`` env steps) or whole vector steps (``n_envs``):
+    say so when that is more than ``--timesteps`` asked for."""
+    done = int(model.num_timesteps)
+    if done <= asked:
+        return
+    unit = (f"whole rollouts of n_steps x n_envs = {int(hp.get('n_steps', 2048))} x {n_envs}" if algo == "ppo"
+            else f"whole vector steps of n_envs = {n_envs}")
+    print(f"impact-gym: note: trained {done} steps, {done - asked} more than the {asked} asked for: {algo} trains "
+          f"{unit} env steps", file=sys.stderr)
 
 
 def _previous_wall_time(resume: str | Path | None) -> float:
@@ -174,7 +208,8 @@ def run_from_args(args: argparse.Namespace) -> int:
                 n_envs=args.n_envs, eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
                 checkpoint_freq=args.checkpoint_freq, vec=args.vec,
                 keep_checkpoints=args.keep_checkpoints, progress_bar=not args.no_progress,
-                tensorboard=not args.no_tensorboard, trust_model=args.trust_model)
+                tensorboard=not args.no_tensorboard, trust_model=args.trust_model, force=args.force,
+                device=args.device)
     agent = AgentController.load(out)
     print(f"saved {agent.meta['algo']} agent after {agent.model.num_timesteps} steps to {out}")
     return 0

@@ -31,7 +31,12 @@ def load_hyperparams(algo: str, conf_file: str | Path | None = None) -> dict[str
     path = Path(conf_file) if conf_file else HYPERPARAMS_DIR / f"{algo}.yml"
     if not path.is_file():
         raise FileNotFoundError(f"no hyperparameter file {path}")
-    data = yaml.safe_load(path.read_text())
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1} column {mark.column + 1}" if mark is not None else ""
+        raise ValueError(f"{path}: not valid YAML{where}: {getattr(exc, 'problem', None) or exc}") from exc
     if not isinstance(data, dict) or ENV_ID not in data:
         raise ValueError(f"{path}: expected a top-level key {ENV_ID!r} (rl-zoo3 format)")
     return dict(data[ENV_ID])

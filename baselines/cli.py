@@ -87,9 +87,13 @@ class CLIError(Exception):
 
 
 def _console():
+    """The console of the tables: the terminal's width (rich wraps the table's cells to fit), or, printing into
+    a file or pipe, ``COLUMNS`` or 176 columns, so logs keep one line per row."""
     from rich.console import Console
 
-    return Console(width=max(176, int(os.environ.get("COLUMNS", "0") or 0)))
+    if sys.stdout.isatty():
+        return Console()
+    return Console(width=int(os.environ.get("COLUMNS", "0") or 0) or 176)
 
 
 def _add_realism_arg(p: Any) -> None:
@@ -287,7 +291,7 @@ def _run_and_report(controllers: list[str], args: argparse.Namespace, title: str
     if run.meta.get("resumed_episodes"):
         console.print(f"resumed: {run.meta['resumed_episodes']} episode(s) from {journal}")
     rows = summarize(run.records)
-    console.print(summary_table(rows, title=title))
+    console.print(summary_table(rows, title=title, width=console.width))
     _write_outputs(run, args, console)
     return run, rows
 
@@ -379,7 +383,7 @@ def _demo(args: argparse.Namespace, out: Path, names: list[str], console: Any) -
     rows = summarize(run.records)
     title = (f"impact-gym demo: {len(names)} controllers, paper presets + {args.episodes} random scenarios "
              f"(seed {args.seed}); peak ratio = peak force / oracle's (1.0 = realisable optimum)")
-    table = summary_table(rows, title=title)
+    table = summary_table(rows, title=title, width=console.width)
     console.print(table)
     md = [f"<!-- impact-gym demo: {run.meta['suite']}; written by `impact-gym demo` -->", "",
           "Peak-force ratio: a controller's peak total force over the privileged oracle's on the same scenario "

@@ -80,27 +80,79 @@ def _fmt(key: str, v: Any) -> str:
     return f"{v:.3f}" if abs(v) < 100 else f"{v:.0f}"
 
 
+#: Marks the peak-force ratios of a row with bottom-outs: the env ends an episode at the stroke end, so a
+#: bottomed-out episode's peak force leaves out the end-stop impact and its ratio looks better than it is.
+BOTTOMED_OUT_MARK = " *"
+BOTTOMED_OUT_NOTE = ("* bottomed out (the stroke end reached with more than 2 % of the impact energy) in some of "
+                     "the row's episodes: their peak force leaves out the end-stop impact, so the ratio flatters")
+
+
+#: Shorter headers for the console table (the markdown keeps ``SUMMARY_COLUMNS``'), so it fits 100 columns.
+CONSOLE_HEADERS: dict[str, str] = {
+    "peak_ratio_mean": "peak /\noracle\nmean", "peak_ratio_max": "peak /\noracle\nmax",
+    "track_ratio_mean": "track\nratio",
+    "peak_force_mean": "peak\nforce\n[N]", "bottom_outs": "bottom\nouts", "return_mean": "return\nmean",
+    "hold_spread_mean": "hold\nspread", "residual_energy_mean": "residual\nenergy\n[J]",
+    "decision_time_us": "decision\ntime\n[us]",
+}
+
+
+def _cells(r: dict[str, Any]) -> list[str]:
+    """A row's cells; its peak-force ratios marked when any of its episodes bottomed out."""
+    marked = bool(r.get("bottom_outs"))
+    return [_fmt(k, r[k]) + (BOTTOMED_OUT_MARK if marked and k.startswith(("peak_ratio", "track_ratio")) else "")
+            for k, _ in SUMMARY_COLUMNS]
+
+
 def summary_markdown(rows: Sequence[dict[str, Any]]) -> str:
-    """The summary as a GitHub markdown table."""
+    """The summary as a GitHub markdown table (with the bottom-out note under it when a row is marked)."""
     head = "| " + " | ".join(t for _, t in SUMMARY_COLUMNS) + " |"
     sep = "|" + "|".join("---" if k in ("controller", "group") else "---:" for k, _ in SUMMARY_COLUMNS) + "|"
     lines = [head, sep]
     for r in rows:
-        lines.append("| " + " | ".join(_fmt(k, r[k]) for k, _ in SUMMARY_COLUMNS) + " |")
+        lines.append("| " + " | ".join(_cells(r)) + " |")
+    if any(r.get("bottom_outs") for r in rows):
+        lines += ["", BOTTOMED_OUT_NOTE.replace("* ", "\\* ", 1)]
     return "\n".join(lines) + "\n"
 
 
-def summary_table(rows: Sequence[dict[str, Any]], title: str = "impact-gym evaluation"):
-    """The summary as a ``rich.table.Table``."""
+#: Columns the console table leaves out, in this order, when it would be wider than the terminal (the run files
+#: and the markdown table keep them all).
+DROPPABLE: tuple[str, ...] = ("residual_energy_mean", "hold_spread_mean", "peak_force_mean", "return_mean")
+
+
+def summary_table(rows: Sequence[dict[str, Any]], title: str = "impact-gym evaluation", width: int | None = None):
+    """The summary as a ``rich.table.Table`` (text, not markup: the units' brackets stay visible).
+
+    Names and numbers are never cut: every column is as wide as its widest cell, and with ``width`` (the
+    console's) the columns of ``DROPPABLE`` are left out, in turn, until the table fits (the caption says which)."""
+    from rich.markup import escape
     from rich.table import Table
 
-    table = Table(title=title)
-    for k, t in SUMMARY_COLUMNS:
-        table.add_column(t, justify="left" if k in ("controller", "group") else "right")
+    marked = any(r.get("bottom_outs") for r in rows)
+    cells = [_cells(r) for r in rows]
+    heads = [CONSOLE_HEADERS.get(k, t) for k, t in SUMMARY_COLUMNS]
+    widths = [max([*(len(w) for w in h.splitlines()), *(len(c[j]) for c in cells)]) for j, h in enumerate(heads)]
+    keep = list(range(len(SUMMARY_COLUMNS)))
+    left_out = []
+    for key in DROPPABLE:
+        if width is None or sum(widths[j] + 3 for j in keep) + 1 <= width:
+            break
+        j = [k for k, _ in SUMMARY_COLUMNS].index(key)
+        keep.remove(j)
+        left_out.append(SUMMARY_COLUMNS[j][1])
+    notes = [BOTTOMED_OUT_NOTE] if marked else []
+    if left_out:
+        notes.append(f"left out to fit {width} columns: {', '.join(left_out)} (in the run files and --markdown)")
+    table = Table(title=escape(title), caption=escape("\n".join(notes)) if notes else None)
+    for j in keep:
+        k = SUMMARY_COLUMNS[j][0]
+        table.add_column(escape(heads[j]), justify="left" if k in ("controller", "group") else "right",
+                         min_width=widths[j])
     last = None
-    for r in rows:
+    for r, c in zip(rows, cells, strict=True):
         if last is not None and r["controller"] != last:
             table.add_section()
         last = r["controller"]
-        table.add_row(*[_fmt(k, r[k]) for k, _ in SUMMARY_COLUMNS])
+        table.add_row(*[escape(c[j]) for j in keep])
     return table

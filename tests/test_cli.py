@@ -33,7 +33,7 @@ def test_compare_writes_json_csv_markdown_and_plots(tmp_path: Path, scenarios: P
                    "--csv", str(csv_path), "--plots", str(figs), "--markdown", str(md), "--no-progress"])
     assert status == 0
     printed = capsys.readouterr().out
-    assert "passive" in printed and "oracle" in printed and "peak / oracle" in printed
+    assert "passive" in printed and "oracle" in printed and "peak /" in printed
     data = json.loads(out.read_text())
     recs = data["records"]
     assert len(recs) == 4

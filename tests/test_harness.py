@@ -277,7 +277,8 @@ def test_summary_counts() -> None:
     assert total["hold_spread_mean"] == pytest.approx(0.1)  # nan ignored
     assert total["decision_time_us"] == pytest.approx(20.0)
     md = summary_markdown(rows)
-    assert md.count("\n") == 5 and "| a | all | 2 | 1.500 | 2.000 |" in md
+    # header, separator, 3 rows; the bottomed-out episode marks the ratios of its rows (a's g2 and all)
+    assert sum(line.startswith("|") for line in md.splitlines()) == 5 and "| a | all | 2 | 1.500 * | 2.000 * |" in md
 
 
 # --------------------------------------------------------------------------------------------- atomic files, resume
@@ -432,3 +433,29 @@ def test_the_readme_contact_study_file_is_a_valid_suite() -> None:
     assert sorted(e.scenario.contact_bonded for e in entries) == [False] * 3 + [True] * 3
     assert {e.scenario.contact_damping for e in entries} == {1000.0, 400.0, 150.0}
     assert all(e.scenario.has_second_impact for e in entries)
+
+
+def test_tables_show_units_and_mark_bottomed_out_rows() -> None:
+    """The console table keeps the units' brackets (rich markup would swallow ``[us]``), fits a 100-column
+    terminal, and a row with bottom-outs carries a mark on its peak-force ratios in both tables."""
+    from rich.console import Console
+
+    from impact_gym.baselines.summaries import summary_markdown, summary_table
+
+    row = {"controller": "passive-tuned", "group": "random-double", "n": 12, "peak_ratio_mean": 1.9,
+           "peak_ratio_max": 2.8, "peak_force_mean": 2900.0, "bottom_outs": 6, "return_mean": -4.3,
+           "hold_spread_mean": 0.45, "residual_energy_mean": 2.3, "decision_time_us": 10.2}
+    good = {**row, "controller": "eppc", "bottom_outs": 0, "peak_ratio_mean": 1.06, "peak_ratio_max": 1.3}
+    console = Console(width=100, record=True)
+    console.print(summary_table([row, good], title="run [us]", width=100))
+    text = console.export_text()
+    assert "[us]" in text and "left out to fit 100 columns" in text
+    assert max(len(line) for line in text.splitlines()) <= 100
+    assert "passive-tuned" in text and "1.900 *" in text and "bottomed out" in text
+    wide = Console(width=200, record=True)
+    wide.print(summary_table([row, good], width=200))
+    wide_text = wide.export_text()
+    assert "[N]" in wide_text and "[J]" in wide_text and "left out" not in wide_text
+    md = summary_markdown([row, good])
+    assert "| 1.900 * | 2.800 * |" in md and "| 1.060 | 1.300 |" in md and "bottomed out" in md
+    assert "bottomed out" not in summary_markdown([good])
