@@ -15,7 +15,8 @@ Each figure (``plot_scenario``) has four panels, every controller in its own col
     sign at a second impact, so the axis is symmetric-logarithmic (linear within +-1 kg) and clipped to
     +-``MASS_CLIP_KG``.
 
-The privileged oracle (the reference of the peak-force ratio) is drawn dashed on top. Time axes end shortly
+Every controller of a figure has its own colour and line style (``line_styles``); the privileged oracle (the
+reference of the peak-force ratio) is drawn on top. Time axes end shortly
 after the force has been released (``active_end_ms``). ``plot_run(run, out_dir)`` writes one figure per
 scenario of a ``RunResult`` (see ``runfiles.load_run``).
 """
@@ -43,11 +44,33 @@ COLOURS = {
     "passive": "tab:gray",
     "passive-tuned": "tab:green",
 }
-_FALLBACK = ["tab:red", "tab:purple", "tab:pink", "tab:olive", "gold", "navy"]
+#: The colours a figure takes in turn (its controllers' own ``COLOURS`` first), then again with the next line style.
+PALETTE: tuple[str, ...] = ("black", "tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
+                            "tab:pink", "tab:gray", "tab:olive", "tab:cyan", "gold", "navy", "lime", "teal",
+                            "maroon", "magenta", "darkkhaki")
+LINE_STYLES: tuple[Any, ...] = ("-", (0, (5, 2)), (0, (1, 1.5)), (0, (6, 2, 1, 2)), (0, (2, 3)))
 
 
-def _colour(name: str, i: int) -> str:
-    return COLOURS.get(name, _FALLBACK[i % len(_FALLBACK)])
+def line_styles(names: Sequence[str]) -> dict[str, tuple[str, Any]]:
+    """A distinct ``(colour, line style)`` for every controller of a figure, however many.
+
+    A controller keeps its own colour (``COLOURS``) when no other of the figure has taken it; the others take
+    the unused colours of ``PALETTE`` in turn, and once every colour is taken the next line style of
+    ``LINE_STYLES`` (so 18 controllers are told apart by colour alone, 90 by colour and line style)."""
+    out: dict[str, tuple[str, Any]] = {}
+    used: set[tuple[str, Any]] = set()
+    for name in dict.fromkeys(names):
+        own = COLOURS.get(name)
+        if own is not None and (own, LINE_STYLES[0]) not in used:
+            pick = (own, LINE_STYLES[0])
+        else:
+            pick = next(((c, ls) for ls in LINE_STYLES for c in PALETTE if (c, ls) not in used), None)
+            if pick is None:
+                raise ValueError(f"a figure can tell at most {len(PALETTE) * len(LINE_STYLES)} controllers apart, "
+                                 f"got {len(dict.fromkeys(names))}")
+        out[name] = pick
+        used.add(pick)
+    return out
 
 
 def safe_filename(name: str) -> str:
@@ -106,12 +129,14 @@ def plot_scenario(
     ax_a, ax_b, ax_c, ax_d = axes.ravel()
     e_imp = None
     t_end_ms = 0.0
-    for i, (rec, tr) in enumerate(episodes):
+    styles = line_styles([str(rec["controller"]) for rec, _ in episodes])
+    for rec, tr in episodes:
         name = str(rec["controller"])
-        col = _colour(name, i)
-        # The oracle (the reference) on top, dashed, so the controllers that reach it stay visible under it.
+        col, ls = styles[name]
+        # The privileged controllers (the reference) on top and dashed (a pattern of their own), so the controllers
+        # that reach them stay visible under them.
         ref = bool(rec.get("privileged", False))
-        style = {"color": col, "zorder": 5 if ref else 2, "ls": (0, (4, 2)) if ref else "-"}
+        style = {"color": col, "zorder": 5 if ref else 2, "ls": (0, (4, 2)) if ref and ls == "-" else ls}
         t_ms = tr["t"] * 1e3
         t_end_ms = max(t_end_ms, active_end_ms(tr))
         e_imp = rec.get("impact_energy", e_imp)

@@ -459,3 +459,13 @@ def test_tables_show_units_and_mark_bottomed_out_rows() -> None:
     md = summary_markdown([row, good])
     assert "| 1.900 * | 2.800 * |" in md and "| 1.060 | 1.300 |" in md and "bottomed out" in md
     assert "bottomed out" not in summary_markdown([good])
+
+
+def test_every_controller_of_a_figure_has_its_own_colour_and_line_style() -> None:
+    from impact_gym.baselines.plots import COLOURS, PALETTE, line_styles
+
+    names = [*COLOURS, *(f"agent-{i}" for i in range(40))]
+    styles = line_styles(names)
+    assert len(set(styles.values())) == len(names)  # no two alike, beyond the palette's colours too
+    assert all(styles[n][0] == COLOURS[n] for n in COLOURS)  # the known ones keep their colour
+    assert len({c for c, _ in line_styles([f"c{i}" for i in range(len(PALETTE))]).values()}) == len(PALETTE)
