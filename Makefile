@@ -28,6 +28,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_env.py
 	$(BIN)/python benchmarks/bench_controllers.py
 	$(BIN)/python benchmarks/bench_training.py
+	$(BIN)/python benchmarks/bench_render.py
 
 lint: $(STAMP)
 	$(BIN)/ruff check impact_gym baselines agents tests benchmarks docs
