@@ -32,8 +32,13 @@ def load_sb3_controller(path: str | Path, env: Any, trust_model: bool = False) -
     ``impact_gym.agents.policy.AgentController.load`` (module docstring); its errors are turned into clear
     ``ValueError``s.
     """
+    from .zoo_run import is_zoo_run, read_zoo_run
+
     path = Path(path)
     zip_path = path / "model.zip" if path.is_dir() else path
+    source = zip_path  # what AgentController.load reads: the zip, or an rl-zoo3 run directory as a whole
+    if path.is_dir() and not zip_path.is_file() and is_zoo_run(path):
+        zip_path, source = read_zoo_run(path)[0], path
     if not zip_path.is_file():
         raise ValueError(f"no SB3 model file at {zip_path}")
     if zip_path.suffix != ".zip":
@@ -50,7 +55,7 @@ def load_sb3_controller(path: str | Path, env: Any, trust_model: bool = False) -
 
     meta_path = zip_path.parent / "agent.json"
     try:
-        agent = AgentController.load(zip_path, trust_model=trust_model)
+        agent = AgentController.load(source, trust_model=trust_model)
     except UntrustedFileError:
         raise
     except json.JSONDecodeError as exc:

@@ -77,6 +77,12 @@ class AgentController:
         """
         path = Path(path)
         run_dir = path if path.is_dir() else path.parent
+        if path.is_dir() and not (path / "model.zip").is_file():
+            from .zoo_run import is_zoo_run, read_zoo_run
+
+            if is_zoo_run(path):  # a run directory of python -m rl_zoo3.train
+                model_path, meta, stats_dir = read_zoo_run(path)
+                return cls.load_files(model_path, meta, stats_dir, device=device, trust_model=trust_model)
         model_path = path if path.suffix == ".zip" else run_dir / "model.zip"
         if not model_path.is_file():
             raise FileNotFoundError(f"no model file at {model_path} (expected a run directory or a .zip)")
@@ -84,6 +90,12 @@ class AgentController:
         meta: dict[str, Any] = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
         if not isinstance(meta, dict):
             raise ValueError(f"{meta_path}: expected a JSON object")
+        return cls.load_files(model_path, meta, run_dir, device=device, trust_model=trust_model)
+
+    @classmethod
+    def load_files(cls, model_path: Path, meta: dict[str, Any], stats_dir: Path, device: str = "cpu",
+                   trust_model: bool = False) -> AgentController:
+        """From a model zip, its preprocessing (``agent.json``'s keys) and the directory of its normalisation."""
         errors = []
         candidates = [str(meta["algo"])] if "algo" in meta else _algos_by_policy(model_path)
         model = None
@@ -99,7 +111,7 @@ class AgentController:
         if model is None:
             raise ValueError(f"could not load {model_path} as any of {candidates}: " + "; ".join(errors))
         obs_rms, clip_obs, eps = None, 10.0, 1e-8
-        stats = load_stats(run_dir, trust_model=trust_model)
+        stats = load_stats(stats_dir, trust_model=trust_model)
         if stats is not None and stats["norm_obs"]:
             obs_rms, clip_obs, eps = stats["obs_rms"], stats["clip_obs"], stats["epsilon"]
         agent = cls(model, meta, obs_rms, clip_obs, eps)

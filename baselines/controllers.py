@@ -129,7 +129,8 @@ def check_controller(name_or_path: str | Path) -> Path | None:
     path = Path(key)
     if path.suffix == ".zip" or path.is_dir() or path.exists():
         zip_path = path / "model.zip" if path.is_dir() else path
-        if not zip_path.is_file():
+        # A directory of impact-gym train holds model.zip; one of rl-zoo3 <env>.zip beside <env>/config.yml.
+        if not zip_path.is_file() and not (path.is_dir() and any(path.glob("*/config.yml"))):
             raise ValueError(f"no SB3 model file at {zip_path}")
         return path
     raise ValueError(f"unknown controller {key!r}: expected one of {available_controllers()} or the path of an SB3 "

@@ -165,6 +165,26 @@ def test_rl_zoo3_entry_point_trains_on_our_yaml(tmp_path: Path) -> None:
                           env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert list((tmp_path / "zoo").rglob("*.zip")), "rl-zoo3 saved no model"
+    # The round trip: the harness scores the run directory rl-zoo3 wrote (its config.yml gives the features
+    # and frame stack; its vecnormalize.pkl is a pickle, so only with trust), and rl_zoo3.enjoy replays it.
+    from impact_gym.baselines.controllers import make_controller
+    from impact_gym.baselines.episode import make_env, run_episode
+
+    run_dir = next((tmp_path / "zoo" / "sac").iterdir())
+    env = make_env()
+    with pytest.raises(ValueError, match="trust"):
+        make_controller(str(run_dir), env)
+    agent = make_controller(str(run_dir), env, trust_model=True)
+    hp = load_hyperparams("sac")
+    assert agent.frame_stack == int(hp.get("frame_stack", 1)) and agent.feature_set == "basic"
+    assert agent.obs_rms is not None
+    rec = run_episode(env, agent, "single-nominal").record
+    assert rec["peak_force"] > 0.0
+    enjoy = [sys.executable, "-m", "rl_zoo3.enjoy", "--algo", "sac", "--env", impact_gym.ENV_ID, "--gym-packages",
+             "impact_gym", "-f", str(tmp_path / "zoo"), "-n", "50", "--no-render", "--deterministic"]
+    proc = subprocess.run(enjoy, cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
 
 
 def test_shipped_yaml_files_are_rl_zoo3_format() -> None:
