@@ -43,6 +43,7 @@ from __future__ import annotations
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from impact_gym.action import fraction_to_action
 from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
 from impact_gym.observation import OBS_SCALES
 from impact_gym.physics.params import AbsorberParams
@@ -75,7 +76,7 @@ def hold_relative_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberP
     hold = hold_area(si, absorber)
     b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(hold)), -1.0, 1.0)
     frac = _hold_frac(b, hold, absorber.valve_area_max_m2)
-    return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
+    return fraction_to_action(frac).astype(np.float32).reshape(-1, 1)
 
 
 def rate_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
@@ -99,7 +100,7 @@ def rate_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) ->
     with np.errstate(divide="ignore", invalid="ignore"):
         frac = np.clip(hold * (1.0 - rate / np.where(ok, r_closed, 1.0)) / a_max, 0.0, 1.0)
     frac = np.where(ok, frac, _hold_frac(b, hold, a_max))
-    return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
+    return fraction_to_action(frac).astype(np.float32).reshape(-1, 1)
 
 
 def eppc_residual_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams,
@@ -109,7 +110,7 @@ def eppc_residual_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberP
     base = eppc_opening(raw_obs, absorber, control_period_s)
     b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(base)), -1.0, 1.0)
     frac = np.clip(base + b, 0.0, 1.0)
-    return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
+    return fraction_to_action(frac).astype(np.float32).reshape(-1, 1)
 
 
 def _instantaneous(valve_map):
@@ -133,7 +134,7 @@ def absolute_action(increment: np.ndarray, raw_obs: np.ndarray, valve_area_max_m
     prev = np.asarray(raw_obs, dtype=np.float64)[:, VALVE_CHANNEL] * OBS_SCALES[VALVE_CHANNEL] / valve_area_max_m2
     b = np.clip(np.asarray(increment, dtype=np.float64).reshape(len(prev)), -1.0, 1.0)
     frac = np.clip(prev + step_frac * b, 0.0, 1.0)
-    return (2.0 * frac - 1.0).astype(np.float32).reshape(-1, 1)
+    return fraction_to_action(frac).astype(np.float32).reshape(-1, 1)
 
 
 class VecIncrementalValve(VecEnvWrapper):

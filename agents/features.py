@@ -50,6 +50,7 @@ from gymnasium import spaces
 from numba import njit
 from stable_baselines3.common.vec_env import VecEnvWrapper
 
+from impact_gym.action import fraction_to_action
 from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
 from impact_gym.observation import N_OBS, OBS_SCALES
 from impact_gym.physics.flow import mass_flow
@@ -146,7 +147,7 @@ def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None,
     rel_err = np.clip((f_p - target) / np.maximum(target, 100.0), -10.0, 10.0)
     columns = [f_p / 1e3, m_eq / 10.0, decel_opt / 1e3, target / 1e3, rel_err]
     if feature_set in ("model", "eppc"):
-        columns.append(2.0 * hold_area(si, absorber) / absorber.valve_area_max_m2 - 1.0)
+        columns.append(fraction_to_action(hold_area(si, absorber) / absorber.valve_area_max_m2))
     if feature_set == "eppc":
         columns.append(2.0 * eppc_opening(raw, absorber, control_period_s).reshape(u.shape) - 1.0)
     extra = np.stack(columns, axis=-1)

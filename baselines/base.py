@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from impact_gym.action import area_to_action
 from impact_gym.observation import decode_observation
 from impact_gym.physics.params import AbsorberParams
 
@@ -61,8 +62,7 @@ class Controller(ABC):
 
     def area_to_action(self, area_m2: float) -> float:
         """Valve area [m^2] to the action in [-1, 1] (the inverse of the env's linear map), clipped to range."""
-        frac = min(max(area_m2 / self.valve_area_max_m2, 0.0), 1.0)
-        return 2.0 * frac - 1.0
+        return float(area_to_action(area_m2, self.valve_area_max_m2))
 
     def predict(
         self,

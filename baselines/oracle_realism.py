@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from impact_gym.action import action_to_area
 from impact_gym.simulator import AbsorberBatch
 from impact_gym.valve import FAULT_STUCK
 
@@ -161,7 +162,7 @@ class RealismOracle(Oracle):
     def _applied(self, command_m2: float) -> float:
         """The area the env makes of a command: through the float32 action, as ``predict`` sends it."""
         action = np.float32(self.area_to_action(command_m2))
-        return (float(action) + 1.0) * 0.5 * self.valve_area_max_m2
+        return action_to_area(float(action), self.valve_area_max_m2)
 
     def _rule_step(self, shadow: _Shadow, horizon: int) -> bool:
         b = shadow.batch

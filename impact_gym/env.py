@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .action import action_to_area
 from .config import DEFAULT_CONTROL_PERIOD_S, DEFAULT_MAX_EPISODE_TIME_S, EnvConfig
 from .observation import observation_space
 from .scenario import Scenario
@@ -30,11 +31,6 @@ def validate_actions(action: Any, n: int, vector: bool = False) -> np.ndarray:
         raise ValueError(f"action must be finite and in [-1, 1] (Box action space){where}, got "
                          f"{a[bad[:10]].tolist()}; no sub-env was stepped")
     return np.minimum(np.maximum(a, -1.0), 1.0)  # only float32 round-off beyond +-1 gets here
-
-
-def action_to_area(action: np.ndarray, valve_area_max_m2: float) -> np.ndarray:
-    """A_v = (a + 1) / 2 * A_max [m^2]."""
-    return (action + 1.0) * 0.5 * valve_area_max_m2
 
 
 class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):

@@ -29,8 +29,9 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .action import action_to_area
 from .config import DEFAULT_CONTROL_PERIOD_S, DEFAULT_MAX_EPISODE_TIME_S, EnvConfig
-from .env import action_to_area, validate_actions
+from .env import validate_actions
 from .observation import observation_space
 from .scenario import Scenario
 from .simulator import AbsorberBatch, AbsorberEnvFacts
