@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
+from .coerce import dataclass_from
 from .physics.params import AbsorberParams
 from .realism import RealismParams
 from .reward import RewardParams
@@ -19,20 +20,6 @@ DEFAULT_CONTROL_PERIOD_S = 1e-4
 CONTROL_PERIOD_RANGE_S = (1e-6, 1e-2)
 #: Time limit [s]: the slowest default impact (3 m/s) needs about 2 d / v = 63 ms on the optimal path.
 DEFAULT_MAX_EPISODE_TIME_S = 0.15
-
-
-def _as(cls: type, value: Any, name: str) -> Any:
-    if value is None:
-        return cls()
-    if isinstance(value, cls):
-        return value
-    if isinstance(value, Mapping):
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(value) - names)
-        if unknown:
-            raise ValueError(f"{name}: unknown key(s) {unknown}; accepted keys are {sorted(names)}")
-        return cls(**value)
-    raise ValueError(f"{name} must be a {cls.__name__} or a dict, got {type(value).__name__}")
 
 
 @dataclass(frozen=True)
@@ -79,11 +66,11 @@ class EnvConfig:
                 f"got {max_episode_time_s!r}"
             )
         config = cls(
-            absorber=_as(AbsorberParams, absorber, "absorber"),
+            absorber=dataclass_from(AbsorberParams, absorber, "absorber"),
             control_period_s=float(control_period_s),
             max_episode_time_s=float(max_episode_time_s),
             randomization=RandomizationSpec.from_any(randomization),
-            reward=_as(RewardParams, reward, "reward"),
+            reward=dataclass_from(RewardParams, reward, "reward"),
             scenario=None if scenario is None else resolve_scenario(scenario),
             realism=RealismParams.from_any(realism),
         )

@@ -79,6 +79,7 @@ from typing import Any
 
 import numpy as np
 
+from .coerce import check_keys
 from .observation import N_OBS
 from .realism_fields import (
     CHANNEL_FIELDS,
@@ -186,10 +187,7 @@ class RealismParams:
             )
         spec = dict(spec)
         base = cls.from_any(spec.pop("profile", "ideal"))
-        names = [f.name for f in fields(cls)]
-        unknown = sorted(set(spec) - set(names))
-        if unknown:
-            raise ValueError(f"realism: unknown key(s) {unknown}; accepted keys are ['profile'] + {names}")
+        check_keys("realism", spec, [f.name for f in fields(cls)], prefix="['profile'] + ")
         return replace(base, **spec)
 
     @property

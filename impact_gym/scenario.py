@@ -51,6 +51,8 @@ from typing import Any
 
 import numpy as np
 
+from .coerce import check_keys, dataclass_from
+
 DEFAULT_CONTACT_STIFFNESS_N_M = 1e6
 DEFAULT_CONTACT_DAMPING_N_S_M = 4000.0
 CONTACT_LAWS = ("linear", "hunt-crossley")
@@ -152,9 +154,7 @@ class Scenario:
             return data
         if not isinstance(data, Mapping):
             raise ValueError(f"scenario must be a dict of {SCENARIO_KEYS}, got {type(data).__name__}")
-        unknown = sorted(set(data) - set(SCENARIO_KEYS))
-        if unknown:
-            raise ValueError(f"scenario: unknown key(s) {unknown}; accepted keys are {list(SCENARIO_KEYS)}")
+        check_keys("scenario", data, SCENARIO_KEYS)
         if "mass" not in data or "velocity" not in data:
             raise ValueError("scenario: 'mass' [kg] and 'velocity' [m/s] are required")
         return cls(**dict(data))
@@ -288,18 +288,7 @@ class RandomizationSpec:
 
     @classmethod
     def from_any(cls, spec: RandomizationSpec | Mapping[str, Any] | None) -> RandomizationSpec:
-        if spec is None:
-            return cls()
-        if isinstance(spec, cls):
-            return spec
-        if not isinstance(spec, Mapping):
-            raise ValueError(f"randomization must be a RandomizationSpec or a dict, got {type(spec).__name__}")
-        unknown = sorted(set(spec) - {f.name for f in fields(cls)})
-        if unknown:
-            raise ValueError(
-                f"randomization: unknown key(s) {unknown}; accepted keys are {[f.name for f in fields(cls)]}"
-            )
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in spec.items()})
+        return dataclass_from(cls, spec, "randomization", lambda _, v: tuple(v) if isinstance(v, list) else v)
 
     def sample(self, rng: np.random.Generator, stroke_m: float = 0.094, max_time_s: float = math.inf) -> Scenario:
         """Draw one scenario for an absorber of stroke ``stroke_m`` [m] (default Table 2's 94 mm) and episodes of

@@ -1,9 +1,10 @@
 """The project's layer rule, checked on the source: every import (lazy ones inside functions too) points down.
 
 physics < scenario and reward < envs < controllers < evaluation < agents < CLI (``impact_gym.fileio``, the atomic
-file writes, sits below them all). A module may import modules of its own layer or of lower ones; the imports
-between modules (any layer) must have no circle. String entry points (``register(name, entry_point="m:f")``, as
-Gymnasium registers envs) are not imports: that is how the harness reaches the agents' loader.
+file writes, and ``impact_gym.coerce``, settings as dataclass or dict, sit below them all). A module may import
+modules of its own layer or of lower ones; the imports between modules (any layer) must have no circle. String
+entry points (``register(name, entry_point="m:f")``, as Gymnasium registers envs) are not imports: that is how
+the harness reaches the agents' loader.
 
 ``LAYERS`` names the modules whose layer is not their package's (``DEFAULT_LAYER``: baselines/ modules are
 controllers, agents/ modules agents); a harness or CLI module must be listed, and so must every module of
@@ -23,7 +24,7 @@ PACKAGE_DIRS: dict[str, str] = {"impact_gym": "impact_gym", "impact_gym.baseline
 
 _G, _B, _A = "impact_gym", "impact_gym.baselines", "impact_gym.agents"
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("files", (f"{_G}.fileio",)),
+    ("files", (f"{_G}.fileio", f"{_G}.coerce")),
     ("physics", (f"{_G}.physics", f"{_G}.physics.flow", f"{_G}.physics.kernel", f"{_G}.physics.params")),
     ("scenario and reward", (f"{_G}.scenario", f"{_G}.reward", f"{_G}.observation", f"{_G}.action")),
     ("envs", (_G, f"{_G}.config", f"{_G}.realism", f"{_G}.realism_fields", f"{_G}.realism_batch", f"{_G}.sensors",
