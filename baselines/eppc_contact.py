@@ -77,7 +77,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from .eppc import C_F_MIN, C_STROKE, C_V_STOP, EPPC, measured_equivalent_mass
+from .eppc import EPPC
+from .eppc_model import C_F_MIN, C_STROKE, C_V_STOP, measured_equivalent_mass
 
 #: Column scales of object I's regression rows ``(a, u, v, 1)``: entries of order one for the paper's absorber.
 _FREE_SCALE = np.array([1e-2, 1e2, 1.0, 1.0])

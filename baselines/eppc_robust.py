@@ -7,7 +7,7 @@ Per decision:
    temperatures filtered through the nominal absorber model, bias-corrected and predicted past the sensor
    delay and the valve's identified dead time; the valve's actual opening, its identified lag, the leak area
    and a stuck or weakened valve.
-2. *EPPC* (``eppc.eppc_step``, unchanged): identification (Eq. 36 on the estimated deceleration), target
+2. *EPPC* (``eppc_model.eppc_step``, unchanged): identification (Eq. 36 on the estimated deceleration), target
    (Eq. 37), analytical prediction and the projected ``beta*`` (Eqs. 44-70) give the wanted mean effective
    orifice area over the coming step. With a weakened valve it plans with the valve's identified maximum
    opening (the stroke that is left with the valve that is left).
@@ -37,7 +37,8 @@ from numba import njit
 from impact_gym.observation import OBS_FIELDS
 from impact_gym.physics.params import AbsorberParams
 
-from .eppc import C_AMAX, EPPC, eppc_step
+from .eppc import EPPC
+from .eppc_model import C_AMAX, eppc_step
 from .estimated import EstimatedMixin
 from .estimation import EstimatorParams
 from .estimation.estimator import (  # noqa: I001 - the compiled decision reads these entries
