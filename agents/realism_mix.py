@@ -118,14 +118,14 @@ class MixedRealismBatch(RealismBatch):
                 ss.entropy, spawn_key=(*ss.spawn_key, CHOICE_SPAWN_KEY), pool_size=ss.pool_size)))
         return self._choice_rngs[i]
 
-    def load(self, i: int, parent_rng: np.random.Generator | None, batch: Any) -> None:
+    def begin_episode(self, i: int, parent_rng: np.random.Generator | None, batch: Any) -> None:
         """Draw env ``i``'s component, then (``RealismBatch.load``) that component's episode realism."""
         self.generator(i, parent_rng)
         k = self.mix.pick(float(self._choice_generator(i).random()))
         self.params = self.mix.params[k]
         self.components[i] = self.mix.names[k]
         self.sensors.quant[i] = self.params.quantization
-        super().load(i, parent_rng, batch)
+        super().begin_episode(i, parent_rng, batch)
 
 
 def install_realism_mix(vector_env: Any, mix: RealismMix) -> MixedRealismBatch:

@@ -105,7 +105,7 @@ class _Shadow:
                                    realism=sim.realism.params)
         self._parts = (self.batch, self.batch.realism.valve, self.batch.realism.sensors)
 
-    def load(self, sim: AbsorberBatch, i: int) -> None:
+    def begin_episode(self, sim: AbsorberBatch, i: int) -> None:
         """Copy row ``i`` of every per-env array of ``sim`` (and of its valve and sensors) into the shadow."""
         for src, dst in zip((sim, sim.realism.valve, sim.realism.sensors), self._parts, strict=True):
             for name, arr in _array_attrs(src).items():
@@ -243,7 +243,7 @@ class RealismOracle(Oracle):
         if self._shadow is None:
             self._shadow = _Shadow(sim)
         shadow = self._shadow
-        shadow.load(sim, i)
+        shadow.begin_episode(sim, i)
         start = shadow.save()
         if slow:
             memory["horizon"], memory["plan_score"] = self._best_horizon(shadow, start)

@@ -176,7 +176,7 @@ class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
         scenario = self._pick_scenario(options)
-        self._sim.load(0, scenario, self.np_random)
+        self._sim.begin_episode(0, scenario, self.np_random)
         self._scenario_dict = scenario.to_dict()
         self._done = False
         info = self._sim.info_row(0)

@@ -58,16 +58,17 @@ class RealismBatch:
             self._rngs[i] = np.random.default_rng()
         return self._rngs[i]
 
-    def load(self, i: int, parent_rng: np.random.Generator | None, batch: Any) -> None:
+    def begin_episode(self, i: int, parent_rng: np.random.Generator | None, batch: Any) -> None:
         """Draw env ``i``'s episode realism; set its leak, valve and sensors, and measure its reset observation."""
         d = self.params.sample(self.generator(i, parent_rng))
         self.draws[i] = d
         batch.prm[i, P_LEAK_AREA] = d.leak_area_m2
         fault = {v: k for k, v in FAULT_NAMES.items()}[d.fault]
-        batch.area[i] = self.valve.load(i, d.valve_tau_s, d.valve_full_stroke_time_s, d.valve_min_opening_frac,
-                                        d.valve_dead_steps, fault, d.fault_time_s, d.fault_max_opening_frac)
-        self.sensors.load(i, np.array(d.noise_std), np.array(d.bias), d.accel_filter_tau_s, d.sensor_delay_steps,
-                          d.noise_key)
+        batch.area[i] = self.valve.begin_episode(i, d.valve_tau_s, d.valve_full_stroke_time_s,
+                                                 d.valve_min_opening_frac, d.valve_dead_steps, fault, d.fault_time_s,
+                                                 d.fault_max_opening_frac)
+        self.sensors.begin_episode(i, np.array(d.noise_std), np.array(d.bias), d.accel_filter_tau_s,
+                                   d.sensor_delay_steps, d.noise_key)
         self.sensors.measure(batch.state, batch.out, batch.area, batch.obs, row=i)
 
     def actuate(self, command_m2: np.ndarray, time_s: np.ndarray) -> np.ndarray:

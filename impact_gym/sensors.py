@@ -142,7 +142,7 @@ def sense_batch(
 
 
 class SensorBatch:
-    """The sensor state of ``n`` envs (per-env parameters set at each reset by ``load``)."""
+    """The sensor state of ``n`` envs (per-env parameters set at each reset by ``begin_episode``)."""
 
     def __init__(self, n: int, control_period_s: float, quantization: np.ndarray, max_delay_steps: int) -> None:
         self.n = n
@@ -160,7 +160,7 @@ class SensorBatch:
         self.head = np.zeros(n, dtype=np.int64)
         self._all = np.arange(n, dtype=np.int64)
 
-    def load(self, i: int, std: np.ndarray, bias: np.ndarray, accel_tau_s: float, delay_steps: int,
+    def begin_episode(self, i: int, std: np.ndarray, bias: np.ndarray, accel_tau_s: float, delay_steps: int,
              key: int) -> None:
         """Per-episode sensor parameters of env ``i`` (the measurement itself comes with ``measure``)."""
         self.std[i] = std

@@ -163,7 +163,7 @@ class AbsorberBatch:
         self.command = np.zeros(n)
         self.realism = RealismBatch.create(realism, n, absorber.valve_area_max_m2, control_period_s)
 
-    def load(self, i: int, scenario: Scenario, rng: np.random.Generator | None = None) -> None:
+    def begin_episode(self, i: int, scenario: Scenario, rng: np.random.Generator | None = None) -> None:
         """Put absorber ``i`` at the first contact of ``scenario`` (valve closed)."""
         row = self._row.copy()
         row[P_MASS1] = scenario.mass
@@ -202,7 +202,7 @@ class AbsorberBatch:
         _encode(self.state[i : i + 1], self.out[i : i + 1], self.area[i : i + 1], self.obs[i : i + 1])
         self.command[i] = 0.0
         if self.realism is not None:  # the episode's leak, valve and sensors, from the env's np_random ``rng``
-            self.realism.load(i, rng, self)
+            self.realism.begin_episode(i, rng, self)
 
     def _step_arrays(self) -> list[np.ndarray]:
         """Every array a step changes before the sensor model (the valve model's too)."""

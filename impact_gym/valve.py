@@ -125,7 +125,7 @@ def valve_step(
 
 
 class ValveBatch:
-    """The state of ``n`` non-ideal valves (per-env parameters set at each reset by ``load``)."""
+    """The state of ``n`` non-ideal valves (per-env parameters set at each reset by ``begin_episode``)."""
 
     def __init__(self, n: int, area_max_m2: float, control_period_s: float, max_dead_steps: int) -> None:
         self.n = n
@@ -143,7 +143,7 @@ class ValveBatch:
         self.fault_frac = np.ones(n)
         self.applied = np.zeros(n)
 
-    def load(
+    def begin_episode(
         self,
         i: int,
         tau_s: float,

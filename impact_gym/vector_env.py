@@ -132,7 +132,7 @@ class PneumaticAbsorberVectorEnv(AbsorberEnvFacts, VectorEnv):
             cfg = self.config
             scenario = cfg.scenario or cfg.randomization.sample(self._rngs[i], cfg.absorber.stroke_m,
                                                                 cfg.max_episode_time_s)
-        self._sim.load(i, scenario, self._rngs[i])
+        self._sim.begin_episode(i, scenario, self._rngs[i])
 
     def step(self, actions: np.ndarray):
         if not self._started:

@@ -63,7 +63,7 @@ def varying_areas(n: int, seed: int, mean: float = 4e-6, swing: float = 3e-6) ->
 
 def kernel_row(scenario: Scenario) -> np.ndarray:
     batch = AbsorberBatch(1, ABSORBER, DT, 0.15, impact_gym.RewardParams())
-    batch.load(0, scenario)
+    batch.begin_episode(0, scenario)
     return batch.prm[0].copy()
 
 
