@@ -45,7 +45,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from impact_gym.action import fraction_to_action
 from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
-from impact_gym.observation import OBS_SCALES
+from impact_gym.observation import N_OBS, OBS_SCALES, observation_to_si
 from impact_gym.physics.params import AbsorberParams
 
 from .features import absorber_features, eppc_opening, hold_area
@@ -72,7 +72,7 @@ def _hold_frac(b: np.ndarray, hold: np.ndarray, valve_area_max_m2: float) -> np.
 
 def hold_relative_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
     """Policy actions ``(n, 1)`` and the raw observations ``(n, 9)`` they answer to -> env actions ``(n, 1)``."""
-    si = np.asarray(raw_obs, dtype=np.float64).reshape(-1, OBS_SCALES.shape[0]) * OBS_SCALES
+    si = observation_to_si(np.asarray(raw_obs).reshape(-1, N_OBS))
     hold = hold_area(si, absorber)
     b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(hold)), -1.0, 1.0)
     frac = _hold_frac(b, hold, absorber.valve_area_max_m2)
@@ -82,8 +82,8 @@ def hold_relative_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberP
 def rate_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) -> np.ndarray:
     """Policy actions ``(n, 1)`` and the raw observations ``(n, 9)`` they answer to -> env actions ``(n, 1)``
     (the "rate" map of the module docstring)."""
-    raw = np.asarray(raw_obs, dtype=np.float64).reshape(-1, OBS_SCALES.shape[0])
-    si = raw * OBS_SCALES
+    raw = np.asarray(raw_obs, dtype=np.float64).reshape(-1, N_OBS)
+    si = observation_to_si(raw)
     hold = hold_area(si, absorber)
     b = np.clip(np.asarray(b, dtype=np.float64).reshape(len(hold)), -1.0, 1.0)
     feats = absorber_features(raw.astype(np.float32), absorber).astype(np.float64)

@@ -52,7 +52,7 @@ from stable_baselines3.common.vec_env import VecEnvWrapper
 
 from impact_gym.action import fraction_to_action
 from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
-from impact_gym.observation import N_OBS, OBS_SCALES
+from impact_gym.observation import N_OBS, observation_to_si
 from impact_gym.physics.flow import mass_flow
 from impact_gym.physics.params import AbsorberParams
 
@@ -121,7 +121,7 @@ _last_opening: list = [None, None]
 def eppc_opening(raw_obs: np.ndarray, absorber: AbsorberParams,
                  control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> np.ndarray:
     """EPPC's opening as a fraction of ``A_max`` ``(n,)`` for raw observations ``(n, 9)`` (the residual's base)."""
-    si = np.asarray(raw_obs, dtype=np.float64).reshape(-1, OBS_SCALES.shape[0]) * OBS_SCALES
+    si = observation_to_si(np.asarray(raw_obs).reshape(-1, N_OBS))
     key = (absorber, float(control_period_s), si.tobytes())
     if _last_opening[0] != key:
         opening = _eppc(absorber, float(control_period_s)).areas(si) / absorber.valve_area_max_m2
@@ -135,7 +135,7 @@ def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None,
     check_feature_set(feature_set)
     absorber = absorber or AbsorberParams()
     raw = np.asarray(obs, dtype=np.float32)
-    si = raw.astype(np.float64) * OBS_SCALES
+    si = observation_to_si(raw)
     u, v, acc = si[..., 0], si[..., 1], si[..., 2]
     f_p = absorber.piston_area_m2 * (si[..., 4] - si[..., 3])
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -15,12 +15,11 @@ from typing import Any
 
 import numpy as np
 
-from impact_gym.observation import OBS_FIELDS
+from impact_gym.observation import OBS_FIELDS, observation_to_si
 
 from .estimation import EstimatorParams, StateEstimator
 from .estimation.estimator import EST_AMAX, EST_DEAD, EST_DELAY, EST_FAULT, EST_LEAK, EST_RATE, EST_TAU, EST_VALVE
 from .estimation.valve_observer import FAULT_NAMES, FAULT_REDUCED, invert_valve
-from .observation_si import observation_si
 
 
 class EstimatedMixin:
@@ -80,7 +79,7 @@ class EstimatedMixin:
     def predict(self, observation: np.ndarray, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         """As ``Controller.predict``; each sub-env has its own estimator, restarted with its episode."""
-        si = observation_si(observation)
+        si = observation_to_si(observation)
         single = si.ndim == 1
         batch = si[None, :] if single else si
         starts = np.zeros(len(batch), dtype=bool)

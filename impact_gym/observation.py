@@ -57,15 +57,20 @@ def encode_observation(values_si: np.ndarray) -> np.ndarray:
     return np.clip(scaled, OBS_LOW, OBS_HIGH).astype(np.float32)
 
 
+def observation_to_si(obs: np.ndarray) -> np.ndarray:
+    """Observations ``(..., 9)`` back to float64 SI values in ``OBS_FIELDS`` order (the inverse of the scales)."""
+    arr = np.asarray(obs, dtype=np.float64)
+    if arr.shape[-1] != N_OBS:
+        raise ValueError(f"observation must have {N_OBS} entries in its last axis, got shape {arr.shape}")
+    return arr * OBS_SCALES
+
+
 def decode_observation(obs: np.ndarray) -> dict[str, np.ndarray | float]:
     """The observation back in SI units, keyed by ``OBS_FIELDS`` (floats for one observation, arrays for a batch).
 
     Works on a single observation of shape ``(9,)`` or a batch ``(n, 9)``.
     """
-    arr = np.asarray(obs, dtype=np.float64)
-    if arr.shape[-1] != N_OBS:
-        raise ValueError(f"observation must have {N_OBS} entries in its last axis, got shape {arr.shape}")
-    si = arr * OBS_SCALES
+    si = observation_to_si(obs)
     if si.ndim == 1:
         return {name: float(si[i]) for i, name in enumerate(OBS_FIELDS)}
     return {name: si[..., i] for i, name in enumerate(OBS_FIELDS)}
