@@ -387,9 +387,9 @@ def _demo(args: argparse.Namespace, out: Path, names: list[str], console: Any) -
     console.print(table)
     md = [f"<!-- impact-gym demo: {run.meta['suite']}; written by `impact-gym demo` -->", "",
           "Peak-force ratio: a controller's peak total force over the privileged oracle's on the same scenario "
-          "(1.0 = the realisable optimum). Bottom-outs: episodes that reached the stroke end with more than "
-          "2 % of the impact energy; the env ends an episode at the stroke end, so the peak force of a "
-          "bottomed-out episode leaves out the end-stop impact: read its ratio together with the bottom-outs. "
+          "(1.0 = the realisable optimum). Bottom-outs: episodes in which the objects reached the end stop with "
+          "more than 2 % of the impact energy, a failed absorption whatever its ratio (rows with any are marked "
+          "*). "
           "Hold force spread: std / mean of the total force while it is held (impact_gym.baselines.episode).", "",
           summary_markdown(rows)]
     with atomic_write(out / "table.md") as fh:

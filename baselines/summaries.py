@@ -80,11 +80,11 @@ def _fmt(key: str, v: Any) -> str:
     return f"{v:.3f}" if abs(v) < 100 else f"{v:.0f}"
 
 
-#: Marks the peak-force ratios of a row with bottom-outs: the env ends an episode at the stroke end, so a
-#: bottomed-out episode's peak force leaves out the end-stop impact and its ratio looks better than it is.
+#: Marks the peak-force ratios of a row with bottom-outs: an episode that reaches the end stop with energy to spare
+#: is a failed absorption, whatever its peak ratio, so such a row must not look good in any table.
 BOTTOMED_OUT_MARK = " *"
-BOTTOMED_OUT_NOTE = ("* bottomed out (the stroke end reached with more than 2 % of the impact energy) in some of "
-                     "the row's episodes: their peak force leaves out the end-stop impact, so the ratio flatters")
+BOTTOMED_OUT_NOTE = ("* bottomed out (the end stop reached with more than 2 % of the impact energy) in some of "
+                     "the row's episodes: the absorption failed there, whatever the ratio")
 
 
 #: Shorter headers for the console table (the markdown keeps ``SUMMARY_COLUMNS``'), so it fits 100 columns.
