@@ -26,10 +26,10 @@ def registered_controllers() -> list[str]:
     """Every controller of the registry that can be built here (the shipped agents need the ``[rl]`` extra)."""
     import importlib.util
 
-    from .controllers import PRETRAINED, available_controllers
+    from .controllers import available_controllers, model_file
 
     rl = importlib.util.find_spec("stable_baselines3") is not None
-    return [c for c in available_controllers() if c not in PRETRAINED or (rl and PRETRAINED[c].is_file())]
+    return [c for c in available_controllers() if model_file(c) is None or (rl and model_file(c).is_file())]
 
 
 def cmd_benchmark(args: argparse.Namespace) -> int:

@@ -443,8 +443,9 @@ def test_tables_show_units_and_mark_bottomed_out_rows() -> None:
     from impact_gym.baselines.summaries import summary_markdown, summary_table
 
     row = {"controller": "passive-tuned", "group": "random-double", "n": 12, "peak_ratio_mean": 1.9,
-           "peak_ratio_max": 2.8, "peak_force_mean": 2900.0, "bottom_outs": 6, "return_mean": -4.3,
-           "hold_spread_mean": 0.45, "residual_energy_mean": 2.3, "decision_time_us": 10.2}
+           "peak_ratio_max": 2.8, "track_ratio_mean": 1.5, "track_ratio_max": 1.9, "peak_force_mean": 2900.0,
+           "bottom_outs": 6, "return_mean": -4.3, "hold_spread_mean": 0.45, "residual_energy_mean": 2.3,
+           "decision_time_us": 10.2}
     good = {**row, "controller": "eppc", "bottom_outs": 0, "peak_ratio_mean": 1.06, "peak_ratio_max": 1.3}
     console = Console(width=100, record=True)
     console.print(summary_table([row, good], title="run [us]", width=100))
@@ -457,7 +458,7 @@ def test_tables_show_units_and_mark_bottomed_out_rows() -> None:
     wide_text = wide.export_text()
     assert "[N]" in wide_text and "[J]" in wide_text and "left out" not in wide_text
     md = summary_markdown([row, good])
-    assert "| 1.900 * | 2.800 * |" in md and "| 1.060 | 1.300 |" in md and "bottomed out" in md
+    assert "| 1.900 * | 2.800 * | 1.500 * |" in md and "| 1.060 | 1.300 | 1.500 |" in md and "bottomed out" in md
     assert "bottomed out" not in summary_markdown([good])
 
 
