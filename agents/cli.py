@@ -54,26 +54,22 @@ def add_sweep_parser(subparsers: Any) -> None:
     p.add_argument("--config", required=True, metavar="FILE.yml", help="sweep file (impact_gym.agents.sweep_config)")
     p.add_argument("--seeds", default="0-4", help="seeds of every configuration: 0-9, 0,3,7, 0-4,10 (default 0-4)")
     p.add_argument("--out", required=True, metavar="DIR", help="sweep directory (runs/, sweep.json, summary.md)")
+    from impact_gym.baselines.parallel import add_backend_arguments
+
     add_backend_arguments(p)
     p.add_argument("--no-progress", action="store_true")
     p.set_defaults(func=_run_sweep)
 
 
-def add_backend_arguments(p: Any) -> None:
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="local worker processes (default: the machine's cores; 1: in this process)")
-    p.add_argument("--ray", default=None, metavar="ADDRESS",
-                   help="run the tasks on Ray: 'local' starts Ray on this machine, else a cluster address "
-                        "(HOST:6379, ray://HOST:10001, auto); needs the [ray] extra")
-
-
 def _run_sweep(args: argparse.Namespace) -> int:
+    from impact_gym.baselines.parallel import backend_kwargs
+
     from .sweep import run_sweep
     from .sweep_config import load_sweep_config, parse_seeds
 
     cfg = load_sweep_config(args.config)
-    summary = run_sweep(cfg, parse_seeds(args.seeds), args.out, workers=args.workers, ray=args.ray,
-                        progress=not args.no_progress)
+    summary = run_sweep(cfg, parse_seeds(args.seeds), args.out, progress=not args.no_progress,
+                        **backend_kwargs(args))
     from .sweep import summary_markdown
 
     print(summary_markdown(summary["aggregate"]))

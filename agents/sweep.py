@@ -194,6 +194,7 @@ def summary_markdown(agg: dict[str, Any]) -> str:
 def run_sweep(cfg: SweepConfig, seeds: list[int], out: str | Path, workers: int | None = None,
               ray: str | None = None, progress: bool = True) -> dict[str, Any]:
     """Every job on the backend, then ``sweep.json``, ``summary.md`` (and ``curves.png``) in ``out``."""
+    from impact_gym.baselines.evaluate import progress_bar
     from impact_gym.baselines.parallel import make_backend, ordered_map
     from impact_gym.fileio import atomic_write
 
@@ -202,7 +203,7 @@ def run_sweep(cfg: SweepConfig, seeds: list[int], out: str | Path, workers: int 
     for job in jobs:  # a stale result is an error before anything trains
         finished_result(job)
     backend = make_backend(workers=workers, ray=ray)
-    prog = _progress(progress, len(jobs))
+    prog = progress_bar(progress, len(jobs), "sweep")
     try:
         def advance(i: int, res: dict[str, Any]) -> None:
             if prog is not None:
@@ -228,15 +229,3 @@ def run_sweep(cfg: SweepConfig, seeds: list[int], out: str | Path, workers: int 
 
         plot_curve_bands(bands, out / "curves.png")
     return summary
-
-
-def _progress(enabled: bool, total: int):
-    if not enabled:
-        return None
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-    prog = Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                    TextColumn("{task.fields[what]}"))
-    prog.start()
-    prog.add_task("sweep", total=total, what="")
-    return prog

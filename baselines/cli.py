@@ -36,6 +36,10 @@ a journal written for another suite, other controllers, another control period o
 files are written the journal is deleted. Without ``--resume`` an existing journal is an error (resume, or
 delete it to start over); ``--resume`` with no journal just runs.
 
+Execution (``eval``, ``compare``, ``demo``): ``--workers N`` local processes (default ``$IMPACT_GYM_WORKERS``,
+else one per core; 1: in this process), ``--ray local|ADDRESS`` Ray tasks (the ``[ray]`` extra); the records,
+their order, the journal and ``--resume`` are those of a serial run (``docs/scale.md``).
+
 Errors (unknown controller, bad scenario file, missing run file...) print one line ``impact-gym: error: ...``
 and exit with status 2.
 
@@ -58,6 +62,8 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
+
+from .parallel import add_backend_arguments, backend_kwargs
 
 #: (module, function) pairs that add subcommands when importable (``train`` from the agents package).
 PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("impact_gym.agents.cli", "add_train_parser"),
@@ -148,6 +154,7 @@ def _add_suite_args(p: argparse.ArgumentParser) -> None:
     o.add_argument("--plots", metavar="DIR", default=None, help="write one figure per scenario to DIR")
     o.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_resume_arg(o)
+    add_backend_arguments(p.add_argument_group("execution (docs/scale.md)"))
 
 
 def _add_resume_arg(p: Any) -> None:
@@ -198,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_trust_arg(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _add_resume_arg(p)
+    add_backend_arguments(p)
     p.set_defaults(func=cmd_demo)
 
     for module, func in PLUGIN_PARSERS:
@@ -287,7 +295,8 @@ def _run_and_report(controllers: list[str], args: argparse.Namespace, title: str
     journal = _journal(args, args.out)
     run = evaluate(controllers, suite, control_period_s=args.control_period, progress=not args.no_progress,
                    keep_traces=bool(args.out or args.plots), env_kwargs=_env_kwargs(args), journal=journal,
-                   resume=args.resume, trust_model=args.trust_model)
+                   resume=args.resume, trust_model=args.trust_model,
+                   **backend_kwargs(args))
     if run.meta.get("resumed_episodes"):
         console.print(f"resumed: {run.meta['resumed_episodes']} episode(s) from {journal}")
     rows = summarize(run.records)
@@ -375,7 +384,8 @@ def _demo(args: argparse.Namespace, out: Path, names: list[str], console: Any) -
     t0 = time.perf_counter()
     journal = _journal(args, out / "run.json")
     run = evaluate(names, suite, control_period_s=args.control_period, progress=not args.no_progress,
-                   env_kwargs=_env_kwargs(args), journal=journal, resume=args.resume, trust_model=args.trust_model)
+                   env_kwargs=_env_kwargs(args), journal=journal, resume=args.resume, trust_model=args.trust_model,
+                   **backend_kwargs(args))
     if run.meta.get("resumed_episodes"):
         console.print(f"resumed: {run.meta['resumed_episodes']} episode(s) from {journal}")
     run.meta["suite"] = f"paper (all {sum(e.group.startswith('paper') for e in suite)} presets) + random " \

@@ -17,17 +17,19 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from impact_gym.scenario import Scenario
 
 from .episode import EpisodeResult, make_env, run_episode
-from .evaluate import _warm_up
 from .journal import _json_default
 
 
 @dataclass(frozen=True, eq=False)
 class EpisodeSpec:
     """One episode to play: ``controller`` on ``scenario`` (a ``Scenario.to_dict``) with ``env.reset(seed)`` in
-    ``make_env(control_period_s, **env_kwargs)``; ``keep_trace=False`` returns no trace (less to send back)."""
+    ``make_env(control_period_s, **env_kwargs)``; ``keep_trace=False`` returns no trace (less to send back);
+    ``trust_model``: a model file may hold pickled content (``make_controller``)."""
 
     controller: str
     scenario: dict[str, Any]
@@ -37,18 +39,26 @@ class EpisodeSpec:
     control_period_s: float | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)
     keep_trace: bool = True
+    trust_model: bool = False
 
     def env_key(self) -> str:
         """What decides the env and the controller built for this spec (the runner's cache key)."""
-        return json.dumps([self.controller, self.control_period_s, self.env_kwargs], sort_keys=True,
-                          default=_json_default)
+        return json.dumps([self.controller, self.control_period_s, self.env_kwargs, self.trust_model],
+                          sort_keys=True, default=_json_default)
+
+
+def _warm_up(env: Any, controller: Any, scenario: Scenario) -> None:
+    """One untimed ``predict`` (compiles or loads the numba functions), then a clean controller."""
+    obs, _ = env.reset(seed=0, options={"scenario": scenario})
+    controller.predict(obs, state=None, episode_start=np.ones((1,), dtype=bool), deterministic=True)
+    if hasattr(controller, "reset"):
+        controller.reset()
 
 
 class EpisodeRunner:
-    """Plays specs, keeping one (env, controller) per ``EpisodeSpec.env_key``; ``close`` closes the envs.
-
-    ``prebuilt``: controllers already built for an env (the serial harness builds them up front, so a bad name
-    fails before the first episode), keyed like the cache."""
+    """Plays specs, keeping one (env, controller) per ``EpisodeSpec.env_key``; ``close`` closes the envs. ``add``
+    hands it a controller built already (the serial harness builds them up front, so a bad name fails before the
+    first episode)."""
 
     def __init__(self) -> None:
         self._cache: dict[str, tuple[Any, Any]] = {}
@@ -65,7 +75,7 @@ class EpisodeRunner:
 
             env = make_env(spec.control_period_s, **spec.env_kwargs)
             try:
-                controller = make_controller(spec.controller, env)
+                controller = make_controller(spec.controller, env, trust_model=spec.trust_model)
             except BaseException:
                 env.close()
                 raise

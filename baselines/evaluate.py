@@ -10,6 +10,9 @@ journals them when asked (``journal``) and returns a ``RunResult`` (``runfiles``
 - ``journal``: the append-only journal of a resumable run;
 - ``runfiles``: run files (JSON + npz traces, CSV);
 - ``summaries``: the per controller x group tables;
+- ``episode_tasks``, ``parallel``: an episode as a picklable task, and where the tasks run (this process, a
+  local process pool, Ray), results in the plan's order (``evaluate(..., workers=N, ray=ADDRESS)``;
+  ``docs/scale.md``);
 - ``impact_gym.fileio``: atomic writes.
 """
 
@@ -20,13 +23,10 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-import gymnasium as gym
-import numpy as np
-
 import impact_gym
-from impact_gym.scenario import Scenario
 
-from .episode import EpisodeResult, make_env, run_episode
+from .episode import EpisodeResult, make_env
+from .episode_tasks import EpisodeRunner, EpisodeSpec, check_controller, play
 from .journal import EvalJournal, journal_header
 from .oracle_reference import _ORACLE_PEAKS, oracle_key
 from .runfiles import RunResult, json_safe
@@ -34,15 +34,8 @@ from .suites import SuiteEntry
 from .track_reference import _TRACK_PEAKS, track_key
 
 
-def _warm_up(env: gym.Env, controller: Any, scenario: Scenario) -> None:
-    """One untimed ``predict`` (compiles or loads the numba functions), then a clean controller."""
-    obs, _ = env.reset(seed=0, options={"scenario": scenario})
-    controller.predict(obs, state=None, episode_start=np.ones((1,), dtype=bool), deterministic=True)
-    if hasattr(controller, "reset"):
-        controller.reset()
-
-
-def _progress(enabled: bool, total: int):
+def progress_bar(enabled: bool, total: int, description: str = "evaluating"):
+    """A started ``rich`` progress bar of ``total`` steps (``None`` when not ``enabled``); ``stop()`` it."""
     if not enabled:
         return None
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -50,7 +43,7 @@ def _progress(enabled: bool, total: int):
     prog = Progress(TextColumn("[bold]{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                     TextColumn("{task.fields[what]}"), transient=False)
     prog.start()
-    prog.add_task("evaluating", total=total, what="")
+    prog.add_task(description, total=total, what="")
     return prog
 
 
@@ -66,6 +59,8 @@ def evaluate(
     journal: str | Path | None = None,
     resume: bool = False,
     trust_model: bool = False,
+    workers: int | None = 1,
+    ray: str | None = None,
 ) -> RunResult:
     """Every controller on every scenario; records with the oracle's peak ratio (oracle run once per scenario).
 
@@ -86,10 +81,16 @@ def evaluate(
     the rest (module docstring, "Journal"; ``meta["resumed_episodes"]`` counts them). The journal is left in
     place (``remove_journal`` once the results are saved). ``trust_model``: model files may hold pickled content
     (``make_controller``; ``docs/security.md``).
+
+    ``workers``: episodes spread over that many local processes (``None``: one per core; 1: in this process),
+    ``ray``: as Ray tasks (``"local"`` or a cluster address; ``impact_gym.baselines.parallel``). Every episode
+    and every reference run is an ``EpisodeSpec`` played to the same record and trace wherever it runs; the
+    results are journalled as they arrive and returned in the plan's order, so the run is the serial run
+    (``docs/scale.md``). In this process the controllers are built up front (a bad name fails at once); for
+    workers only checked (``check_controller``) and built in each worker.
     """
     from .controllers import make_controller
-    from .oracle import Oracle
-    from .oracle_realism import RealismOracle
+    from .parallel import SerialBackend, check_workers, make_backend, ordered_map
 
     entries = list(scenarios)
     if not entries:
@@ -98,6 +99,8 @@ def evaluate(
     if not names:
         raise ValueError("evaluate: no controllers")
     env_kwargs = dict(env_kwargs or {})
+    if workers is not None:
+        check_workers(workers)
     seeds = [e.seed if e.seed is not None else i for i, e in enumerate(entries)]
     # The plan, in the order of the records: (controller, entry index).
     plan = [(n, i) for n in names for i, e in enumerate(entries) if suites_for is None or n not in suites_for
@@ -106,14 +109,25 @@ def evaluate(
     t_start = time.perf_counter()
     # The reference is the realisable optimum of the scenario itself: the oracle always runs on the ideal
     # absorber (no realism), so under realism the ratios show what the sensors, valve and faults cost.
-    ref_env = make_env(control_period_s, **{k: v for k, v in env_kwargs.items() if k != "realism"})
+    ideal_kwargs = {k: v for k, v in env_kwargs.items() if k != "realism"}
+    ref_env = make_env(control_period_s, **ideal_kwargs)
     # The track reference: oracle-realism on the controllers' absorber, the same realism draw (the same seed).
     track_env = make_env(control_period_s, **env_kwargs)
     ideal = track_env.unwrapped.config.realism.is_ideal
-    envs: dict[str, gym.Env] = {}
+    runner = EpisodeRunner()
+    backend = None
     jr: EvalJournal | None = None
     prog = None
     finished = False
+
+    def spec(name: str, i: int, kwargs: dict[str, Any]) -> EpisodeSpec:
+        e = entries[i]
+        return EpisodeSpec(name, e.scenario.to_dict(), e.name, e.group, seeds[i], control_period_s, kwargs,
+                           keep_traces, trust_model)
+
+    def keys(i: int) -> tuple[str, str]:
+        return oracle_key(ref_env, entries[i].scenario), track_key(track_env, entries[i].scenario, seeds[i])
+
     try:
         control_period = float(ref_env.unwrapped.control_period_s)
         if journal is not None:
@@ -124,29 +138,39 @@ def evaluate(
                 if done:
                     results[p] = done.pop(0)
             for i, peak in jr.references.items():
-                _ORACLE_PEAKS.setdefault(oracle_key(ref_env, entries[i].scenario), peak)
+                _ORACLE_PEAKS.setdefault(keys(i)[0], peak)
             for i, peak in jr.track_references.items():
-                _TRACK_PEAKS.setdefault(track_key(track_env, entries[i].scenario, seeds[i]), peak)
+                _TRACK_PEAKS.setdefault(keys(i)[1], peak)
         n_resumed = sum(r is not None for r in results)
         pending = [p for p, r in enumerate(results) if r is None]
-        ctrls: dict[str, Any] = {}
-        for name in names:
-            if name != "oracle" and (name != "oracle-realism" or ideal) and any(plan[p][0] == name for p in pending):
-                envs[name] = make_env(control_period_s, **env_kwargs)
-                ctrls[name] = make_controller(name, envs[name], trust_model=trust_model)
-        oracle_plan = {plan[p][1]: p for p in pending if plan[p][0] == "oracle"}  # entry index -> plan index
-        ref_runs = {i for i, e in enumerate(entries)
-                    if i in oracle_plan or oracle_key(ref_env, e.scenario) not in _ORACLE_PEAKS}
-        track_plan = {} if ideal else {plan[p][1]: p for p in pending if plan[p][0] == "oracle-realism"}
-        track_runs = set() if ideal else {i for i, e in enumerate(entries) if i in track_plan
-                                          or track_key(track_env, e.scenario, seeds[i]) not in _TRACK_PEAKS}
-        prog = _progress(progress, len(pending) + sum(i not in oracle_plan for i in ref_runs)
-                         + sum(i not in track_plan for i in track_runs))
+        # The references, each a kind of run: (controller, its env, cache, key index). The oracle's own episodes
+        # are its reference runs (ideal absorber); so are oracle-realism's under realism (under ideal the track
+        # reference is the oracle's peak and oracle-realism an ordinary controller).
+        kinds = [("oracle", ideal_kwargs, _ORACLE_PEAKS, 0)] + ([] if ideal else
+                                                                  [("oracle-realism", env_kwargs, _TRACK_PEAKS, 1)])
+        doubles = {kind[0]: {plan[p][1]: p for p in pending if plan[p][0] == kind[0]} for kind in kinds}
+        ref_runs = [(k, i) for k, (name, _, cache, ki) in enumerate(kinds) for i in range(len(entries))
+                    if i in doubles[name] or keys(i)[ki] not in cache]
+        episodes = [p for p in pending if plan[p][0] not in doubles]
+        tasks = [spec(kinds[k][0], i, kinds[k][1]) for k, i in ref_runs] + \
+                [spec(plan[p][0], plan[p][1], env_kwargs) for p in episodes]
+        backend = make_backend(workers, ray) if tasks else SerialBackend()
+        in_process = isinstance(backend, SerialBackend)
+        firsts = {plan[p][0]: p for p in reversed(episodes)}  # each controller's first episode
+        for name, p in firsts.items():
+            if in_process:  # built now: a bad name fails at once
+                env = make_env(control_period_s, **env_kwargs)
+                runner.add(spec(name, plan[p][1], env_kwargs), env,
+                           make_controller(name, env, trust_model=trust_model))
+            else:
+                check_controller(name)
+        prog = progress_bar(progress, len(tasks))
+        waiting: dict[int, list[tuple[int, EpisodeResult]]] = {}  # entry index -> episodes awaiting its references
 
         def finish(p: int, res: EpisodeResult) -> None:
             name, i = plan[p]
-            ref = _ORACLE_PEAKS[oracle_key(ref_env, entries[i].scenario)]
-            track = _TRACK_PEAKS[track_key(track_env, entries[i].scenario, seeds[i])]
+            key, tkey = keys(i)
+            ref, track = _ORACLE_PEAKS[key], _TRACK_PEAKS[tkey]
             res.record["oracle_peak_force"] = ref
             res.record["peak_force_ratio"] = res.record["peak_force"] / ref
             res.record["track_reference_peak_force"] = track
@@ -155,54 +179,46 @@ def evaluate(
             if jr is not None:
                 jr.add_episode(res.record, trace)
             results[p] = EpisodeResult(res.record, trace)
-            if prog is not None:
-                prog.update(prog.task_ids[0], advance=1, what=f"{name} on {entries[i].name}")
 
-        # References first: the oracle's peak on every scenario (from the oracle's own run when it is evaluated),
-        # then the track reference on every scenario and realism draw (the oracle's peak under ideal).
-        if ref_runs:
-            oracle = Oracle.from_env(ref_env)
-            _warm_up(ref_env, oracle, entries[0].scenario)
-        if track_runs:
-            realism_oracle = RealismOracle.from_env(track_env)
-            _warm_up(track_env, realism_oracle, entries[0].scenario)
-        for i, e in enumerate(entries):
-            key, tkey = oracle_key(ref_env, e.scenario), track_key(track_env, e.scenario, seeds[i])
-            if i in ref_runs:
-                res = run_episode(ref_env, oracle, e.scenario, controller_name="oracle", scenario_name=e.name,
-                                  group=e.group, seed=seeds[i])
-                _ORACLE_PEAKS[key] = res.record["peak_force"]
+        def release(i: int) -> None:
+            """Once both references of entry ``i`` are known: journal them, finish the episodes that waited."""
+            key, tkey = keys(i)
+            if key not in _ORACLE_PEAKS:
+                return
             if ideal:
                 _TRACK_PEAKS.setdefault(tkey, _ORACLE_PEAKS[key])
-            if i in track_runs:
-                track_res = run_episode(track_env, realism_oracle, e.scenario, controller_name="oracle-realism",
-                                        scenario_name=e.name, group=e.group, seed=seeds[i])
-                _TRACK_PEAKS[tkey] = track_res.record["peak_force"]
+            if tkey not in _TRACK_PEAKS:
+                return
             if jr is not None and i not in jr.references:
-                jr.add_reference(i, e.name, _ORACLE_PEAKS[key], _TRACK_PEAKS[tkey])
-            if i in oracle_plan:
-                finish(oracle_plan[i], res)
-            elif i in ref_runs and prog is not None:
-                prog.update(prog.task_ids[0], advance=1, what=f"oracle reference {e.name}")
-            if i in track_plan:
-                finish(track_plan[i], track_res)
-            elif i in track_runs and prog is not None:
-                prog.update(prog.task_ids[0], advance=1, what=f"track reference {e.name}")
-        for name, ctrl in ctrls.items():
-            env = envs[name]
-            _warm_up(env, ctrl, entries[0].scenario)
-            for p in pending:
-                n, i = plan[p]
-                if n != name:
-                    continue
-                e = entries[i]
-                finish(p, run_episode(env, ctrl, e.scenario, controller_name=name, scenario_name=e.name,
-                                      group=e.group, seed=seeds[i]))
-            envs.pop(name).close()
+                jr.add_reference(i, entries[i].name, _ORACLE_PEAKS[key], _TRACK_PEAKS[tkey])
+            for p, res in waiting.pop(i, []):
+                finish(p, res)
+
+        def on_result(t: int, res: EpisodeResult) -> None:
+            if t < len(ref_runs):
+                k, i = ref_runs[t]
+                name, _, cache, ki = kinds[k]
+                cache[keys(i)[ki]] = res.record["peak_force"]
+                if i in doubles[name]:
+                    waiting.setdefault(i, []).append((doubles[name][i], res))
+                what = f"{'oracle' if ki == 0 else 'track'} reference {entries[i].name}"
+            else:
+                p = episodes[t - len(ref_runs)]
+                name, i = plan[p]
+                waiting.setdefault(i, []).append((p, res))
+                what = f"{name} on {entries[i].name}"
+            release(i)
+            if prog is not None:
+                prog.update(prog.task_ids[0], advance=1, what=what)
+
+        for i in range(len(entries)):  # references known already (cache, journal)
+            release(i)
+        ordered_map(runner.play if in_process else play, tasks, backend, on_result=on_result)
         finished = True
     finally:
-        for env in envs.values():
-            env.close()
+        if backend is not None:
+            backend.close()
+        runner.close()
         ref_env.close()
         track_env.close()
         if prog is not None:

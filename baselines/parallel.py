@@ -233,3 +233,33 @@ def ordered_map(fn: Callable[[T], R], items: Sequence[T], backend: Backend,
         if on_result is not None:
             on_result(i, res)
     return out
+
+
+WORKERS_ENV = "IMPACT_GYM_WORKERS"
+
+
+def add_backend_arguments(p: Any) -> None:
+    """``--workers N`` and ``--ray ADDRESS`` on a command's parser (``backend_kwargs`` reads them back)."""
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help=f"local worker processes (default: ${WORKERS_ENV} if set, else the machine's cores; 1: in "
+                        "this process); with --ray local: the CPUs of the local Ray instance")
+    p.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the tasks on Ray: 'local' starts Ray on this machine, else a cluster address "
+                        "(HOST:6379, ray://HOST:10001, auto); needs the [ray] extra")
+
+
+def backend_kwargs(args: Any) -> dict[str, Any]:
+    """``{"workers", "ray"}`` for ``make_backend`` from parsed ``add_backend_arguments`` options; without
+    ``--workers`` the local pool takes ``$IMPACT_GYM_WORKERS`` (checked), else the cores."""
+    workers, ray = getattr(args, "workers", None), getattr(args, "ray", None)
+    if workers is None and ray is None and os.environ.get(WORKERS_ENV):
+        text = os.environ[WORKERS_ENV]
+        try:
+            workers = int(text)
+        except ValueError:
+            workers = text
+        if not isinstance(workers, int) or workers < 1:
+            raise ValueError(f"${WORKERS_ENV} must be an integer >= 1, got {text!r}")
+    if workers is not None:
+        check_workers(workers)
+    return {"workers": workers, "ray": ray}

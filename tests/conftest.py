@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 
 import pytest
 
@@ -13,3 +14,8 @@ def pytest_configure(config: pytest.Config) -> None:
     if importlib.util.find_spec("impact_gym.baselines") is None:
         pytest.exit("impact_gym.baselines is not importable: the install predates the package layout of "
                     "pyproject.toml; re-install it (python -m pip install --no-deps -e .)", returncode=4)
+
+
+# impact-gym eval/compare/demo default to one worker process per core (docs/scale.md); the suite runs them in
+# its own process (pytest -n 2 already uses the cores), the parallel tests pass --workers themselves.
+os.environ.setdefault("IMPACT_GYM_WORKERS", "1")

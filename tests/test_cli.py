@@ -228,8 +228,8 @@ def test_interrupted_compare_finishes_with_resume(tmp_path: Path, scenarios: Pat
     assert "--resume needs --out" in capsys.readouterr().err
     # Resume: only EPPC's second scenario is played, the result is the uninterrupted run's, the journal is gone.
     played = []
-    run_episode = impact_gym.baselines.evaluate.run_episode
-    monkeypatch.setattr(impact_gym.baselines.evaluate, "run_episode",
+    run_episode = impact_gym.baselines.episode_tasks.run_episode
+    monkeypatch.setattr(impact_gym.baselines.episode_tasks, "run_episode",
                         lambda *a, **kw: played.append((kw["controller_name"], kw["scenario_name"])) or run_episode(
                             *a, **kw))
     impact_gym.baselines.evaluate._ORACLE_PEAKS.clear()

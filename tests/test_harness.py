@@ -353,13 +353,13 @@ def _interrupt(monkeypatch, controller: str, at_episode: int) -> None:
 
 def _count_episodes(monkeypatch) -> list[tuple[str, str]]:
     played: list[tuple[str, str]] = []
-    real = impact_gym.baselines.evaluate.run_episode
+    real = impact_gym.baselines.episode_tasks.run_episode
 
     def counted(*args, **kwargs):
         played.append((kwargs.get("controller_name"), kwargs.get("scenario_name")))
         return real(*args, **kwargs)
 
-    monkeypatch.setattr(impact_gym.baselines.evaluate, "run_episode", counted)
+    monkeypatch.setattr(impact_gym.baselines.episode_tasks, "run_episode", counted)
     return played
 
 

@@ -134,3 +134,123 @@ def test_no_trace_is_sent_back_when_not_kept() -> None:
     full = play(spec)
     assert lean.trace == {} and record_json(lean.record) == record_json(full.record)
     assert np.isfinite(full.record["peak_force"])
+
+
+# --------------------------------------------------------------------------------------------- the harness and CLI
+
+def run_file(path) -> tuple[list[str], dict[str, bytes]]:
+    """A run file as written: its records (JSON text, without the wall time) and its npz trace arrays (bytes)."""
+    data = json.loads(path.read_text())
+    with np.load(path.with_suffix(".npz")) as z:
+        return [record_json(r) for r in data["records"]], {k: z[k].tobytes() for k in z.files}
+
+
+def compare_argv(out, *extra: str) -> list[str]:
+    # Three controllers and the oracle on 8 random scenarios under lab realism: every entry its own seed and
+    # realism draws, the oracle reference shared by the others.
+    return ["compare", "--controllers", "eppc,hpc,oracle,passive", "--suite", "random", "--episodes", "8",
+            "--seed", "11", "--realism", "lab", "--no-progress", "--out", str(out), *extra]
+
+
+@pytest.fixture(scope="module")
+def serial_run(tmp_path_factory):
+    from impact_gym.baselines.cli import main
+
+    out = tmp_path_factory.mktemp("serial") / "run.json"
+    assert main(compare_argv(out, "--workers", "1")) == 0
+    return run_file(out)
+
+
+def test_compare_on_two_workers_writes_the_serial_run(tmp_path, serial_run) -> None:
+    from impact_gym.baselines.cli import main
+
+    out = tmp_path / "run.json"
+    assert main(compare_argv(out, "--workers", "2")) == 0
+    records, traces = run_file(out)
+    assert len(records) == 32 and len(traces) == 32 * 13
+    assert (records, traces) == serial_run
+    assert not (tmp_path / "run.json.partial.jsonl").exists()  # journal removed once the outputs are written
+
+
+def test_interrupted_parallel_run_resumes_to_the_serial_run(tmp_path, serial_run, monkeypatch) -> None:
+    from impact_gym.baselines import journal as journal_module
+    from impact_gym.baselines.cli import main
+
+    out = tmp_path / "run.json"
+    journal = tmp_path / "run.json.partial.jsonl"
+    real_add = journal_module.EvalJournal.add_episode
+    calls = {"n": 0}
+
+    def add_then_stop(self, record, trace):  # Ctrl-C after the 7th finished episode, workers still busy
+        real_add(self, record, trace)
+        calls["n"] += 1
+        if calls["n"] == 7:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(journal_module.EvalJournal, "add_episode", add_then_stop)
+    assert main(compare_argv(out, "--workers", "2")) == 130
+    monkeypatch.undo()
+    lines = [json.loads(x) for x in journal.read_text().splitlines()]
+    assert sum(x["type"] == "episode" for x in lines) == 7 and not out.exists()
+    assert main(compare_argv(out, "--workers", "2", "--resume")) == 0
+    assert run_file(out) == serial_run
+    assert json.loads(out.read_text())["meta"]["resumed_episodes"] == 7
+
+
+def test_ctrl_c_on_the_command_line_keeps_the_journal(tmp_path, serial_run) -> None:
+    import os
+    import signal
+    import subprocess
+    import time
+
+    out = tmp_path / "run.json"
+    journal = tmp_path / "run.json.partial.jsonl"
+    cmd = [sys.executable, "-m", "impact_gym.baselines", *compare_argv(out, "--workers", "2")]
+    # Many episodes, so the run is still going when it is interrupted.
+    cmd[cmd.index("8")] = "40"
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "OMP_NUM_THREADS": "1"})
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        if journal.is_file() and journal.read_text().count('"type": "episode"') >= 3:
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=120)[1]
+    assert proc.returncode == 130 and "--resume" in err
+    done = journal.read_text().count('"type": "episode"')
+    assert 3 <= done < 160
+    cmd[cmd.index("40")] = "8"  # not the same run: refused, naming what differs
+    assert subprocess.run([*cmd, "--resume"], capture_output=True, text=True).returncode == 2
+    cmd[cmd.index("8")] = "40"
+    assert subprocess.run([*cmd, "--resume"], capture_output=True).returncode == 0
+    records, _ = run_file(out)
+    assert len(records) == 160 and not journal.exists()
+    # The first 8 scenarios of the 40 are the serial run's 8: the same records for them (but their place in the
+    # traces file).
+    def placed_apart(recs: list[str]) -> list[str]:
+        return [record_json({k: v for k, v in json.loads(r).items() if k != "trace_index"}) for r in recs]
+
+    first8 = [r for r in records if json.loads(r)["seed"] < 19]
+    assert placed_apart(first8) == placed_apart(serial_run[0])
+
+
+def test_compare_on_ray_writes_the_serial_run(tmp_path, serial_run, ray_instance) -> None:
+    from impact_gym.baselines.cli import main
+
+    out = tmp_path / "run.json"
+    assert main(compare_argv(out, "--ray", "local")) == 0
+    assert run_file(out) == serial_run
+    assert ray_instance.is_initialized()
+
+
+def test_bad_workers_and_missing_ray_on_the_command_line(tmp_path, capsys, monkeypatch) -> None:
+    from impact_gym.baselines.cli import main
+
+    assert main(compare_argv(tmp_path / "r.json", "--workers", "0")) == 2
+    assert "--workers must be an integer >= 1, got 0" in capsys.readouterr().err
+    monkeypatch.setitem(sys.modules, "ray", None)
+    assert main(compare_argv(tmp_path / "r.json", "--ray", "local")) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"impact-gym: error: {RAY_MISSING}"
