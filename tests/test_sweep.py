@@ -11,11 +11,12 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+from impact_gym import ENV_ID  # noqa: E402
 from impact_gym.agents.sweep_config import apply_overrides, load_sweep_config, parse_seeds  # noqa: E402
 from impact_gym.baselines.cli import main  # noqa: E402
 
-BASE = """\
-ImpactGym/PneumaticAbsorber-v1:
+BASE = f"""\
+{ENV_ID}:
   n_envs: 2
   n_timesteps: 256
   policy: 'MlpPolicy'
@@ -24,7 +25,7 @@ ImpactGym/PneumaticAbsorber-v1:
   n_steps: 64
   batch_size: 64
   n_epochs: 1
-  policy_kwargs: {net_arch: [16, 16]}
+  policy_kwargs: {{net_arch: [16, 16]}}
 """
 SWEEP = """\
 algo: ppo
