@@ -254,3 +254,16 @@ def test_bad_workers_and_missing_ray_on_the_command_line(tmp_path, capsys, monke
     assert main(compare_argv(tmp_path / "r.json", "--ray", "local")) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"impact-gym: error: {RAY_MISSING}"
+
+
+def test_track_reference_runs_in_workers_as_in_process() -> None:
+    # Under realism, oracle-realism's own episodes are the track references, played as tasks like the oracle's.
+    from impact_gym.baselines.evaluate import evaluate
+
+    suite = random_suite(3, seed=70)
+    kwargs = {"progress": False, "env_kwargs": {"realism": "lab"}}
+    one = evaluate(["oracle-realism", "hpc"], suite, workers=1, **kwargs)
+    two = evaluate(["oracle-realism", "hpc"], suite, workers=2, **kwargs)
+    assert [record_json(r) for r in one.records] == [record_json(r) for r in two.records]
+    assert all(r["track_peak_force_ratio"] == 1.0 for r in two.records if r["controller"] == "oracle-realism")
+    assert all(np.isfinite(r["track_peak_force_ratio"]) for r in two.records)
