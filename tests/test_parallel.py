@@ -139,10 +139,11 @@ def test_no_trace_is_sent_back_when_not_kept() -> None:
 # --------------------------------------------------------------------------------------------- the harness and CLI
 
 def run_file(path) -> tuple[list[str], dict[str, bytes]]:
-    """A run file as written: its records (JSON text, without the wall time) and its npz trace arrays (bytes)."""
+    """A run file as written: its records (JSON text, without the wall time) and its npz trace arrays (bytes;
+    not the run id that binds the npz to its JSON, new every run)."""
     data = json.loads(path.read_text())
     with np.load(path.with_suffix(".npz")) as z:
-        return [record_json(r) for r in data["records"]], {k: z[k].tobytes() for k in z.files}
+        return [record_json(r) for r in data["records"]], {k: z[k].tobytes() for k in z.files if k != "run_id"}
 
 
 def compare_argv(out, *extra: str) -> list[str]:
