@@ -13,11 +13,15 @@ Subcommands:
   suite (50 episodes, seed 0), writing ``table.md`` (markdown, for the README), ``table.txt``, ``run.json`` +
   ``run.npz``, ``run.csv`` and ``figures/`` (every paper scenario, the first random ones) to ``DIR``.
 - ``train``: registered by the agents package when importable (``impact_gym.agents.cli.add_train_parser``).
+- ``benchmark --track ideal|lab|harsh|all``: every registered controller on a track's held-out suite, its table
+  (track ratio against ``oracle-realism``, ideal-oracle ratio, bottom-outs, residual energy, decision time) and
+  ``--leaderboard FILE.md`` (``impact_gym.baselines.benchmark_cli``; ``docs/tracks.md``).
 
 Suite options (``eval``, ``compare``): ``--suite {paper,random,paper+random}``, ``--episodes N`` and ``--seed S``
 (random suite: scenario ``i`` is the draw of ``env.reset(seed=S + i)``), ``--scenarios FILE.json`` (a JSON list
 of scenario dicts, each optionally with a ``"name"``; overrides ``--suite``), ``--control-period S`` [s],
-``--realism PROFILE|JSON`` (the controllers' env; the oracle reference stays ideal). Every scenario of a suite is
+``--realism PROFILE|JSON`` (the controllers' env; the oracle reference stays ideal, the track reference
+``oracle-realism`` plays the same realism draw: both ratios are in every record). Every scenario of a suite is
 played with its own ``env.reset`` seed (``impact_gym.baselines.suites.SuiteEntry.seed``: its index in the paper suite
 or
 the file, ``S + i`` for random scenario ``i``), so under ``--realism`` each scenario gets its own sensor noise,
