@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .parallel import add_backend_arguments, backend_kwargs
 from .tracks import TRACKS, get_track
 
 
@@ -61,7 +62,8 @@ def cmd_benchmark(args: argparse.Namespace) -> int:
             run = None  # another run's file: play this one
         if run is None:
             run = evaluate(names, suite, progress=not args.no_progress, keep_traces=False,
-                           env_kwargs={"realism": track.realism}, journal=args.journal, resume=args.resume)
+                           env_kwargs={"realism": track.realism}, journal=args.journal, resume=args.resume,
+                           **backend_kwargs(args))
             run.meta["track"] = name
             save_run(run, json_path)
         else:
@@ -99,4 +101,5 @@ def add_benchmark_parser(sub: Any) -> None:
     p.add_argument("--leaderboard", default=None, metavar="FILE.md", help="also write every table into one file")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--resume", action="store_true", help="finish an interrupted run from its journals")
+    add_backend_arguments(p)
     p.set_defaults(func=cmd_benchmark)
