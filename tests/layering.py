@@ -24,7 +24,7 @@ PACKAGE_DIRS: dict[str, str] = {"impact_gym": "impact_gym", "impact_gym.baseline
 
 _G, _B, _A = "impact_gym", "impact_gym.baselines", "impact_gym.agents"
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("files", (f"{_G}.fileio", f"{_G}.coerce")),
+    ("files", (f"{_G}.fileio", f"{_G}.coerce", f"{_G}.jit_cache")),
     ("physics", (f"{_G}.physics", f"{_G}.physics.flow", f"{_G}.physics.kernel", f"{_G}.physics.params")),
     ("scenario and reward", (f"{_G}.scenario", f"{_G}.reward", f"{_G}.observation", f"{_G}.action")),
     ("envs", (_G, f"{_G}.config", f"{_G}.realism", f"{_G}.realism_fields", f"{_G}.realism_batch", f"{_G}.sensors",
