@@ -75,8 +75,9 @@ PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("impact_gym.agents.cli", "add_tr
                                                ("impact_gym.agents.cli", "add_tune_parser"),
                                                ("impact_gym.baselines.benchmark_cli", "add_benchmark_parser"))
 
-DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "eppc", "eppc-contact", "eppc-optimal", "hpc", "hpc-analog",
-                                     "passive", "passive-tuned", "pretrained", "pretrained-ppo")
+DEMO_CONTROLLERS: tuple[str, ...] = ("oracle", "oracle-realism", "eppc", "eppc-contact", "eppc-robust", "eppc-optimal",
+                                     "hpc", "hpc-analog", "hpc-robust", "passive", "passive-tuned", "pretrained",
+                                     "pretrained-ppo", "pretrained-robust")
 
 
 def _demo_controllers() -> tuple[str, ...]:

@@ -235,10 +235,10 @@ def _journal_after_episodes(tmp_path: Path, args: list[str]) -> Path:
 
 
 @pytest.mark.parametrize("damage", ["checksum", "trace", "not json"])
-def test_a_corrupt_journal_line_costs_its_episode_only(tmp_path: Path, damage: str, capsys) -> None:
+def test_a_corrupt_journal_line_costs_its_episode_only(tmp_path: Path, damage: str, capsys, monkeypatch) -> None:
     from faults import comparable_records
 
-    from impact_gym.baselines import evaluate as evaluate_mod
+    from impact_gym.baselines import episode_tasks
     from impact_gym.baselines.cli import main
 
     common = ["compare", "--controllers", "passive,hpc", "--scenarios", str(_scenarios(tmp_path)), "--no-progress"]
@@ -256,17 +256,14 @@ def test_a_corrupt_journal_line_costs_its_episode_only(tmp_path: Path, damage: s
         lines[i] = b"{ broken\n"
     journal.write_bytes(b"".join(lines))
     played = []
-    real = evaluate_mod.run_episode
+    real = episode_tasks.run_episode  # where every backend's worker plays an episode
 
     def spy(*a, **kw):
         played.append((kw["controller_name"], kw["scenario_name"]))
         return real(*a, **kw)
 
-    evaluate_mod.run_episode = spy
-    try:
-        assert main([*args, "--resume"]) == 0
-    finally:
-        evaluate_mod.run_episode = real
+    monkeypatch.setattr(episode_tasks, "run_episode", spy)
+    assert main([*args, "--resume"]) == 0
     err = capsys.readouterr().err
     assert f"impact-gym: warning: journal {journal}: line {i + 1} is corrupt" in err and "Traceback" not in err
     assert [p for p in played if p[0] != "oracle"] == [("hpc", "light fast")]  # only the damaged episode again
