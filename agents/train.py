@@ -165,7 +165,10 @@ def train(
         if remaining > 0:
             model.learn(total_timesteps=remaining, callback=callback, progress_bar=progress_bar,
                         reset_num_timesteps=reset_num_timesteps, tb_log_name=algo)
-        else:  # nothing left to train: the callbacks still need the model for the final evaluation
+        else:  # nothing left to train: the final evaluation still needs the callbacks' model and a logger
+            from stable_baselines3.common.logger import Logger
+
+            model.set_logger(Logger(folder=None, output_formats=[]))  # learn() would have set one up
             callback.init_callback(model)
     except KeyboardInterrupt:
         meta["train_wall_time_s"] = time.time() - t0 + previous_wall_time_s

@@ -118,6 +118,18 @@ def test_resume_continues_the_step_count_and_replay_buffer(tmp_path: Path) -> No
     assert count[1] > count[0]
 
 
+def test_resuming_a_finished_run_with_evaluation_evaluates_it(tmp_path: Path) -> None:
+    """Nothing left to train: no learn() call sets up SB3's logger, and the final evaluation must still run."""
+    conf = _short_conf(tmp_path, "sac", **SHORT["sac"])
+    first = train("sac", 300, seed=3, out=tmp_path / "a", conf_file=conf, eval_freq=0,
+                  progress_bar=False, tensorboard=False)
+    again = train("sac", 300, seed=3, out=tmp_path / "b", conf_file=conf, resume=first, eval_freq=150,
+                  eval_episodes=1, progress_bar=False, tensorboard=False)
+    done = json.loads((first / "agent.json").read_text())["num_timesteps"]
+    curve = json.loads((again / "learning_curve.json").read_text())
+    assert [c["timesteps"] for c in curve] == [done] and curve[0]["mean_peak_force_ratio"] > 0.0
+
+
 def test_resuming_in_place_accumulates_the_training_wall_time(tmp_path: Path) -> None:
     """``--out DIR --resume DIR``: the checkpoints of the resumed run overwrite DIR/agent.json, and the wall time
     must still be the first run's plus the second's."""
