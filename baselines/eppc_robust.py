@@ -35,12 +35,10 @@ import numpy as np
 from numba import njit
 
 from impact_gym.observation import OBS_FIELDS
-from impact_gym.physics.params import AbsorberParams
 
 from .eppc import EPPC
 from .eppc_model import C_AMAX, eppc_step
 from .estimated import EstimatedMixin
-from .estimation import EstimatorParams
 from .estimation.estimator import (  # noqa: I001 - the compiled decision reads these entries
     EST_A,
     EST_AMAX,
@@ -88,18 +86,6 @@ class EPPCRobust(EstimatedMixin, EPPC):
     """EPPC on the state estimator with the valve's constraints (module docstring)."""
 
     name = "eppc-robust"
-
-    def __init__(
-        self,
-        valve_area_max_m2: float,
-        control_period_s: float,
-        absorber: AbsorberParams | None = None,
-        estimator: EstimatorParams | None = None,
-        compensate_valve: bool = True,
-        **kwargs: Any,
-    ) -> None:
-        self._init_estimation(estimator, compensate_valve)
-        super().__init__(valve_area_max_m2, control_period_s, absorber, **kwargs)
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) the whole decision now, on a throw-away estimator."""

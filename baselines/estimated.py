@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from impact_gym.observation import OBS_FIELDS, observation_to_si
+from impact_gym.physics.params import AbsorberParams
 
 from .estimation import EstimatorParams, StateEstimator
 from .estimation.estimator import EST_AMAX, EST_DEAD, EST_DELAY, EST_FAULT, EST_LEAK, EST_RATE, EST_TAU, EST_VALVE
@@ -28,6 +29,18 @@ class EstimatedMixin:
 
     estimator_params: EstimatorParams
     compensate_valve: bool
+
+    def __init__(
+        self,
+        valve_area_max_m2: float,
+        control_period_s: float,
+        absorber: AbsorberParams | None = None,
+        estimator: EstimatorParams | None = None,
+        compensate_valve: bool = True,
+        **kwargs: Any,
+    ) -> None:
+        self._init_estimation(estimator, compensate_valve)  # first: the parent's warm-up decides through it
+        super().__init__(valve_area_max_m2, control_period_s, absorber, **kwargs)  # type: ignore[call-arg]
 
     def _init_estimation(self, estimator: EstimatorParams | None, compensate_valve: bool) -> None:
         if estimator is not None and not isinstance(estimator, EstimatorParams):

@@ -13,10 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from impact_gym.physics.params import AbsorberParams
-
 from .estimated import EstimatedMixin
-from .estimation import EstimatorParams
 from .hpc import HPCAnalog
 
 
@@ -24,18 +21,6 @@ class HPCAnalogRobust(EstimatedMixin, HPCAnalog):
     """Analogue HPC on the state estimator (module docstring)."""
 
     name = "hpc-robust"
-
-    def __init__(
-        self,
-        valve_area_max_m2: float,
-        control_period_s: float,
-        absorber: AbsorberParams | None = None,
-        estimator: EstimatorParams | None = None,
-        compensate_valve: bool = True,
-        **kwargs: Any,
-    ) -> None:
-        self._init_estimation(estimator, compensate_valve)
-        super().__init__(valve_area_max_m2, control_period_s, absorber, **kwargs)
 
     def _parent_decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         return HPCAnalog.decide(self, measurement, memory)
