@@ -156,22 +156,13 @@ def code_execution_attacks(work: Path) -> list[dict[str, Any]]:
 # ------------------------------------------------------------------------------------------------- 2. faults
 
 
-def _read_only_dir() -> Path | None:
-    for d in (Path("/sys"), Path("/proc")):
-        try:
-            fd = os.open(d / "impact-gym-probe", os.O_CREAT | os.O_WRONLY, 0o644)
-        except OSError:
-            return d
-        os.close(fd)
-        os.unlink(d / "impact-gym-probe")
-    return None
-
-
 def fault_attacks(work: Path) -> list[dict[str, Any]]:
     scen = work / "scenarios.json"
     scen.write_text(json.dumps(SCENARIOS[:2]))
     common = ["eval", "--controller", "passive", "--scenarios", str(scen), "--no-progress"]
-    ro = _read_only_dir() or work / "no-read-only-dir-here"
+    from faults import read_only_dir
+
+    ro = read_only_dir() or work / "no-read-only-dir-here"
     (work / "a_file").write_text("x")
     (work / "a_dir").mkdir(exist_ok=True)
     long = "n" * 260  # longer than any file system's NAME_MAX (255)

@@ -17,6 +17,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Sequence
+from pathlib import Path
 
 MODES = ("replace", "unlink", "journal", "torn")
 KILLED = 137
@@ -82,3 +83,15 @@ def comparable_records(path: os.PathLike) -> dict[tuple, dict]:
         data = json.load(fh)
     return {(r["controller"], r["scenario_name"], r["seed"]): {k: v for k, v in r.items() if k != "decision_time_s"}
             for r in data["records"]}
+
+
+def read_only_dir() -> Path | None:
+    """A directory nothing can be created in, even as root (sysfs); ``None`` where there is none."""
+    for d in (Path("/sys"), Path("/proc")):
+        try:
+            fd = os.open(d / "impact-gym-probe", os.O_CREAT | os.O_WRONLY, 0o644)
+        except OSError:
+            return d
+        os.close(fd)
+        os.unlink(d / "impact-gym-probe")
+    return None

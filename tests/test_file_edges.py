@@ -10,22 +10,11 @@ import time
 from pathlib import Path
 
 import pytest
+from faults import read_only_dir
 
 from impact_gym.baselines.output_paths import check_distinct, check_output_dir, check_output_file
 from impact_gym.baselines.plots import figure_names
 from impact_gym.baselines.run_lock import RunLocked, lock_path, run_lock
-
-
-def _read_only_dir() -> Path | None:
-    """A directory nothing can be created in, even as root (sysfs); ``None`` where there is none."""
-    for d in (Path("/sys"), Path("/proc")):
-        try:
-            fd = os.open(d / "impact-gym-probe", os.O_CREAT | os.O_WRONLY, 0o644)
-        except OSError:
-            return d
-        os.close(fd)
-        os.unlink(d / "impact-gym-probe")
-    return None
 
 
 def test_output_file_checks(tmp_path: Path) -> None:
@@ -42,7 +31,7 @@ def test_output_file_checks(tmp_path: Path) -> None:
         (tmp_path / ("n" * 250 + ".json"), "too long for the file system"),
         (tmp_path / ("n" * 300 + ".json"), "invalid path (File name too long)"),
     ]
-    ro = _read_only_dir()
+    ro = read_only_dir()
     if ro is not None:
         cases.append((ro / "run.json", "cannot write in"))
     for path, needle in cases:
@@ -58,7 +47,7 @@ def test_output_dir_checks(tmp_path: Path) -> None:
         check_output_dir(tmp_path / "file", "--plots")
     with pytest.raises(ValueError, match="--plots .*is a file, not a directory"):
         check_output_dir(tmp_path / "file" / "figs", "--plots")
-    ro = _read_only_dir()
+    ro = read_only_dir()
     if ro is not None:
         with pytest.raises(ValueError, match="cannot write in"):
             check_output_dir(ro / "figs", "--plots")
@@ -159,7 +148,7 @@ def test_bad_output_paths_fail_before_the_run(tmp_path: Path, capsys, monkeypatc
         (["--out", str(tmp_path / "a.json"), "--csv", str(tmp_path / "a.json")], ["the same file as --out"]),
         (["--out", str(scen)], ["the same file as --scenarios"]),
     ]
-    ro = _read_only_dir()
+    ro = read_only_dir()
     if ro is not None:
         cases += [(["--out", str(ro / "r.json")], ["--out", "cannot write in"]),
                   (["--plots", str(ro / "figs")], ["--plots", "cannot write in"])]
