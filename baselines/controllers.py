@@ -10,6 +10,7 @@ controller), so the harness reaches the agents only through a string and never i
 |---------------------|-----------------------------------------------------------|----------------------------------|
 | ``eppc``            | EPPC, sub-optimal analytical strategy (paper section 4)   | ``eppc:EPPC``                    |
 | ``eppc-optimal``    | EPPC, optimal strategy with numerical prediction (Eq. 53) | ``eppc:EPPCOptimal``             |
+| ``eppc-optimal-profile`` | Eq. 53 with the opening varied within each 0.1 ms interval | ``eppc:EPPCOptimal``        |
 | ``eppc-contact``    | EPPC with a contact observer that identifies object II    | ``eppc_contact:EPPCContact``     |
 | ``eppc-robust``     | EPPC on the state estimator, the valve's lag, rate, faults | ``eppc_robust:EPPCRobust``       |
 | ``hpc``             | hybrid prediction control, digital (on/off, hysteresis)   | ``hpc:HPC``                      |
@@ -164,6 +165,7 @@ def _load(entry_point: str, name: str) -> Any:
 
 register("eppc", "impact_gym.baselines.eppc:EPPC")
 register("eppc-optimal", "impact_gym.baselines.eppc:EPPCOptimal")
+register("eppc-optimal-profile", "impact_gym.baselines.eppc:EPPCOptimal", profile_period_s=1e-4)
 register("eppc-contact", "impact_gym.baselines.eppc_contact:EPPCContact")
 register("eppc-robust", "impact_gym.baselines.eppc_robust:EPPCRobust")
 register("hpc", "impact_gym.baselines.hpc:HPC")

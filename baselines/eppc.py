@@ -110,7 +110,7 @@ from impact_gym.observation import OBS_FIELDS
 from impact_gym.physics.params import P_ERR_CAP, P_FREF, P_MASS1, P_MASS2, P_T_CONTACT, AbsorberParams, absorber_row
 
 from .base import Controller
-from .eppc_model import PHASES, eppc_areas, eppc_step, model_constants, optimal_step
+from .eppc_model import PHASES, eppc_areas, eppc_step, model_constants, optimal_profile, optimal_step
 
 
 class EPPC(Controller):
@@ -213,6 +213,14 @@ class EPPCOptimal(EPPC):
     by ``objective`` (module docstring): ``"mean-force"`` (default; bisection, ``n_evaluations`` predictions)
     or ``"integral"`` (golden section, ``n_evaluations`` predictions). Each prediction is ``n_substeps`` kernel
     steps per control period, integrated with composite Simpson (``n_substeps`` even).
+
+    ``profile_period_s`` (``"eppc-optimal-profile"``: 1e-4 s): the opening varies *within* the prediction
+    interval, as the paper implements Eq. (53) (section 5.1, Fig. 3c-d). The interval is ``profile_period_s``, a
+    whole number of the env's control periods (the valve's update period then), identified once at its start;
+    period by period along the predicted trajectory the valve is closed (or fully open) until the force reaches
+    the interval's ``F*``, then moved to hold it (``optimal_profile``); the planned openings are applied open loop
+    until the next identification. ``objective`` and ``horizon_steps`` do not apply then. Run it on a finer
+    env, e.g. ``--control-period 1.25e-5``: eight valve periods per 0.1 ms identification.
     """
 
     name = "eppc-optimal"
@@ -226,8 +234,13 @@ class EPPCOptimal(EPPC):
         n_evaluations: int = 20,
         n_substeps: int = 4,
         horizon_steps: float = 1.0,
+        profile_period_s: float | None = None,
         **kwargs: Any,
     ) -> None:
+        # 0: one constant opening per prediction interval; else the valve periods of the within-interval profile.
+        self.profile_steps = 0 if profile_period_s is None else _valve_periods(profile_period_s, control_period_s)
+        if self.profile_steps:
+            self.name = "eppc-optimal-profile"
         if objective not in ("integral", "mean-force"):
             raise ValueError(f"objective must be 'integral' or 'mean-force', got {objective!r}")
         if not isinstance(n_evaluations, int) or n_evaluations < 3:
@@ -256,6 +269,8 @@ class EPPCOptimal(EPPC):
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Valve area [m^2] for the coming step from the numerical dynamics prediction (Eq. 53)."""
         m = measurement
+        if self.profile_steps:
+            return self._profile_decision(m, memory)
         area, m_raw, mu, f_star, phase = optimal_step(
             m["displacement_m"],
             m["velocity_m_s"],
@@ -273,6 +288,41 @@ class EPPCOptimal(EPPC):
         )
         self._record(memory, m_raw, mu, f_star, phase)
         return area
+
+    def _profile_decision(self, m: dict[str, float], memory: dict[str, Any]) -> float:
+        """The next opening of the within-interval profile; a new identification and plan at each interval start
+        (``memory["profile"]`` holds the planned openings [m^2], ``memory["profile_index"]`` the next one)."""
+        k = memory.get("profile_index", 0)
+        if k == 0:
+            plan = np.empty(self.profile_steps)
+            m_raw, mu, f_star, phase = optimal_profile(
+                m["displacement_m"],
+                m["velocity_m_s"],
+                m["acceleration_m_s2"],
+                m["pressure_top_pa"],
+                m["pressure_bottom_pa"],
+                m["temperature_top_k"],
+                m["temperature_bottom_k"],
+                m["valve_area_m2"],
+                self._c,
+                self._prm,
+                self.n_substeps,
+                self.n_evaluations,
+                plan,
+            )
+            memory["profile"] = plan
+            self._record(memory, m_raw, mu, f_star, phase)
+        memory["profile_index"] = (k + 1) % self.profile_steps
+        return float(memory["profile"][k])
+
+
+def _valve_periods(profile_period_s: float, control_period_s: float) -> int:
+    """``profile_period_s`` as a whole number of control periods, or a ``ValueError`` naming the accepted range."""
+    n = round(profile_period_s / control_period_s) if math.isfinite(profile_period_s) and control_period_s > 0 else 0
+    if not (1 <= n <= 1000 and abs(n * control_period_s - profile_period_s) <= 1e-9 * profile_period_s):
+        raise ValueError(f"profile_period_s must be a whole multiple (1 to 1000) of the control period "
+                         f"{control_period_s!r} s, got {profile_period_s!r}")
+    return int(n)
 
 
 #: A mid-stroke state of the nominal impact: the warm-up decision compiles the tracking branch.

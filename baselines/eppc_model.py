@@ -338,31 +338,12 @@ def optimal_step(
         extreme = 0.0 if phase == PH_BUILD else amax
         return _rate_limited(extreme, prev_area, c), m_raw, mu, f_star, phase
     prm[P_MASS1] = 1.0 / mu
-    gas_r = c[C_R]
-    area = c[C_AREA]
-    state0 = np.zeros(N_STATE)
-    state0[S_U1] = u
-    state0[S_V1] = v
-    state0[S_U2] = u
-    state0[S_M1] = p1 * (c[C_V1_0] + area * u) / (gas_r * t1)
-    state0[S_M2] = p2 * (c[C_V2_0] - area * u) / (gas_r * t2)
-    state0[S_T1] = t1
-    state0[S_T2] = t2
+    state0 = _predictive_state(u, v, p1, p2, t1, t2, c)
     work = np.empty(N_STATE)
     out = np.empty(N_OUT)
     if mean_force:
-        if _predicted_cost(0.0, state0, prm, f0, f_star, n_sub, dt, True, work, out) <= 0.0:
-            return _rate_limited(0.0, prev_area, c), m_raw, mu, f_star, PH_BUILD
-        if _predicted_cost(amax, state0, prm, f0, f_star, n_sub, dt, True, work, out) >= 0.0:
-            return _rate_limited(amax, prev_area, c), m_raw, mu, f_star, PH_OPEN
-        lo, hi = 0.0, amax
-        for _ in range(n_eval):
-            mid = 0.5 * (lo + hi)
-            if _predicted_cost(mid, state0, prm, f0, f_star, n_sub, dt, True, work, out) > 0.0:
-                lo = mid
-            else:
-                hi = mid
-        return _rate_limited(0.5 * (lo + hi), prev_area, c), m_raw, mu, f_star, PH_TRACK
+        area_m2, phase = _mean_force_root(state0, prm, f0, f_star, prev_area, c, dt, n_sub, n_eval, work, out)
+        return area_m2, m_raw, mu, f_star, phase
     ratio = 0.5 * (math.sqrt(5.0) - 1.0)
     lo, hi = 0.0, amax
     x1 = hi - ratio * (hi - lo)
@@ -387,6 +368,134 @@ def optimal_step(
     if hi >= amax and best >= amax * (1.0 - 2e-3):
         return _rate_limited(amax, prev_area, c), m_raw, mu, f_star, PH_OPEN
     return _rate_limited(best, prev_area, c), m_raw, mu, f_star, PH_TRACK
+
+
+@njit(cache=True)
+def _predictive_state(u: float, v: float, p1: float, p2: float, t1: float, t2: float, c: np.ndarray) -> np.ndarray:
+    """A kernel state of the predictive model from the measurement (gas masses from ``p V = m R T``)."""
+    area = c[C_AREA]
+    state0 = np.zeros(N_STATE)
+    state0[S_U1] = u
+    state0[S_V1] = v
+    state0[S_U2] = u
+    state0[S_M1] = p1 * (c[C_V1_0] + area * u) / (c[C_R] * t1)
+    state0[S_M2] = p2 * (c[C_V2_0] - area * u) / (c[C_R] * t2)
+    state0[S_T1] = t1
+    state0[S_T2] = t2
+    return state0
+
+
+@njit(cache=True)
+def _mean_force_root(
+    state0: np.ndarray, prm: np.ndarray, f0: float, f_star: float, prev_area: float, c: np.ndarray, dt: float,
+    n_sub: int, n_eval: int, work: np.ndarray, out: np.ndarray,
+) -> tuple[float, int]:
+    """The constant opening over ``dt`` [s] whose predicted mean force is ``F*`` (bisection; the force decreases
+    with the opening), the extremes when none reaches it. Returns ``(area [m^2], phase)``."""
+    amax = c[C_AMAX]
+    if _predicted_cost(0.0, state0, prm, f0, f_star, n_sub, dt, True, work, out) <= 0.0:
+        return _rate_limited(0.0, prev_area, c), PH_BUILD
+    if _predicted_cost(amax, state0, prm, f0, f_star, n_sub, dt, True, work, out) >= 0.0:
+        return _rate_limited(amax, prev_area, c), PH_OPEN
+    lo, hi = 0.0, amax
+    for _ in range(n_eval):
+        mid = 0.5 * (lo + hi)
+        if _predicted_cost(mid, state0, prm, f0, f_star, n_sub, dt, True, work, out) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return _rate_limited(0.5 * (lo + hi), prev_area, c), PH_TRACK
+
+
+@njit(cache=True)
+def _end_force_error(
+    area_m2: float, state0: np.ndarray, prm: np.ndarray, f_star: float, n_sub: int, dt: float, work: np.ndarray,
+    out: np.ndarray,
+) -> float:
+    """Predicted force at the end of ``dt`` [s] at a constant opening, minus ``F*`` [N]; ``work`` holds the end
+    state."""
+    for j in range(state0.shape[0]):
+        work[j] = state0[j]
+    h = dt / n_sub
+    for _ in range(n_sub):
+        step_one(work, prm, area_m2, h, out)
+    return out[O_FORCE_PNEU] - f_star
+
+
+@njit(cache=True)
+def _end_force_root(
+    state0: np.ndarray, prm: np.ndarray, f_star: float, prev_area: float, c: np.ndarray, n_sub: int, n_eval: int,
+    work: np.ndarray, out: np.ndarray,
+) -> tuple[float, int]:
+    """The constant opening over one valve period ``c[C_DT]`` that brings the predicted force to ``F*`` at its end
+    (bisection; the force decreases with the opening): closed while even the closed valve stays below ``F*``,
+    fully open while even the open one stays above. Returns ``(area [m^2], phase)``."""
+    amax = c[C_AMAX]
+    dt = c[C_DT]
+    if _end_force_error(0.0, state0, prm, f_star, n_sub, dt, work, out) <= 0.0:
+        return _rate_limited(0.0, prev_area, c), PH_BUILD
+    if _end_force_error(amax, state0, prm, f_star, n_sub, dt, work, out) >= 0.0:
+        return _rate_limited(amax, prev_area, c), PH_OPEN
+    lo, hi = 0.0, amax
+    for _ in range(n_eval):
+        mid = 0.5 * (lo + hi)
+        if _end_force_error(mid, state0, prm, f_star, n_sub, dt, work, out) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    return _rate_limited(0.5 * (lo + hi), prev_area, c), PH_TRACK
+
+
+@njit(cache=True)
+def optimal_profile(
+    u: float,
+    v: float,
+    acc: float,
+    p1: float,
+    p2: float,
+    t1: float,
+    t2: float,
+    prev_area: float,
+    c: np.ndarray,
+    prm: np.ndarray,
+    n_sub: int,
+    n_eval: int,
+    areas_out: np.ndarray,
+) -> tuple[float, float, float, int]:
+    """Eq. (53) with the opening varied within the prediction interval, as the paper implements it (section 5.1):
+    ``len(areas_out)`` valve periods of ``c[C_DT]`` make one prediction interval, identified once at its start.
+
+    Period by period along the predicted trajectory (the kernel with ``M_eq``, no disturbance), the opening that
+    brings the predicted force to the interval's fixed target ``F*`` at the period's end: closed (or fully open)
+    until the force reaches ``F*``, then the opening that holds it. (A mean-force match per period would
+    overshoot and alternate period by period, the marginal stability of ``mean-force``; the end-point match
+    reaches ``F*`` and stays on it.) Fills ``areas_out`` [m^2]; returns ``(M_eq identified
+    [kg], mu used [1/kg], F* [N], phase at the interval's start)``.
+    """
+    p1, p2, t1, t2 = _floored(p1, p2, t1, t2)
+    n_steps = areas_out.shape[0]
+    f0, mu, m_raw, f_star, phase = _identify(u, v, acc, p1, p2, c)
+    if phase != PH_TRACK:
+        extreme = 0.0 if phase == PH_BUILD else c[C_AMAX]
+        for k in range(n_steps):
+            prev_area = _rate_limited(extreme, prev_area, c)
+            areas_out[k] = prev_area
+        return m_raw, mu, f_star, phase
+    prm[P_MASS1] = 1.0 / mu
+    state0 = _predictive_state(u, v, p1, p2, t1, t2, c)
+    work = np.empty(N_STATE)
+    out = np.empty(N_OUT)
+    first_phase = PH_TRACK
+    for k in range(n_steps):
+        area_k, phase_k = _end_force_root(state0, prm, f_star, prev_area, c, n_sub, n_eval, work, out)
+        if k == 0:
+            first_phase = phase_k
+        areas_out[k] = area_k
+        prev_area = area_k
+        _end_force_error(area_k, state0, prm, f_star, n_sub, c[C_DT], work, out)  # advance the model
+        for j in range(N_STATE):
+            state0[j] = work[j]
+    return m_raw, mu, f_star, first_phase
 
 
 def model_constants(

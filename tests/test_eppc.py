@@ -18,6 +18,8 @@ import pytest
 
 import impact_gym
 from impact_gym import decode_observation
+from impact_gym.action import action_to_area
+from impact_gym.baselines.controllers import make_controller
 from impact_gym.baselines.eppc import EPPC, EPPCOptimal
 from impact_gym.physics import kernel as K
 from impact_gym.physics.params import (
@@ -202,6 +204,59 @@ def test_eppc_valve_is_smoother_than_optimal_strategy(scenario: str) -> None:
     tracked_c = chatter["u"] < ABSORBER.stop_position_m - 1e-3
     # v1 measured 0.70 (single-elastic) and below 0.5 (single-nominal)
     assert _total_variation(smooth["area"][tracked_s]) < 0.75 * _total_variation(chatter["area"][tracked_c])
+
+
+def _profile_episode(scenario: str, valve_period_s: float = DT / 8) -> tuple[np.ndarray, np.ndarray, dict]:
+    """``eppc-optimal-profile`` (0.1 ms identification) on a finer env: applied openings [m^2], displacement [m]
+    per valve period, and the final info."""
+    env = gym.make(impact_gym.ENV_ID, control_period_s=valve_period_s)
+    ctrl = make_controller("eppc-optimal-profile", env)
+    obs, info = env.reset(seed=0, options={"scenario": scenario})
+    areas, u = [], []
+    while True:
+        action, _ = ctrl.predict(obs)
+        areas.append(float(action_to_area(action[0], env.unwrapped.valve_area_max)))
+        u.append(decode_observation(obs)["displacement_m"])
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            return np.array(areas), np.array(u), info
+
+
+@pytest.mark.parametrize("scenario", ("single-elastic", "single-viscous"))
+def test_within_step_profile_switches_intensively_on_disturbed_cases(scenario: str) -> None:
+    # Paper section 5.1, Fig. 3: the optimal strategy opens or closes the valve at the start of each step to
+    # meet the new actually optimal force, then holds the force: intensive switching under the elastic and
+    # viscous disturbances, with a force almost identical to the sub-optimal strategy's (Fig. 3a-b).
+    areas, u, info = _profile_episode(scenario)
+    smooth = _episode(EPPC, scenario)
+    assert not info["bottomed_out"]
+    assert abs(info["peak_force"] / smooth["final"]["peak_force"] - 1.0) < 0.015
+    amax = _env().unwrapped.valve_area_max
+    tracked = u[1:] < ABSORBER.stop_position_m - 1e-3
+    jumps = np.abs(np.diff(areas))[tracked] > 0.05 * amax
+    t_jump_ms = (np.nonzero(tracked)[0][jumps] + 1) * DT / 8 * 1e3
+    # measured (v1): 267 jumps over 30 ms, the last at 21 ms (elastic); 390, 25 ms (viscous); EPPC: 2-3, by 8 ms
+    assert jumps.sum() > 150 and t_jump_ms.max() > 15.0
+    tracked_s = smooth["u"] < ABSORBER.stop_position_m - 1e-3
+    assert np.abs(np.diff(areas))[tracked].sum() > 20.0 * _total_variation(smooth["area"][tracked_s])
+
+
+def test_within_step_profile_is_smooth_without_disturbance() -> None:
+    # The switching of the profile comes from the disturbance moving F* between identifications: undisturbed,
+    # the force reached stays on F* and the opening is as smooth as EPPC's (measured 0.8 A_max total variation).
+    areas, u, info = _profile_episode("single-nominal")
+    smooth = _episode(EPPC, "single-nominal")
+    assert abs(info["peak_force"] / smooth["final"]["peak_force"] - 1.0) < 0.005
+    tracked = u[1:] < ABSORBER.stop_position_m - 1e-3
+    tracked_s = smooth["u"] < ABSORBER.stop_position_m - 1e-3
+    assert np.abs(np.diff(areas))[tracked].sum() < 2.0 * _total_variation(smooth["area"][tracked_s])
+
+
+def test_profile_period_must_be_a_multiple_of_the_control_period() -> None:
+    with pytest.raises(ValueError, match=r"profile_period_s must be a whole multiple \(1 to 1000\) of the control"):
+        EPPCOptimal.from_env(_env(), profile_period_s=1.5e-4)
+    with pytest.raises(ValueError, match="profile_period_s"):
+        EPPCOptimal.from_env(_env(), profile_period_s=math.nan)
 
 
 def test_optimal_strategy_with_integral_objective_matches_eppc() -> None:
