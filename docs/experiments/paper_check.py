@@ -1,0 +1,433 @@
+"""The paper's section 5, checked: every checkable statement of Tables 2-3 and Figs. 3-11 beside what the project
+gives, and whether they agree. Writes ``docs/paper.md`` (the table, the sensitivity to the values the paper leaves
+open, the figures) and ``docs/figures/paper_fig*.png``.
+
+    python docs/experiments/paper_check.py                  # about 2 min
+    python docs/experiments/paper_check.py --out /tmp/paper.md --figures /tmp/fig
+
+Every episode is EPPC (``eppc``, the sub-optimal analytical strategy the paper's figures show, Fig. 2) on the
+paper presets (``impact_gym.PRESETS``) at the default 0.1 ms control period, on ideal sensors and the ideal valve,
+env ``-v1``; the optimal strategy of Eq. (53) is ``eppc-optimal-profile`` (identification every 0.1 ms, the valve
+varied within the interval at 12.5 us). Ratios are peak forces over the privileged oracle's on the same scenario.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import impact_gym  # noqa: E402
+from impact_gym.baselines.controllers import make_controller  # noqa: E402
+from impact_gym.baselines.episode import make_env, run_episode  # noqa: E402
+from impact_gym.baselines.oracle_reference import oracle_peak_force  # noqa: E402
+from impact_gym.scenario import HC_STIFFNESS_N_M15, Scenario  # noqa: E402
+
+DT = 1e-4  # the project's control period [s] (the paper gives none: facts.md)
+PROFILE_DT = DT / 8  # the valve period of eppc-optimal-profile [s]
+JUMP = 0.05  # a valve "jump": a change of more than 5 % of A_max between consecutive valve periods
+
+
+def episode(scenario: str | Scenario, controller: str = "eppc", dt: float = DT, **kwargs: Any) -> dict[str, Any]:
+    """One episode: the harness's record and trace, plus the peak ratio against the oracle."""
+    env = make_env(dt)
+    try:
+        res = run_episode(env, make_controller(controller, env, **kwargs), scenario, controller_name=controller)
+    finally:
+        env.close()
+    rec, tr = res.record, res.trace
+    rec["ratio"] = rec["peak_force"] / oracle_peak_force(scenario, dt)
+    rec["amax"] = impact_gym.AbsorberParams().valve_area_max_m2
+    return {"rec": rec, "tr": tr}
+
+
+def tracked(ep: dict[str, Any]) -> np.ndarray:
+    """Rows before the final approach (1 mm before the stop face): where the force is tracked."""
+    stop = impact_gym.AbsorberParams().stop_position_m
+    return ep["tr"]["displacement"][1:] < stop - 1e-3
+
+
+def jumps(ep: dict[str, Any], rows: np.ndarray | None = None) -> np.ndarray:
+    """Times [ms] of the valve jumps (``JUMP``) within ``rows`` (default: the tracked rows)."""
+    area, t = ep["tr"]["valve_area"], ep["tr"]["t"]
+    d = np.abs(np.diff(area[1:]))  # row 0 is the closed start, not an applied opening
+    sel = (tracked(ep)[1:] if rows is None else rows[1:]) & (d > JUMP * ep["rec"]["amax"])
+    return t[2:][sel] * 1e3
+
+
+def oscillation(ep: dict[str, Any], t0_ms: float, t1_ms: float) -> float:
+    """The oscillating part of the opening between ``t0_ms`` and ``t1_ms`` (tracked rows): its total variation less
+    its net change, per ms, in units of A_max (0: monotone)."""
+    t, area = ep["tr"]["t"][1:] * 1e3, ep["tr"]["valve_area"][1:]
+    a = area[(t >= t0_ms) & (t < t1_ms) & tracked(ep)]
+    if a.size < 2:
+        return 0.0
+    return float((np.abs(np.diff(a)).sum() - abs(a[-1] - a[0])) / ep["rec"]["amax"] / max(t1_ms - t0_ms, 1e-9))
+
+
+def closed_stretches(ep: dict[str, Any]) -> list[tuple[float, float]]:
+    """``(start, end)`` [ms] of every run of closed-valve steps (opening below 1 % of A_max) while moving in."""
+    t, area, v = ep["tr"]["t"] * 1e3, ep["tr"]["valve_area"], ep["tr"]["velocity"]
+    closed = (area[1:] < 0.01 * ep["rec"]["amax"]) & (v[:-1] > 0.0)
+    out, start = [], None
+    for k, c in enumerate(closed):
+        if c and start is None:
+            start = t[k]
+        if not c and start is not None:
+            out.append((start, t[k]))
+            start = None
+    if start is not None:
+        out.append((start, t[len(closed)]))
+    return out
+
+
+def m_eq_stats(ep: dict[str, Any], t0_ms: float, t1_ms: float) -> float:
+    """Median identified ``M_eq`` [kg] between ``t0_ms`` and ``t1_ms`` (finite values)."""
+    t, m = ep["tr"]["t"] * 1e3, ep["tr"]["equivalent_mass"]
+    sel = (t >= t0_ms) & (t < t1_ms) & np.isfinite(m)
+    return float(np.median(m[sel])) if sel.any() else math.nan
+
+
+def hold_force(ep: dict[str, Any], t0_ms: float) -> float:
+    """Median total force [N] from ``t0_ms`` to the final approach: the force level of the last stage."""
+    t, f = ep["tr"]["t"][1:] * 1e3, ep["tr"]["force_abs"][1:]
+    sel = (t >= t0_ms) & tracked(ep)
+    return float(np.median(f[sel]))
+
+
+def hc_double(alpha_s_m: float, **kw: float) -> Scenario:
+    """Table 3's pair at 10.4 ms with the Hunt-Crossley contact of the Fig. 7/10 presets at another ``alpha``."""
+    base = impact_gym.PRESETS["double-10.4ms-contact-low"].to_dict()
+    base.update(contact_damping=alpha_s_m * HC_STIFFNESS_N_M15, **kw)
+    return Scenario.from_dict(base)
+
+
+def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str, Any]]]:
+    """Run the episodes; return the table rows, the sensitivity tables and the episodes for the figures."""
+    ab, pr = impact_gym.AbsorberParams(), impact_gym.PRESETS
+    rows: list[dict[str, str]] = []
+
+    def row(ref: str, paper: str, ours: str, agree: bool | str) -> None:
+        verdict = agree if isinstance(agree, str) else ("yes" if agree else "**no**")
+        rows.append({"ref": ref, "paper": paper, "ours": ours, "agree": verdict})
+
+    # Tables 2-3: the parameters.
+    t2 = (ab.piston_diameter_m, ab.top_volume0_m3, ab.bottom_volume0_m3, ab.stroke_m, ab.pressure0_pa,
+          ab.temperature0_k, pr["single-nominal"].mass, pr["single-nominal"].velocity)
+    row("Table 2", "40 mm piston, 7.54 / 118.12 cm^3, 94 mm stroke, 300 kPa, 293.15 K, 5 kg at 5 m/s",
+        f"{t2[0] * 1e3:g} mm, {t2[1] * 1e6:g} / {t2[2] * 1e6:g} cm^3, {t2[3] * 1e3:g} mm, {t2[4] / 1e3:g} kPa, "
+        f"{t2[5]:g} K, {t2[6]:g} kg at {t2[7]:g} m/s (`AbsorberParams`, `single-nominal`)",
+        t2 == (0.04, 7.54e-6, 118.12e-6, 0.094, 300e3, 293.15, 5.0, 5.0))
+    d = pr["double-10.4ms"]
+    row("Table 3", "M_I = 4 kg at 4.5 m/s, M_II = 2 kg at 5 m/s (facts.md's reading of the table)",
+        f"{d.mass:g} kg at {d.velocity:g} m/s, {d.second_mass:g} kg at {d.second_velocity:g} m/s",
+        (d.mass, d.velocity, d.second_mass, d.second_velocity) == (4.0, 4.5, 2.0, 5.0))
+
+    # Section 5.1, Figs. 3-4.
+    single = {s: episode(f"single-{s}") for s in ("nominal", "elastic", "viscous")}
+    prof = {s: episode(f"single-{s}", "eppc-optimal-profile", PROFILE_DT) for s in ("nominal", "elastic", "viscous")}
+    ratios = ", ".join(f"{s} {e['rec']['ratio']:.3f}" for s, e in single.items())
+    row("5.1", "EPPC absorbs the entire energy of the unknown impact with the minimal force",
+        f"peak / oracle: {ratios}; no bottom-out", all(e["rec"]["ratio"] < 1.02 and not e["rec"]["bottomed_out"]
+                                                        for e in single.values()))
+    agree = [abs(prof[s]["rec"]["peak_force"] / single[s]["rec"]["peak_force"] - 1.0) for s in ("elastic", "viscous")]
+    row("Fig. 3a-b", "optimal (Eq. 53) and sub-optimal (Eq. 54) strategies give almost identical forces",
+        f"peak of eppc-optimal-profile / EPPC: elastic {1 + agree[0]:.4f}, viscous "
+        f"{prof['viscous']['rec']['peak_force'] / single['viscous']['rec']['peak_force']:.4f}", max(agree) < 0.02)
+    jp = {s: jumps(prof[s]) for s in ("elastic", "viscous")}
+    js = {s: jumps(single[s]) for s in ("elastic", "viscous")}
+    row("Fig. 3c-d vs 3e-f", "optimal strategy: intensive opening and closing; sub-optimal: smooth after the closed "
+        "start", "valve jumps > 5 % A_max (last one): optimal " + ", ".join(
+            f"{s} {len(jp[s])} ({jp[s].max():.1f} ms)" for s in jp) + "; EPPC " + ", ".join(
+            f"{s} {len(js[s])}" for s in js) + f" of {single['elastic']['rec']['duration_s'] * 1e3:.0f} ms",
+        all(len(jp[s]) > 20 * max(len(js[s]), 1) and jp[s].max() > 15.0 for s in jp))
+    jn = jumps(prof["nominal"])
+    row("5.1 (why)", "the optimal strategy's jumps compensate the disturbance at each step start",
+        f"undisturbed (nominal): {len(jn)} jumps, the same as EPPC's {len(jumps(single['nominal']))}",
+        len(jn) <= 2 * max(len(jumps(single["nominal"])), 1))
+    spreads = {s: e["rec"]["hold_force_spread"] for s, e in single.items()}
+    first = {s: closed_stretches(e)[0] for s, e in single.items()}
+    row("Fig. 3, 5.1", "closed first to build the force, then an approximately constant force",
+        "closed from " + ", ".join(f"{s} {a:.1f}-{b:.1f} ms" for s, (a, b) in first.items()) +
+        "; hold-phase force spread (std / mean) " + ", ".join(f"{s} {v:.3f}" for s, v in spreads.items()),
+        all(a == 0.0 for a, _ in first.values()) and max(spreads.values()) < 0.05)
+    t_max = {}
+    for s, e in single.items():
+        sel = tracked(e)
+        t, area = e["tr"]["t"][1:][sel], e["tr"]["valve_area"][1:][sel]
+        t_max[s] = float((t[np.argmax(area)] - t[0]) / (t[-1] - t[0]))
+    row("Fig. 3e-f", "the opening changes gradually and is largest in the middle of the process",
+        "largest opening at " + ", ".join(f"{s} {v:.2f}" for s, v in t_max.items()) + " of the tracked time",
+        all(0.3 <= v <= 0.7 for v in t_max.values()))
+    el, vi = single["elastic"], single["viscous"]
+    hs_el, end_el = el["rec"]["hold_start_s"] * 1e3, el["rec"]["duration_s"] * 1e3
+    m_el = (m_eq_stats(el, 0.0, 1.0), m_eq_stats(el, hs_el, hs_el + 2.0), m_eq_stats(el, end_el - 6.0, end_el - 4.0))
+    row("Fig. 4a", "elastic: M_eq starts at about the real 5 kg and decreases (Eq. 73)",
+        "median M_eq: first ms {:.2f} kg, hold start {:.2f}, near the end {:.2f}".format(*m_el),
+        abs(m_el[0] - 5.0) < 0.25 and m_el[0] > m_el[1] > m_el[2])
+    hs_vi, end_vi = vi["rec"]["hold_start_s"] * 1e3, vi["rec"]["duration_s"] * 1e3
+    first_vi = vi["tr"]["equivalent_mass"][1]  # the first identification (row 0: no force yet)
+    m_vi = (first_vi, m_eq_stats(vi, hs_vi, hs_vi + 2.0), m_eq_stats(vi, end_vi - 3.0, end_vi - 1.0))
+    row("Fig. 4b", "viscous: M_eq starts near zero, increases, ends at the real 5 kg",
+        "M_eq: first identification (0.1 ms) {:.2f} kg, median at the hold start {:.2f}, near the end {:.2f}".format(
+            *m_vi),
+        m_vi[0] < 1.0 and m_vi[0] < m_vi[1] < m_vi[2] and abs(m_vi[2] - 5.0) < 0.5)
+
+    # Section 5.2, Figs. 5-7.
+    dbl = {tc: episode(f"double-{tc}ms") for tc in ("6.8", "10.4", "13.4")}
+    seq = {}
+    for tc, e in dbl.items():
+        cs = closed_stretches(e)
+        end_open = e["tr"]["valve_area"][-1] >= 0.99 * e["rec"]["amax"]
+        seq[tc] = (len(cs) >= 2 and cs[0][0] == 0.0 and float(tc) <= cs[1][0] <= float(tc) + 1.0, end_open, cs)
+    row("Fig. 5", "closed, held, closed again at the second impact, held, fully open at the stroke end",
+        "; ".join(f"{tc} ms: closed {', '.join(f'{a:.1f}-{b:.1f}' for a, b in s[2][:3])} ms, "
+                  f"{'open' if s[1] else 'not open'} at the end" for tc, s in seq.items()),
+        all(s[0] and s[1] for s in seq.values()))
+    levels = {tc: hold_force(e, float(tc) + 3.0) for tc, e in dbl.items()}
+    row("Fig. 5b,d,f", "final force level lowest for the earliest second impact, highest for the latest",
+        "median force of the last stage: " + ", ".join(f"{tc} ms {f:.0f} N" for tc, f in levels.items()),
+        levels["6.8"] < levels["10.4"] < levels["13.4"])
+    ke = 0.5 * (4.0 * 4.5**2 + 2.0 * 5.0**2)
+    absorbed = {tc: e["rec"]["absorbed_energy"] / ke for tc, e in dbl.items()}
+    row("Fig. 5", "absorbed energy (area under force-displacement) about the sum of both kinetic energies, the "
+        "rest dissipated at the contact", "absorbed / (40.5 + 25 J): " + ", ".join(
+            f"{tc} ms {a:.3f}" for tc, a in absorbed.items()) + "; ratios " + ", ".join(
+            f"{tc} {e['rec']['ratio']:.3f}" for tc, e in dbl.items()),
+        all(0.85 <= a <= 1.0 for a in absorbed.values()))
+    # The valve's oscillations: with the project's two-period prediction (EPPC's default) and the paper's one.
+    one = {name: episode(name, horizon_steps=1.0) for name in (
+        "single-elastic", "single-viscous", "double-10.4ms", "double-elastic", "double-viscous",
+        "double-10.4ms-contact-high", "double-10.4ms-contact-intermediate", "double-10.4ms-contact-low",
+        "double-elastic-contact-low", "double-viscous-contact-low")}
+
+    def early(e: dict[str, Any]) -> float:  # the first 4 ms of the first hold phase
+        hs = e["rec"]["hold_start_s"] * 1e3
+        return oscillation(e, hs, hs + 4.0)
+
+    two_ep = {"single-elastic": el, "single-viscous": vi, "double-10.4ms": dbl["10.4"]}
+    row("Fig. 5 vs 3e-f", "larger valve oscillations at the start of the double impact (no disturbance) than in the "
+        "disturbed single impacts", "oscillation in the first 4 ms of holding [A_max/ms], one-period / two-period "
+        "prediction: " + ", ".join(f"{n} {early(one[n]):.4f} / {early(two_ep[n]):.4f}" for n in two_ep),
+        early(one["double-10.4ms"]) > max(early(one["single-elastic"]), early(one["single-viscous"])))
+    e68, e134 = dbl["6.8"], dbl["13.4"]
+    m6 = (m_eq_stats(e68, 2.0, 6.8), m_eq_stats(e68, e68["rec"]["duration_s"] * 1e3 - 6.0,
+                                                 e68["rec"]["duration_s"] * 1e3 - 2.0))
+    m13 = (m_eq_stats(e134, 2.0, 13.4), m_eq_stats(e134, e134["rec"]["duration_s"] * 1e3 - 6.0,
+                                                   e134["rec"]["duration_s"] * 1e3 - 2.0))
+    signs = [bool(np.any(np.isinf(e["tr"]["equivalent_mass"])) or np.any(e["tr"]["equivalent_mass"] < 0))
+             for e in (e68, e134)]
+    row("Fig. 6", "M_eq = M_I during the first impact, through -/+ infinity at the second, then M_I + M_II",
+        f"median M_eq first / last stage: 6.8 ms {m6[0]:.2f} / {m6[1]:.2f} kg, 13.4 ms {m13[0]:.2f} / {m13[1]:.2f};"
+        f" infinite or negative values at the second impact: {signs}",
+        all(abs(a - 4.0) < 0.2 and abs(b - 6.0) < 0.3 for a, b in (m6, m13)) and all(signs))
+    hc = {lv: episode(f"double-10.4ms-contact-{lv}") for lv in ("high", "intermediate", "low")}
+    r7 = {lv: e["rec"]["ratio"] for lv, e in hc.items()}
+    row("Fig. 7", "high contact damping: about constant force; intermediate: slightly larger oscillations; low: a "
+        "larger maximum", "EPPC / oracle: " + ", ".join(f"{lv} {r:.3f}" for lv, r in r7.items()) +
+        " (issue 13's goals: <= 1.05, <= 1.15, larger)",
+        r7["high"] <= 1.05 and r7["intermediate"] <= 1.15 and r7["low"] > r7["intermediate"])
+    stages = ((10.4, 15.0), (15.0, 20.0), (20.0, 25.0), (25.0, 35.0))
+
+    def course(e: dict[str, Any]) -> list[float]:
+        return [oscillation(e, a, b) for a, b in stages]
+
+    def fmt(c: list[float]) -> str:
+        return " / ".join(f"{x:.2f}" for x in c)
+
+    c7 = {lv: course(one[f"double-10.4ms-contact-{lv}"]) for lv in ("high", "intermediate", "low")}
+    row("Fig. 7a,c,e", "valve oscillations after the second impact: declining (high damping), similar throughout "
+        "(intermediate), growing and staying large (low)", "oscillation [A_max/ms] at 10.4-15 / 15-20 / 20-25 / 25 ms-"
+        "end, one-period prediction: " + ", ".join(f"{lv} {fmt(c)}" for lv, c in c7.items()) +
+        " (two-period: " + ", ".join(f"{lv} {fmt(course(e))}" for lv, e in hc.items()) + ")",
+        c7["high"][3] < c7["high"][1] and c7["low"][3] >= c7["low"][1] and min(c7["intermediate"][1:]) > 0.3)
+    row("Fig. 7", "the entire energy is dissipated and both objects stop at the stroke end",
+        "bottomed out: " + ", ".join(f"{lv} {e['rec']['bottomed_out']}" for lv, e in hc.items()) +
+        "; stroke used " + ", ".join(f"{e['rec']['max_displacement'] * 1e3:.1f}" for e in hc.values()) + " mm",
+        not any(e["rec"]["bottomed_out"] for e in hc.values()))
+
+    # Section 5.3, Figs. 8-11.
+    dist = {s: episode(f"double-{s}") for s in ("elastic", "viscous")}
+    row("Fig. 8", "with the disturbances: constant force, the whole energy absorbed, the whole stroke used",
+        "EPPC / oracle: " + ", ".join(f"{s} {e['rec']['ratio']:.3f} (spread {e['rec']['hold_force_spread']:.3f}, "
+                                      f"stroke {e['rec']['max_displacement'] * 1e3:.1f} mm)" for s, e in dist.items()),
+        all(e["rec"]["ratio"] < 1.03 and not e["rec"]["bottomed_out"] for e in dist.values()))
+    second = {n: oscillation(one[n], 10.4, 20.0) for n in ("double-10.4ms", "double-elastic", "double-viscous")}
+    first8 = {n: early(one[n]) for n in second}
+    row("Fig. 8a,c vs 5c", "smaller valve oscillations at the start of both impacts with the disturbances than "
+        "without", "oscillation [A_max/ms], one-period prediction, first 4 ms of holding / 10.4-20 ms: " + ", ".join(
+            f"{n} {first8[n]:.4f} / {second[n]:.3f}" for n in second) + "; two-period: none at either",
+        max(first8["double-elastic"], first8["double-viscous"]) <= first8["double-10.4ms"]
+        and max(second["double-elastic"], second["double-viscous"]) < second["double-10.4ms"])
+    md = {s: (m_eq_stats(e, 0.5, 1.5), m_eq_stats(e, 6.0, 9.0)) for s, e in dist.items()}
+    row("Figs. 9, 11", "first impact: M_eq decreases with the elastic and increases with the viscous disturbance, "
+        "as in Fig. 4", "median M_eq at 0.5-1.5 ms / 6-9 ms: " + ", ".join(
+            f"{s} {a:.2f} / {b:.2f} kg" for s, (a, b) in md.items()),
+        md["elastic"][0] > md["elastic"][1] and md["viscous"][0] < md["viscous"][1])
+    low = {s: episode(f"double-{s}-contact-low") for s in ("elastic", "viscous")}
+    low["none"] = hc["low"]
+    c10 = {n: course(one[n]) for n in ("double-10.4ms-contact-low", "double-elastic-contact-low",
+                                        "double-viscous-contact-low")}
+    el10, vi10, no10 = c10["double-elastic-contact-low"], c10["double-viscous-contact-low"], c10[
+        "double-10.4ms-contact-low"]
+    row("Fig. 10a,c", "low contact damping with an elastic element: the valve's rapid changes after the second "
+        "impact gradually decrease (stabilisation); with a viscous one they decrease, then rise at the end",
+        "oscillation [A_max/ms] at 10.4-15 / 15-20 / 20-25 / 25 ms-end, one-period prediction: " + ", ".join(
+            f"{n.split('-contact')[0]} {fmt(c)}" for n, c in c10.items()),
+        sum(el10[2:]) < 0.5 * sum(no10[2:]) and vi10[3] > vi10[2] and sum(vi10[2:]) < sum(no10[2:]))
+    r10 = {s: e["rec"]["ratio"] for s, e in low.items()}
+    row("Fig. 10b,d", "the elements stabilise the control: the force is kept about constant (issue 13: a peak "
+        "ratio below the low-damping Fig. 7 preset's)", "EPPC / oracle: " + ", ".join(
+            f"{s} {r:.3f}" for s, r in r10.items()) + "; one-period prediction: " + ", ".join(
+            f"{n.split('-contact')[0]} {one[n]['rec']['ratio']:.3f}" for n in c10),
+        r10["elastic"] < r10["none"] and r10["viscous"] < r10["none"])
+
+    # Sensitivity to the values the paper leaves open.
+    sens: dict[str, Any] = {"alpha": {}, "period": {}}
+    for alpha in (1.0, 1.5, 2.0, 3.0):
+        sens["alpha"][alpha] = {s: episode(hc_double(alpha, **kw))["rec"]["ratio"]
+                                for s, kw in (("none", {}), ("elastic", {"stiffness": 2000.0}),
+                                              ("viscous", {"damping": 40.0}))}
+    for dt in (5e-5, 1e-4, 2e-4):
+        sens["period"][dt] = {s: episode(s, "eppc", dt)["rec"]["ratio"]
+                              for s in ("single-elastic", "double-10.4ms", "double-10.4ms-contact-low")}
+    eps = {"single": single, "profile": prof, "double": dbl, "hc": hc, "low": low, "one": one}
+    return rows, sens, eps
+
+
+def figures(eps: dict[str, dict[str, Any]], out: Path) -> list[str]:
+    """Figs. 3c-f, 5, 7 and 10 as the project gives them (valve opening vs time, force vs displacement)."""
+    out.mkdir(parents=True, exist_ok=True)
+    names = []
+    fig, axes = plt.subplots(2, 2, figsize=(10, 6), sharex="col")
+    for j, s in enumerate(("elastic", "viscous")):
+        for i, (key, what, fig_id) in enumerate((("profile", "optimal strategy, Eq. 53", "cd"),
+                                                 ("single", "sub-optimal EPPC, Eq. 54", "ef"))):
+            tr = eps[key][s]["tr"]
+            axes[i, j].plot(tr["t"][1:] * 1e3, tr["valve_area"][1:] * 1e6, lw=0.6 if i == 0 else 0.9)
+            axes[i, j].set(title=f"single-{s}: {what} (Fig. 3{fig_id[j]})", ylabel="A_v [mm^2]")
+        axes[1, j].set(xlabel="time [ms]")
+    names.append(_save(fig, out / "paper_fig3.png"))
+    one_names = {"hc": "double-10.4ms-contact-{}", "low": "double-{}-contact-low"}
+    for key, title, fname in (("double", "Fig. 5: collision at {} ms (perfectly inelastic)", "paper_fig5.png"),
+                              ("hc", "Fig. 7: {} contact damping (Hunt-Crossley)", "paper_fig7.png"),
+                              ("low", "Fig. 10: low contact damping, disturbance: {}", "paper_fig10.png")):
+        group = eps[key]
+        fig, axes = plt.subplots(len(group), 2, figsize=(10, 2.6 * len(group)), squeeze=False)
+        for i, (name, e) in enumerate(group.items()):
+            tr = e["tr"]
+            if key in one_names:  # the paper's one-period prediction beside the default
+                one_name = "double-10.4ms-contact-low" if name == "none" else one_names[key].format(name)
+                t1 = eps["one"][one_name]["tr"]
+                axes[i, 0].plot(t1["t"][1:] * 1e3, t1["valve_area"][1:] * 1e6, lw=0.5, color="tab:orange",
+                                label="one-period prediction (paper)")
+            axes[i, 0].plot(tr["t"][1:] * 1e3, tr["valve_area"][1:] * 1e6, lw=0.9, color="k",
+                            label="EPPC (two-period, default)")
+            axes[i, 1].plot(tr["displacement"] * 1e3, tr["force_abs"], lw=0.8, color="k")
+            axes[i, 0].set(title=title.format(name), xlabel="time [ms]", ylabel="A_v [mm^2]")
+            axes[i, 1].set(title=f"force vs displacement (peak / oracle {e['rec']['ratio']:.3f})",
+                           xlabel="u_I [mm]", ylabel="F [N]")
+        axes[0, 0].legend(fontsize=7, loc="upper right")
+        names.append(_save(fig, out / fname))
+    return names
+
+
+def _save(fig: Any, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path.name
+
+
+def write(rows: list[dict[str, str]], sens: dict[str, Any], figs: list[str], path: Path, fig_rel: str) -> None:
+    n_yes = sum(r["agree"] == "yes" for r in rows)
+    lines = [
+        "# The paper's section 5, checked (Tables 2-3, Figs. 3-11)",
+        "",
+        "Generated by `python docs/experiments/paper_check.py` (env `-v1`, EPPC at the 0.1 ms control period, ideal",
+        "sensors and valve; the optimal strategy is `eppc-optimal-profile` on a 12.5 us valve period). Ratios are",
+        "peak forces over the privileged oracle's on the same scenario. The contact values of the Fig. 7 and 10",
+        "presets and how they were chosen: `docs/end_stop_and_contact.md`.",
+        "",
+        f"**{n_yes} of {len(rows)} statements agree.** The others are explained below the table.",
+        "",
+        "| where | what the paper says | what the project gives | agreement |",
+        "|---|---|---|---|",
+    ]
+    lines += [f"| {r['ref']} | {r['paper']} | {r['ours']} | {r['agree']} |" for r in rows]
+    lines += ["", "## Sensitivity to the values the paper leaves open", "",
+              "The contact damping of Figs. 7 and 10 (Hunt-Crossley `alpha = c_c / k_c`, `k_c` = 1e8 N/m^1.5; the "
+              "presets use 10 / 4 / 1.5 s/m), EPPC / oracle at 10.4 ms:", "",
+              "| alpha [s/m] | no element (Fig. 7) | spring 2000 N/m (Fig. 10a-b) | damper 40 N s/m (Fig. 10c-d) |",
+              "|---:|---:|---:|---:|"]
+    lines += [f"| {a:g} | {v['none']:.3f} | {v['elastic']:.3f} | {v['viscous']:.3f} |"
+              for a, v in sens["alpha"].items()]
+    lines += ["", "The control period (the paper gives none; ours is 0.1 ms), EPPC / oracle:", "",
+              "| control period [ms] | single-elastic | double-10.4ms | double-10.4ms-contact-low |",
+              "|---:|---:|---:|---:|"]
+    lines += [f"| {dt * 1e3:g} | " + " | ".join(f"{r:.3f}" for r in v.values()) + " |"
+              for dt, v in sens["period"].items()]
+    lines += ["", "## Where the project departs, and why", "",
+              EXPLANATIONS.format(fig10=fig10_sensitivity(sens["alpha"])), "", "## Figures", ""]
+    lines += [f"![{f}]({fig_rel}/{f})" for f in figs]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+EXPLANATIONS = """\
+- **The valve's oscillations (Figs. 5, 7, 8, 10) depend on the prediction horizon.** EPPC here predicts over two
+  control periods by default (`baselines/eppc.py`: with the paper's one period the valve chatters at half the
+  control frequency once object II rides on object I, 4 % above the optimum on `double-10.4ms`). That valve is
+  nearly monotone wherever the force is held, so the paper's statements about oscillations are checked with the
+  paper's one-period prediction (`horizon_steps=1`), with the default beside it. With one period the
+  oscillations the paper describes appear: declining, lasting and growing with the contact damping (Fig. 7), much
+  smaller with the elastic or viscous disturbance (Fig. 8), and stabilised by the elements on the low-damping
+  contact (Fig. 10: the elastic one removes them, the viscous one rises again at the end).
+- **Fig. 5 vs Fig. 3e-f** (no): at the start of the hold phase EPPC's valve moves almost monotonically on every
+  case (an oscillating part of at most 0.013 A_max per ms), and the single elastic impact oscillates more than the
+  undisturbed double impact, not less. The paper's difference lies below what this valve and control period show.
+- **Fig. 10 in the peak force** (no on the presets): the elements stabilise the valve (above) but do not lower
+  EPPC's peak ratio on the preset's low-damping contact (alpha 1.5 s/m), with either horizon. {fig10} With the
+  paper's small disturbances (the spring carries at most about 184 N of a 1050 N force, the damper 120-180 N) the
+  element's force must itself be identified through `M_eq` (Eq. 73), and the contact upsets that
+  identification. The paper gives neither its contact values nor its valve; the presets were chosen for Fig. 7
+  (`docs/end_stop_and_contact.md`), not for Fig. 10."""
+
+
+def fig10_sensitivity(alpha: dict[float, dict[str, float]]) -> str:
+    """Which contact dampings of the sensitivity table let the spring or the damper lower the peak ratio."""
+    parts = []
+    for element in ("elastic", "viscous"):
+        lower = [a for a, v in alpha.items() if v[element] < v["none"]]
+        label = "spring" if element == "elastic" else "damper"
+        parts.append(f"the {label} lowers it at alpha = {', '.join(f'{a:g}' for a in lower)} s/m" if lower
+                     else f"the {label} lowers it at no alpha of the table")
+    return "Over the sensitivity table " + " and ".join(parts) + "."
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--out", default="docs/paper.md", help="the markdown file to write (default docs/paper.md)")
+    ap.add_argument("--figures", default="docs/figures", help="directory of the figures (default docs/figures)")
+    args = ap.parse_args()
+    rows, sens, eps = measure()
+    out, figdir = Path(args.out), Path(args.figures)
+    figs = figures(eps, figdir)
+    rel = Path("figures") if figdir.resolve() == (out.parent / "figures").resolve() else figdir.resolve()
+    write(rows, sens, figs, out, str(rel))
+    data = {"rows": rows, "sensitivity": {k: {str(a): v for a, v in d.items()} for k, d in sens.items()}}
+    out.with_suffix(".json").write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
+    for r in rows:
+        print(f"{r['agree']:>8}  {r['ref']}: {r['ours']}")
+    print(f"wrote {out}, {out.with_suffix('.json')} and {len(figs)} figures in {figdir}")
+
+
+if __name__ == "__main__":
+    main()
