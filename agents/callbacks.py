@@ -119,6 +119,7 @@ class SuiteEvalCallback(BaseCallback):
         vecnorm = model.get_vec_normalize_env()
         agent = AgentController(model, self.meta, obs_rms=vecnorm.obs_rms if vecnorm is not None else None,
                                 clip_obs=vecnorm.clip_obs if vecnorm is not None else 10.0)
+        agent.set_realism(self.env_kwargs.get("realism") or "ideal")
         records = self._run(agent, self.meta.get("name", "agent"))
         summary = self._summary(records, ref["oracle_peak"])
         for key, value in summary.items():

@@ -35,6 +35,9 @@ same observation, as an action in [-1, 1] (``impact_gym.baselines.eppc.EPPC`` wi
 and
 the agent's control period): the prior controller's answer, for an agent that corrects it
 (``impact_gym.agents.actions``, ``valve_action = "eppc-residual"``) or learns when to follow it.
+The ``eppc-robust`` set is the model set plus the command of the robust prior ``eppc-robust`` (a stateful
+controller on the state estimator, so computed once per step by its valve map, ``impact_gym.agents.robust_prior``,
+and handed over as a 10th observation column).
 
 One function, ``absorber_features``, serves training (``AbsorberFeatures`` for single envs and rl-zoo3's
 ``env_wrapper``, ``VecAbsorberFeatures`` for the native vector env) and evaluation (``impact_gym.agents.policy``).
@@ -57,7 +60,7 @@ from impact_gym.physics.flow import mass_flow
 from impact_gym.physics.params import AbsorberParams
 
 #: Feature sets and how many features each appends to the 9 sensor channels.
-FEATURE_SETS: dict[str, int] = {"basic": 5, "model": 6, "eppc": 7}
+FEATURE_SETS: dict[str, int] = {"basic": 5, "model": 6, "eppc": 7, "eppc-robust": 7}
 N_FEATURES = FEATURE_SETS["basic"]
 MASS_LIMIT_KG = 50.0
 
@@ -131,10 +134,19 @@ def eppc_opening(raw_obs: np.ndarray, absorber: AbsorberParams,
 
 def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None,
                       feature_set: str = "basic", control_period_s: float = DEFAULT_CONTROL_PERIOD_S) -> np.ndarray:
-    """Observations ``(..., 9)`` to ``(..., 9 + n)`` float32: the raw channels then the set's derived features."""
+    """Observations ``(..., 9)`` to ``(..., 9 + n)`` float32: the raw channels then the set's derived features.
+
+    The ``eppc-robust`` set takes ``(..., 10)``: the 9 channels and the prior's command as an action
+    (``impact_gym.agents.robust_prior``), which becomes its last feature."""
     check_feature_set(feature_set)
     absorber = absorber or AbsorberParams()
     raw = np.asarray(obs, dtype=np.float32)
+    prior = None
+    if feature_set == "eppc-robust":
+        if raw.shape[-1] != N_OBS + 1:
+            raise ValueError(f"feature_set 'eppc-robust' needs the 9 channels and the prior's command "
+                             f"(valve_action 'eppc-robust-residual'), got {raw.shape[-1]} columns")
+        raw, prior = raw[..., :N_OBS], raw[..., N_OBS]
     si = observation_to_si(raw)
     u, v, acc = si[..., 0], si[..., 1], si[..., 2]
     f_p = absorber.piston_area_m2 * (si[..., 4] - si[..., 3])
@@ -146,10 +158,12 @@ def absorber_features(obs: np.ndarray, absorber: AbsorberParams | None = None,
     target = m_eq * decel_opt
     rel_err = np.clip((f_p - target) / np.maximum(target, 100.0), -10.0, 10.0)
     columns = [f_p / 1e3, m_eq / 10.0, decel_opt / 1e3, target / 1e3, rel_err]
-    if feature_set in ("model", "eppc"):
+    if feature_set in ("model", "eppc", "eppc-robust"):
         columns.append(fraction_to_action(hold_area(si, absorber) / absorber.valve_area_max_m2))
     if feature_set == "eppc":
         columns.append(2.0 * eppc_opening(raw, absorber, control_period_s).reshape(u.shape) - 1.0)
+    if prior is not None:
+        columns.append(prior)
     extra = np.stack(columns, axis=-1)
     return np.concatenate([raw, extra.astype(np.float32)], axis=-1)
 

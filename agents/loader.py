@@ -79,6 +79,7 @@ def load_sb3_controller(path: str | Path, env: Any, trust_model: bool = False) -
     # Built for the env it will run in, like the scripted controllers: its EPPC prior (the ``eppc`` features and
     # the ``eppc-residual`` map) plans for the env's control period, not only the one it was trained at.
     agent.control_period_s = float(base.control_period_s)
+    agent.set_realism(base.config.realism)  # the robust prior's estimator, tuned as eppc-robust's for this env
     if m_act != act_shape:
         raise ValueError(f"{zip_path}: incompatible model: its action space has shape {m_act}, the env's {act_shape}")
     if agent.obs_rms is not None and tuple(np.shape(agent.obs_rms.mean)) != m_obs:

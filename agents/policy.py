@@ -68,6 +68,8 @@ class AgentController:
         self.clip_obs = clip_obs
         self.epsilon = epsilon
         self._stack: np.ndarray | None = None
+        self.realism: Any = "ideal"  # the profile the robust prior's estimator is tuned to (set_realism)
+        self._prior: Any = None
 
     @classmethod
     def load(cls, path: str | Path, device: str = "cpu", trust_model: bool = False) -> AgentController:
@@ -125,8 +127,34 @@ class AgentController:
     def _width(self) -> int:
         return feature_width(self.feature_set)
 
+    def set_realism(self, realism: Any) -> None:
+        """The realism profile of the env the agent runs in (name, dict or ``RealismParams``): the robust prior of
+        the ``eppc-robust-residual`` map tunes its estimator to it, as ``eppc-robust`` built for that env does."""
+        from impact_gym.realism import RealismParams
+
+        self.realism = RealismParams.from_any(realism)
+        self._prior = None
+
     def reset(self) -> None:
         self._stack = None
+        if self._prior is not None:
+            self._prior.resize(0)
+
+    def _with_prior(self, obs: np.ndarray, episode_start: np.ndarray | None) -> np.ndarray:
+        """The ``eppc-robust-residual`` map's first half: the prior decides (once per step), its command is
+        appended as the 10th column (``impact_gym.agents.robust_prior``)."""
+        from .robust_prior import RobustPrior, with_prior_column
+
+        if self._prior is None or self._prior.control_period_s != self.control_period_s:
+            self._prior = RobustPrior(self.absorber, self.control_period_s)
+        starts = np.zeros(len(obs), dtype=bool) if episode_start is None else \
+            np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (len(obs),))
+        if self._prior.n != len(obs):
+            self._prior.resize(len(obs))
+            starts = np.ones(len(obs), dtype=bool)
+        for i in np.flatnonzero(starts):
+            self._prior.begin(int(i), self.realism)
+        return with_prior_column(obs, self._prior.decide(obs), self._prior.valve_area_max_m2)
 
     def preprocess(self, obs: np.ndarray, episode_start: np.ndarray | None = None) -> np.ndarray:
         """Raw observations ``(n, 9)`` to the policy's input, updating the frame stack (VecFrameStack's rule)."""
@@ -153,10 +181,14 @@ class AgentController:
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
-        x = self.preprocess(obs[None] if single else obs, episode_start)
+        rows = obs[None] if single else obs
+        robust = self.valve_action == "eppc-robust-residual"
+        x = self.preprocess(self._with_prior(rows, episode_start) if robust else rows, episode_start)
         action, _ = self.model.predict(x, deterministic=deterministic)
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(len(x), 1), -1.0, 1.0)
-        if self.valve_increment:
+        if robust:
+            action = self._prior.act(action)
+        elif self.valve_increment:
             action = absolute_action(action, obs[None] if single else obs, self.absorber.valve_area_max_m2,
                                      self.valve_increment)
         elif self.valve_action != "absolute":

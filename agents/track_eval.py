@@ -31,6 +31,7 @@ def evaluate_batched(agent: Any, suite: Sequence[Any], realism: Any = None, max_
     venv = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", realism=realism, **env_kwargs)
     try:
         obs, _ = venv.reset(seed=[int(e.seed) for e in suite], options={"scenarios": [e.scenario for e in suite]})
+        agent.set_realism(venv.unwrapped.config.realism)
         agent.reset()
         active = np.ones(n, dtype=bool)
         start = np.ones(n, dtype=bool)

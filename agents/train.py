@@ -96,6 +96,9 @@ def train(
         raise ValueError(f"valve_action {valve_action!r} needs the native vector env (--vec native) and no "
                          "valve_increment")
     feature_set = feature_set_of(hp)
+    if (valve_action == "eppc-robust-residual") != (feature_set == "eppc-robust"):
+        raise ValueError(f"valve_action 'eppc-robust-residual' and feature_set 'eppc-robust' go together (the map "
+                         f"hands the prior's command to the features), got {valve_action!r} with {feature_set!r}")
     from .realism_mix import run_realism_mix
 
     realism_mix = run_realism_mix(hp, resume)

@@ -22,10 +22,11 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
 
     if vec == "native":
         native = NativeVecEnv(n_envs, seed=seed, **env_kwargs)
+        mixed = None
         if realism_mix is not None:  # domain randomisation over realism (agents/realism_mix.py)
             from .realism_mix import install_realism_mix
 
-            install_realism_mix(native.venv, realism_mix)
+            mixed = install_realism_mix(native.venv, realism_mix)
         base = native.venv.unwrapped
         venv = VecMonitor(native)
         if peak_reward:  # a reward term on the peak force (agents/peak_reward.py); VecMonitor logs the env's
@@ -36,7 +37,12 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
             from .actions import VecIncrementalValve
 
             venv = VecIncrementalValve(venv, base.valve_area_max, float(valve_increment))
-        if valve_action != "absolute":
+        if valve_action == "eppc-robust-residual":  # the stateful robust prior (agents/robust_prior.py)
+            from .robust_prior import RobustPriorVec
+
+            venv = RobustPriorVec(venv, base.absorber, base.config.control_period_s,
+                                  _profile_of(mixed, base.config.realism))
+        elif valve_action != "absolute":
             from .actions import VecValveMap
 
             venv = VecValveMap(venv, base.absorber, valve_action, base.config.control_period_s)
@@ -58,3 +64,11 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
     if frame_stack > 1:
         venv = VecFrameStack(venv, n_stack=frame_stack)
     return venv
+
+
+def _profile_of(mixed: Any, realism: Any):
+    """Sub-env ``i`` -> the realism profile of its current episode: the mix's component, or the env's own."""
+    if mixed is None:
+        return lambda i: realism
+    params = dict(zip(mixed.mix.names, mixed.mix.params, strict=True))
+    return lambda i: params[mixed.components[i]]

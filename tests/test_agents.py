@@ -12,6 +12,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from vec_capture import Capture
 
 import impact_gym
 from impact_gym.agents.policy import AgentController
@@ -406,7 +407,7 @@ def test_experiment_configs_parse(path: Path) -> None:
     from impact_gym.agents.zoo_config import algo_kwargs_from, feature_set_of
 
     hp = load_hyperparams(path.stem.split("_")[0], path)
-    assert feature_set_of(hp) in ("model", "eppc")
+    assert feature_set_of(hp) in ("model", "eppc", "eppc-robust")
     check_valve_action(str(hp.get("valve_action", "absolute")))  # raises for an unknown map
     assert "valve_action" not in algo_kwargs_from(hp)  # ours, not the algorithm's
 
@@ -517,20 +518,8 @@ def test_valve_maps_are_the_same_in_training_and_evaluation(valve_action: str) -
     """The env actions that ``VecValveMap`` sends during training equal those ``AgentController`` sends at
     evaluation for the same policy outputs, through episode ends (short episodes: the map must use the next
     episode's first observation after an autoreset)."""
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-
     from impact_gym.agents.actions import VecValveMap
 
-    class Capture(VecEnvWrapper):
-        def reset(self):
-            return self.venv.reset()
-
-        def step_async(self, actions):
-            self.sent = np.array(actions, copy=True)
-            self.venv.step_async(actions)
-
-        def step_wait(self):
-            return self.venv.step_wait()
 
     n, period = 3, 2e-4  # not the default period: the EPPC prior of the residual map must plan for this one
     native = NativeVecEnv(n, seed=5, max_episode_time_s=0.003, control_period_s=period)
