@@ -1,8 +1,8 @@
 #!/bin/bash
 # Seeded training runs of one configuration, then each run's checkpoints on the held-out tracks (docs/agents_robust.md).
 #   docs/experiments/agents_seeds.sh CONF.yml OUT_ROOT CHECKPOINT_FREQ SEED [SEED ...]
-# Two processes at a time (the machine has 2 shared cores), niced, one thread each; every command is logged
-# to OUT_ROOT/seed<N>.log. The steps are the YAML's n_timesteps.
+# JOBS processes at a time (default 2: the machine has 2 shared cores), niced, one thread each; every command is
+# logged to OUT_ROOT/seed<N>.log. The steps are the YAML's n_timesteps.
 set -euo pipefail
 conf=$1; root=$2; ck=$3; shift 3
 mkdir -p "$root"
@@ -18,4 +18,4 @@ one() {
     nice "$PY" -m impact_gym.agents.seed_eval "$out"; echo "# $(date -u +%FT%TZ) done"; } > "$root/seed$seed.log" 2>&1
 }
 export -f one; export root conf ck IG PY
-printf '%s\n' "$@" | xargs -P 2 -I{} bash -c 'one {}'
+printf '%s\n' "$@" | xargs -P "${JOBS:-2}" -I{} bash -c 'one {}'
