@@ -271,21 +271,8 @@ class EPPCOptimal(EPPC):
         m = measurement
         if self.profile_steps:
             return self._profile_decision(m, memory)
-        area, m_raw, mu, f_star, phase = optimal_step(
-            m["displacement_m"],
-            m["velocity_m_s"],
-            m["acceleration_m_s2"],
-            m["pressure_top_pa"],
-            m["pressure_bottom_pa"],
-            m["temperature_top_k"],
-            m["temperature_bottom_k"],
-            m["valve_area_m2"],
-            self._c,
-            self._prm,
-            self._n_nodes,
-            self.n_evaluations,
-            self.objective == "mean-force",
-        )
+        area, m_raw, mu, f_star, phase = optimal_step(_measured(m), self._c, self._prm, self._n_nodes,
+                                                      self.n_evaluations, self.objective == "mean-force")
         self._record(memory, m_raw, mu, f_star, phase)
         return area
 
@@ -295,25 +282,17 @@ class EPPCOptimal(EPPC):
         k = memory.get("profile_index", 0)
         if k == 0:
             plan = np.empty(self.profile_steps)
-            m_raw, mu, f_star, phase = optimal_profile(
-                m["displacement_m"],
-                m["velocity_m_s"],
-                m["acceleration_m_s2"],
-                m["pressure_top_pa"],
-                m["pressure_bottom_pa"],
-                m["temperature_top_k"],
-                m["temperature_bottom_k"],
-                m["valve_area_m2"],
-                self._c,
-                self._prm,
-                self.n_substeps,
-                self.n_evaluations,
-                plan,
-            )
+            m_raw, mu, f_star, phase = optimal_profile(_measured(m), self._c, self._prm, self.n_substeps,
+                                                       self.n_evaluations, plan)
             memory["profile"] = plan
             self._record(memory, m_raw, mu, f_star, phase)
         memory["profile_index"] = (k + 1) % self.profile_steps
         return float(memory["profile"][k])
+
+
+def _measured(m: dict[str, float]) -> np.ndarray:
+    """The decoded measurement as the compiled decisions take it: the first eight ``OBS_FIELDS`` [SI]."""
+    return np.array([m[name] for name in OBS_FIELDS[:8]], dtype=np.float64)
 
 
 def _valve_periods(profile_period_s: float, control_period_s: float) -> int:

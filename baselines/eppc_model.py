@@ -307,19 +307,7 @@ def _predicted_cost(
 
 @njit(cache=True)
 def optimal_step(
-    u: float,
-    v: float,
-    acc: float,
-    p1: float,
-    p2: float,
-    t1: float,
-    t2: float,
-    prev_area: float,
-    c: np.ndarray,
-    prm: np.ndarray,
-    n_sub: int,
-    n_eval: int,
-    mean_force: bool,
+    meas: np.ndarray, c: np.ndarray, prm: np.ndarray, n_sub: int, n_eval: int, mean_force: bool
 ) -> tuple[float, float, float, float, int]:
     """One EPPCOptimal decision (Eq. 53) over the constant openings ``[0, A_max]``.
 
@@ -327,18 +315,16 @@ def optimal_step(
     the closed valve also a candidate); True: bisection root of the predicted mean force minus ``F*``
     (decreasing in the opening), the extremes when it has none. ``prm`` is a kernel parameter row of the
     nominal absorber (its mass column is overwritten with ``M_eq``).
-    Returns ``(valve area [m^2], M_eq identified [kg], mu used [1/kg], F* [N], phase)``. The measured pressures
-    and temperatures are floored (``PRESSURE_FLOOR_PA``, ``TEMPERATURE_FLOOR_K``).
+    ``meas``: the first eight observation fields in SI units (``OBS_FIELDS``: displacement to the applied opening).
+    Returns ``(valve area [m^2], M_eq identified [kg], mu used [1/kg], F* [N], phase)``.
     """
-    p1, p2, t1, t2 = _floored(p1, p2, t1, t2)
     amax = c[C_AMAX]
     dt = c[C_HORIZON] * c[C_DT]  # prediction interval, the opening held constant over it
-    f0, mu, m_raw, f_star, phase = _identify(u, v, acc, p1, p2, c)
+    prev_area = meas[7]
+    f0, mu, m_raw, f_star, phase, state0 = _prediction_start(meas, c, prm)
     if phase != PH_TRACK:
         extreme = 0.0 if phase == PH_BUILD else amax
         return _rate_limited(extreme, prev_area, c), m_raw, mu, f_star, phase
-    prm[P_MASS1] = 1.0 / mu
-    state0 = _predictive_state(u, v, p1, p2, t1, t2, c)
     work = np.empty(N_STATE)
     out = np.empty(N_OUT)
     if mean_force:
@@ -371,18 +357,28 @@ def optimal_step(
 
 
 @njit(cache=True)
-def _predictive_state(u: float, v: float, p1: float, p2: float, t1: float, t2: float, c: np.ndarray) -> np.ndarray:
-    """A kernel state of the predictive model from the measurement (gas masses from ``p V = m R T``)."""
-    area = c[C_AREA]
+def _prediction_start(
+    meas: np.ndarray, c: np.ndarray, prm: np.ndarray
+) -> tuple[float, float, float, float, int, np.ndarray]:
+    """Identification (``_identify``) and the kernel state of the predictive model from the measurement ``meas``
+    (``optimal_step``), gas masses from ``p V = m R T``; ``prm``'s mass set to ``M_eq`` when tracking. Returns
+    ``(F_p, mu, M_eq identified, F*, phase, state)``. The measured pressures and temperatures are floored
+    (``PRESSURE_FLOOR_PA``, ``TEMPERATURE_FLOOR_K``)."""
+    u, v, acc = meas[0], meas[1], meas[2]
+    p1, p2, t1, t2 = _floored(meas[3], meas[4], meas[5], meas[6])
+    f0, mu, m_raw, f_star, phase = _identify(u, v, acc, p1, p2, c)
     state0 = np.zeros(N_STATE)
-    state0[S_U1] = u
-    state0[S_V1] = v
-    state0[S_U2] = u
-    state0[S_M1] = p1 * (c[C_V1_0] + area * u) / (c[C_R] * t1)
-    state0[S_M2] = p2 * (c[C_V2_0] - area * u) / (c[C_R] * t2)
-    state0[S_T1] = t1
-    state0[S_T2] = t2
-    return state0
+    if phase == PH_TRACK:
+        prm[P_MASS1] = 1.0 / mu
+        area = c[C_AREA]
+        state0[S_U1] = u
+        state0[S_V1] = v
+        state0[S_U2] = u
+        state0[S_M1] = p1 * (c[C_V1_0] + area * u) / (c[C_R] * t1)
+        state0[S_M2] = p2 * (c[C_V2_0] - area * u) / (c[C_R] * t2)
+        state0[S_T1] = t1
+        state0[S_T2] = t2
+    return f0, mu, m_raw, f_star, phase, state0
 
 
 @njit(cache=True)
@@ -448,19 +444,7 @@ def _end_force_root(
 
 @njit(cache=True)
 def optimal_profile(
-    u: float,
-    v: float,
-    acc: float,
-    p1: float,
-    p2: float,
-    t1: float,
-    t2: float,
-    prev_area: float,
-    c: np.ndarray,
-    prm: np.ndarray,
-    n_sub: int,
-    n_eval: int,
-    areas_out: np.ndarray,
+    meas: np.ndarray, c: np.ndarray, prm: np.ndarray, n_sub: int, n_eval: int, areas_out: np.ndarray
 ) -> tuple[float, float, float, int]:
     """Eq. (53) with the opening varied within the prediction interval, as the paper implements it (section 5.1):
     ``len(areas_out)`` valve periods of ``c[C_DT]`` make one prediction interval, identified once at its start.
@@ -469,20 +453,18 @@ def optimal_profile(
     brings the predicted force to the interval's fixed target ``F*`` at the period's end: closed (or fully open)
     until the force reaches ``F*``, then the opening that holds it. (A mean-force match per period would
     overshoot and alternate period by period, the marginal stability of ``mean-force``; the end-point match
-    reaches ``F*`` and stays on it.) Fills ``areas_out`` [m^2]; returns ``(M_eq identified
-    [kg], mu used [1/kg], F* [N], phase at the interval's start)``.
+    reaches ``F*`` and stays on it.) ``meas`` as for ``optimal_step``. Fills ``areas_out`` [m^2]; returns
+    ``(M_eq identified [kg], mu used [1/kg], F* [N], phase at the interval's start)``.
     """
-    p1, p2, t1, t2 = _floored(p1, p2, t1, t2)
     n_steps = areas_out.shape[0]
-    f0, mu, m_raw, f_star, phase = _identify(u, v, acc, p1, p2, c)
+    prev_area = meas[7]
+    f0, mu, m_raw, f_star, phase, state0 = _prediction_start(meas, c, prm)
     if phase != PH_TRACK:
         extreme = 0.0 if phase == PH_BUILD else c[C_AMAX]
         for k in range(n_steps):
             prev_area = _rate_limited(extreme, prev_area, c)
             areas_out[k] = prev_area
         return m_raw, mu, f_star, phase
-    prm[P_MASS1] = 1.0 / mu
-    state0 = _predictive_state(u, v, p1, p2, t1, t2, c)
     work = np.empty(N_STATE)
     out = np.empty(N_OUT)
     first_phase = PH_TRACK
