@@ -21,14 +21,16 @@ Backends (``make_backend``):
   milliseconds), else from a ``forkserver`` (forking a threaded process can deadlock). Scripts that use it
   need the usual ``if __name__ == "__main__":`` guard. Workers ignore SIGINT, so Ctrl-C reaches the calling
   process only, which stops the pool and keeps what has finished;
-- ``RayBackend(address)``: every item a Ray task (``num_cpus=1``). ``address="local"`` starts a Ray instance on
-  this machine (``num_cpus=workers`` when given) and shuts it down on ``close``; any other address joins that
-  cluster (``ray.init(address=...)``: ``HOST:6379``, ``ray://HOST:10001``, ``auto``); when Ray is already
-  initialised in this process it is used as it is. Ray is the optional ``[ray]`` extra, imported only here.
+- ``RayBackend(address)``: consecutive items in Ray tasks (``num_cpus=1``; ``chunk`` items a task, by default
+  ``chunk_size``: about 16 tasks per worker over the run, at most 64 items). ``address="local"`` starts a Ray
+  instance on this machine (``num_cpus=workers`` when given) and shuts it down on ``close``; any other address
+  joins that cluster (``ray.init(address=...)``: ``HOST:6379``, ``ray://HOST:10001``, ``auto``); when Ray is
+  already initialised in this process it is used as it is. Ray is the optional ``[ray]`` extra, imported only here.
 
-At most ``window`` items are in flight at once (default 4 per worker), so a run of 100 000 episodes holds a
-few dozen pending results, not 100 000. A task that raises stops the map: the exception (a Ray task's
-original exception, not Ray's wrapper) is raised in the caller once the backend has stopped.
+At most ``window`` items (Ray: tasks) are in flight at once (default 4 per worker), so a run of 100 000 episodes
+holds a few dozen pending results (Ray: a few hundred), not 100 000. A task that raises stops the map: the
+exception (a Ray task's original exception, not Ray's wrapper) is raised in the caller once the backend has
+stopped.
 """
 
 from __future__ import annotations
@@ -155,14 +157,21 @@ def import_ray() -> Any:
     return ray
 
 
-def _call(fn: Callable[[T], R], item: T) -> R:
-    return fn(item)
+def _call_chunk(fn: Callable[[T], R], items: Sequence[T]) -> list[R]:
+    return [fn(item) for item in items]
+
+
+def chunk_size(n_items: int, workers: int, per_worker: int = 16, largest: int = 64) -> int:
+    """Items per Ray task: about ``per_worker`` tasks per worker over the run (so the last ones leave little idle
+    time), at most ``largest``, at least one."""
+    return max(1, min(largest, n_items // (per_worker * max(workers, 1))))
 
 
 class RayBackend:
     """Every item a Ray task (module docstring)."""
 
-    def __init__(self, address: str = "local", workers: int | None = None, window: int | None = None) -> None:
+    def __init__(self, address: str = "local", workers: int | None = None, window: int | None = None,
+                 chunk: int | None = None) -> None:
         ray = import_ray()
         self._ray = ray
         self._owns = not ray.is_initialized()
@@ -179,30 +188,37 @@ class RayBackend:
                 ray.init(address=address, **kwargs)
         self.workers = max(int(ray.cluster_resources().get("CPU", 1)), 1)
         self.window = window or 4 * self.workers
-        self._task = ray.remote(num_cpus=1, max_retries=0)(_call)
+        if chunk is not None and (not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1):
+            raise ValueError(f"chunk must be an integer >= 1 or None, got {chunk!r}")
+        self.chunk = chunk
+        self._task = ray.remote(num_cpus=1, max_retries=0)(_call_chunk)
 
     def imap_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]:
+        # Consecutive items go out together (``chunk``, default ``chunk_size``): Ray's cost is per task (the
+        # scheduling and the raylet's work on 2 cores), an episode's is ~0.1 s, so one task an item wastes time.
         ray = self._ray
         fn_ref = ray.put(fn)
+        size = self.chunk or chunk_size(len(items), self.workers)
         pending: dict[Any, int] = {}
-        todo = iter(enumerate(items))
+        todo = iter(range(0, len(items), size))
         try:
             while True:
-                for i, item in todo:
-                    pending[self._task.remote(fn_ref, item)] = i
+                for start in todo:
+                    pending[self._task.remote(fn_ref, items[start:start + size])] = start
                     if len(pending) >= self.window:
                         break
                 if not pending:
                     return
                 done, _ = ray.wait(list(pending), num_returns=1)
                 for ref in done:
-                    i = pending.pop(ref)
+                    start = pending.pop(ref)
                     try:
-                        result = ray.get(ref)
+                        results = ray.get(ref)
                     except ray.exceptions.RayTaskError as exc:
                         cause = getattr(exc, "cause", None)
                         raise (cause if isinstance(cause, BaseException) else exc) from None
-                    yield i, result
+                    for k, result in enumerate(results):
+                        yield start + k, result
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)

@@ -14,8 +14,10 @@ from impact_gym.baselines.episode_tasks import EpisodeSpec, check_controller, pl
 from impact_gym.baselines.parallel import (
     RAY_MISSING,
     ProcessBackend,
+    RayBackend,
     SerialBackend,
     check_workers,
+    chunk_size,
     default_workers,
     import_ray,
     make_backend,
@@ -109,6 +111,26 @@ def test_episodes_are_identical_as_ray_tasks(ray_instance) -> None:
         backend.close()
     assert ray_instance.is_initialized()
     assert same_results(ordered_map(play, items, SerialBackend()), remote)
+
+
+def test_ray_chunks_keep_the_order_and_every_item(ray_instance) -> None:
+    # Consecutive items share a task; results come back per item, in the items' order, none lost or repeated,
+    # whatever the chunk (1, one that does not divide the items, more than all of them); a failing item in a
+    # chunk still raises its own exception.
+    items = list(range(-23, 0))
+    for chunk in (1, 4, 7, 50, None):
+        backend = RayBackend("local", chunk=chunk)
+        seen: list[int] = []
+        try:
+            out = ordered_map(abs, items, backend, on_result=lambda i, r, seen=seen: seen.append(i))
+            with pytest.raises(ValueError, match="math domain error"):
+                ordered_map(math.sqrt, [4.0, 1.0, -1.0, 9.0], backend)
+        finally:
+            backend.close()
+        assert out == [abs(x) for x in items] and sorted(seen) == list(range(len(items)))
+    with pytest.raises(ValueError, match="chunk must be an integer >= 1 or None, got 0"):
+        RayBackend("local", chunk=0)
+    assert [chunk_size(n, 2) for n in (1, 31, 32, 640, 10**6)] == [1, 1, 1, 20, 64]
 
 
 def test_missing_ray_is_a_one_line_error(monkeypatch: pytest.MonkeyPatch) -> None:
