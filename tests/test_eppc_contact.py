@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 
 import impact_gym
+from impact_gym.baselines.contact_fit import fit_contact
 from impact_gym.baselines.episode import run_episode
 from impact_gym.baselines.eppc import EPPC
-from impact_gym.baselines.eppc_contact import EPPCContact, fit_contact
+from impact_gym.baselines.eppc_contact import EPPCContact
 from impact_gym.baselines.oracle_reference import oracle_peak_force
 from impact_gym.scenario import BOUNCING_PRESETS, PRESETS, Scenario
 
