@@ -17,27 +17,45 @@ Per decision:
    mean opening is the wanted one, or the interval's nearest end (``valve_observer.invert_valve``). The
    applied opening is monotone in ``beta``, so this is the projection of ``beta`` onto the valve-feasible
    interval. With an ideal valve (no lag, no rate) the command is EPPC's opening less the leak.
+4. *Terminal margin* (env -v1's end stop): Eq. (37)'s stroke end ``d`` is the stop's face, and EPPC plans to stop
+   the object exactly there. On an estimated state the object arrives late or early by the estimate's error,
+   and near the end of the stroke the valve (lag, dead time, minimum opening, leak) cannot make up a deficit:
+   the object touches the stop with a residual velocity and the stop's force becomes the peak (the cause of
+   55 % of the excess on the ``harsh`` track, ``docs/robust_control.md``). So EPPC plans for the stroke end
+   ``u + max(r - m, share r)``, ``r = d - u`` the estimated stroke left, with the margin
+   ``m = terminal_margin_m + terminal_margin_sigmas * sigma_u`` and ``sigma_u`` the estimator's current standard
+   deviation of the displacement (its covariance): on ``lab`` sensors about 0.15 mm, on ``harsh`` about 1.5 mm,
+   on ideal sensors a fraction of a micrometre (EPPC's plan). Once the object is within ``m / (1 - share)`` of
+   the face it aims at ``share`` of the stroke left, so the target stays finite and grows smoothly; EPPC's
+   termination (fully open) still happens only at the object's stop or at the face itself. A margin on EPPC's
+   own ``stroke_margin_m`` instead opens the valve at ``d - m``, with the object still moving: that is why a
+   fixed stroke margin did not help.
 
 On ideal sensors the estimator's measurement noise is at its floor, so its estimate is the measurement and
 ``eppc-robust`` makes EPPC's decisions. ``memory`` holds EPPC's entries (on the estimated state) and
 ``"valve_fault"``; ``controller.estimate(index)`` gives sub-env ``index``'s last estimate by name (``EST_NAMES``).
 
 Parameters: those of ``EPPC``, plus ``estimator`` (an ``EstimatorParams``; ``from_env`` reads the nominal values
-documented by the env's realism profile, never its draws) and ``compensate_valve`` (False: EPPC's opening is
-sent as it is, for the ablation).
+documented by the env's realism profile, never its draws), ``compensate_valve`` (False: EPPC's opening is
+sent as it is, for the ablation), ``terminal_margin_m`` (fixed part of the margin, >= 0 m and below half the
+stroke; 0 by default), ``terminal_margin_sigmas`` (the margin in displacement standard deviations, in [0, 1000];
+30 by default, chosen on the seed-9000 and seed-9100 development suites, not on the tracks) and
+``terminal_share`` (in (0, 1]; 0.5). ``memory["planned_stroke_end"]`` is the stroke end planned for [m].
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 from numba import njit
 
 from impact_gym.observation import OBS_FIELDS
+from impact_gym.physics.params import AbsorberParams
 
 from .eppc import EPPC
-from .eppc_model import C_AMAX, eppc_step
+from .eppc_model import C_AMAX, C_STROKE, eppc_step
 from .estimated import EstimatedMixin
 from .estimation.estimator import (  # noqa: I001 - the compiled decision reads these entries
     EST_A,
@@ -56,21 +74,27 @@ from .estimation.estimator import (  # noqa: I001 - the compiled decision reads 
     estimate,
     record_command,
 )
+from .estimation.mechanics import X_U
 from .estimation.valve_observer import FAULT_NAMES, FAULT_REDUCED, invert_valve
 
 
 @njit(cache=True)
 def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt: float,
-                    compensate: bool) -> tuple[float, float, float, float, float, int, int]:
-    """One decision (module docstring, steps 1-3) in one compiled call; ``a`` is ``StateEstimator.arrays``.
+                    compensate: bool, stroke_end: float, margin: float, sigmas: float,
+                    share: float) -> tuple[float, float, float, float, float, int, int, float]:
+    """One decision (module docstring, steps 1-4) in one compiled call; ``a`` is ``StateEstimator.arrays``.
 
-    Returns ``(command [m^2], M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], EPPC phase, fault)``.
+    ``stroke_end``: EPPC's stroke end ``d`` [m]; ``margin`` [m], ``sigmas`` and ``share``: the terminal margin's
+    parameters. Returns ``(command [m^2], M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], EPPC phase,
+    fault, planned stroke end [m])``.
     """
     estimate(z, a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12], a[13], a[14],
              a[15], a[16], a[17], a[18], a[19], a[20], a[21], a[22], a[23])
     e = a[23]
     fault = int(e[EST_FAULT])
     c[C_AMAX] = e[EST_AMAX] if fault == FAULT_REDUCED else area_max
+    c[C_STROKE] = planned_stroke_end(e[EST_U], stroke_end, margin + sigmas * math.sqrt(max(a[2][X_U, X_U], 0.0)),
+                                     share)
     area, m_raw, mu, f_star, beta, phase = eppc_step(e[EST_U], e[EST_V], e[EST_A], e[EST_P1], e[EST_P2], e[EST_T1],
                                                      e[EST_T2], e[EST_VALVE], c)
     wanted = max(area - e[EST_LEAK], 0.0)
@@ -79,13 +103,40 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
         command, _ = invert_valve(wanted, e[EST_VALVE], e[EST_TAU], e[EST_RATE], area_max, dt)
     command = min(max(command, 0.0), area_max)
     record_command(a[0], a[5], command)
-    return command, m_raw, mu, f_star, beta, phase, fault
+    return command, m_raw, mu, f_star, beta, phase, fault, c[C_STROKE]
+
+
+@njit(cache=True, inline="always")
+def planned_stroke_end(u: float, stroke_end: float, margin: float, share: float) -> float:
+    """The stroke end [m] EPPC plans for at displacement ``u`` [m]: ``margin`` [m] before ``stroke_end``, or ``share``
+    of the stroke left once closer (module docstring, step 4); past ``stroke_end`` it is ``stroke_end``'s side."""
+    remaining = stroke_end - u
+    return u + max(remaining - margin, share * remaining)
 
 
 class EPPCRobust(EstimatedMixin, EPPC):
     """EPPC on the state estimator with the valve's constraints (module docstring)."""
 
     name = "eppc-robust"
+
+    def __init__(self, valve_area_max_m2: float, control_period_s: float, absorber: AbsorberParams | None = None,
+                 terminal_margin_m: float = 0.0, terminal_margin_sigmas: float = 30.0, terminal_share: float = 0.5,
+                 **kwargs: Any) -> None:
+        ab = absorber if absorber is not None else AbsorberParams()
+        checks = (
+            ("terminal_margin_m", terminal_margin_m, lambda x: 0.0 <= x < 0.5 * ab.stroke_m, "in [0, stroke / 2) m"),
+            ("terminal_margin_sigmas", terminal_margin_sigmas, lambda x: 0.0 <= x <= 1000.0, "in [0, 1000]"),
+            ("terminal_share", terminal_share, lambda x: 0.0 < x <= 1.0, "in (0, 1]"),
+        )
+        for label, value, ok, rule in checks:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                    or not ok(value):
+                raise ValueError(f"{label} must be {rule}, got {value!r}")
+        self.terminal_margin_m = float(terminal_margin_m)
+        self.terminal_margin_sigmas = float(terminal_margin_sigmas)
+        self.terminal_share = float(terminal_share)
+        self._stroke_end = ab.stop_position_m - float(kwargs.get("stroke_margin_m", 0.0))  # EPPC's target end
+        super().__init__(valve_area_max_m2, control_period_s, absorber, **kwargs)
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) the whole decision now, on a throw-away estimator."""
@@ -102,11 +153,13 @@ class EPPCRobust(EstimatedMixin, EPPC):
     def _decide_si(self, z: np.ndarray, memory: dict[str, Any], index: int) -> float:
         """Valve command [m^2]: estimate, EPPC on the estimate, the valve's constraints (one compiled call)."""
         est = self._estimator_for(index)
-        command, m_raw, mu, f_star, beta, phase, fault = robust_decision(
-            z, est.arrays, self._c, self.valve_area_max_m2, self.control_period_s, self.compensate_valve)
+        command, m_raw, mu, f_star, beta, phase, fault, planned_end = robust_decision(
+            z, est.arrays, self._c, self.valve_area_max_m2, self.control_period_s, self.compensate_valve,
+            self._stroke_end, self.terminal_margin_m, self.terminal_margin_sigmas, self.terminal_share)
         self._record(memory, m_raw, mu, f_star, phase)
         memory["beta"] = beta
         memory["valve_fault"] = FAULT_NAMES[fault]
+        memory["planned_stroke_end"] = planned_end
         return command
 
     def areas(self, si: np.ndarray) -> np.ndarray:

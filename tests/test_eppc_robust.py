@@ -1,7 +1,9 @@
 """eppc-robust (and hpc-robust): EPPC's (HPC's) decisions on ideal sensors, per-sub-env estimators (vector =
-single), parameter checks, and a lab episode held near the ideal oracle."""
+single), parameter checks, a lab episode held near the ideal oracle, and the terminal margin."""
 
 from __future__ import annotations
+
+import re
 
 import gymnasium as gym
 import numpy as np
@@ -10,9 +12,10 @@ import pytest
 import impact_gym
 from impact_gym.baselines.controllers import make_controller
 from impact_gym.baselines.episode import run_episode
-from impact_gym.baselines.eppc_robust import EPPCRobust
+from impact_gym.baselines.eppc_robust import EPPCRobust, planned_stroke_end
 from impact_gym.baselines.estimation import EstimatorParams
 from impact_gym.baselines.oracle_reference import oracle_peak_force
+from impact_gym.baselines.suites import random_suite
 
 
 @pytest.mark.parametrize("scenario", ["single-nominal", "single-viscous", "double-10.4ms", "double-6.8ms"])
@@ -96,3 +99,63 @@ def test_bad_parameters_name_the_field() -> None:
         EPPCRobust.from_env(env, horizon_steps=0.5)
     with pytest.raises(ValueError, match=r"EstimatorParams\.bias_a must be >= 0"):
         EPPCRobust.from_env(env, estimator=EstimatorParams(bias_a=-1.0))
+
+
+def test_terminal_margin_follows_the_estimators_uncertainty() -> None:
+    """The planned stroke end is ``terminal_margin_sigmas`` displacement stds before the stop's face: a fraction of
+    a micrometre on ideal sensors (EPPC's plan), about a millimetre on harsh ones; closer to the face than the
+    margin allows, it is ``terminal_share`` of the stroke left (finite target, no early full opening)."""
+    ends = {}
+    for realism in ("ideal", "harsh"):
+        env = gym.make(impact_gym.ENV_ID, realism=realism)
+        ctrl = make_controller("eppc-robust", env)
+        obs, _ = env.reset(seed=3, options={"scenario": "single-nominal"})
+        for _ in range(100):  # 10 ms: mid-stroke
+            action, _ = ctrl.predict(obs)
+            obs, *_ = env.step(action)
+        sigma_u = float(np.sqrt(ctrl._estimator_for(0).p[0, 0]))
+        ends[realism] = (ctrl._memory[0]["planned_stroke_end"], sigma_u)
+        face = env.unwrapped.absorber.stop_position_m
+    assert face - ends["ideal"][0] < 1e-6
+    end, sigma_u = ends["harsh"]
+    assert 0.3e-3 < face - end < 3e-3
+    assert face - end == pytest.approx(30.0 * sigma_u, rel=0.05)  # sigma_u one sample later: within 5 %
+    assert planned_stroke_end(0.0915, face, 1e-3, 0.5) == pytest.approx(0.0915 + 0.25e-3)  # half the 0.5 mm left
+    assert planned_stroke_end(0.05, face, 1e-3, 0.5) == pytest.approx(face - 1e-3)
+
+
+def test_terminal_margin_keeps_the_end_stop_out_of_the_peak() -> None:
+    """A harsh episode (development seed 500, scenario 6) where EPPC's plan on the estimate reaches the end stop
+    with the object still moving (the stop's force 86 % of the peak): with the margin the peak is the gas force,
+    under 40 % of it."""
+    env = gym.make(impact_gym.ENV_ID, realism="harsh")
+    entry = random_suite(7, seed=500)[6]
+    peaks, stop_shares = [], []
+    for sigmas in (0.0, 30.0):
+        ctrl = make_controller("eppc-robust", env, terminal_margin_sigmas=sigmas)
+        obs, _ = env.reset(seed=entry.seed, options={"scenario": entry.scenario})
+        forces = []
+        while True:
+            action, _ = ctrl.predict(obs)
+            obs, _, term, trunc, info = env.step(action)
+            forces.append((info["force_abs"], info["force_stop"]))
+            if term or trunc:
+                break
+        f = np.array(forces)
+        k = int(np.argmax(f[:, 0]))
+        peaks.append(f[k, 0])
+        stop_shares.append(f[k, 1] / f[k, 0])
+    assert stop_shares[0] > 0.5
+    assert stop_shares[1] < 0.05
+    assert peaks[1] < 0.4 * peaks[0]
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "words"),
+    [("terminal_margin_m", -1e-3, "in [0, stroke / 2) m"), ("terminal_margin_sigmas", float("nan"), "in [0, 1000]"),
+     ("terminal_share", 0.0, "in (0, 1]"), ("terminal_share", True, "in (0, 1]")],
+)
+def test_bad_terminal_margin_names_the_field(field: str, value, words: str) -> None:
+    env = gym.make(impact_gym.ENV_ID)
+    with pytest.raises(ValueError, match=rf"{field} must be {re.escape(words)}"):
+        EPPCRobust.from_env(env, **{field: value})

@@ -143,3 +143,32 @@ def test_on_ideal_sensors_the_estimate_is_the_measurement(scenario: str) -> None
         obs, _, term, trunc, _ = env.step(action)
         if term or trunc:
             break
+
+
+def test_velocity_follows_a_second_impact_on_lab() -> None:
+    """Object II's collision changes object I's velocity within a few samples; during the collision's transient
+    the velocity may walk too, so 0.5-3 ms after the arrival the estimate is within 11 mm/s of the truth (about two
+    lab noise stds; mean over 3 draws of the largest error; 15 mm/s without the walk)."""
+    worst = []
+    for seed in range(3):
+        env = gym.make(impact_gym.ENV_ID, realism="lab")
+        base = env.unwrapped
+        est = StateEstimator(EstimatorParams.from_realism("lab"), base.absorber, base.valve_area_max,
+                             base.control_period_s)
+        ctrl = EPPC.from_env(env)
+        obs, info = env.reset(seed=seed, options={"scenario": "double-6.8ms"})
+        errors, arrival = [], math.inf
+        while True:
+            e = est.update(obs.astype(np.float64) * OBS_SCALES)  # the state at this decision, delay compensated
+            if info["force_contact"] > 0.0:
+                arrival = min(arrival, info["time"])
+            errors.append((info["time"], e[1] - info["velocity"]))
+            action, _ = ctrl.predict(obs)
+            est.command((float(action[0]) + 1.0) / 2.0 * base.valve_area_max)
+            obs, _, term, trunc, info = env.step(action)
+            if term or trunc:
+                break
+        r = np.array(errors)
+        after = (r[:, 0] >= arrival + 0.5e-3) & (r[:, 0] <= arrival + 3e-3)
+        worst.append(np.abs(r[after, 1]).max())
+    assert np.mean(worst) <= 0.011, worst

@@ -269,7 +269,7 @@ def _sample(j: int, z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, 
     mu_scale = max(x[X_MU], cfg[K_MU_MIN])
     q[:] = 0.0
     q[X_U] = 1e-18
-    q[X_V] = 1e-10
+    q[X_V] = (TRANSIENT_WALK_M_S2 * dt) ** 2 if s[E_FORGET] > 1.0 else 1e-10  # a collision moves v too
     q[X_MU] = (cfg[K_MU_WALK] * mu_scale) ** 2
     q[X_D] = (TRANSIENT_WALK_M_S2 if s[E_FORGET] > 1.0 else cfg[K_D_WALK]) ** 2
     q[X_Y] = 1e-12  # y follows the model: an innovation moves mu, d or the bias, so -mu F - d is the estimate
