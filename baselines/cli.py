@@ -31,13 +31,13 @@ results file (JSON, npz, CSV, markdown, the demo's tables) is written atomically
 directory renamed over the target: ``impact_gym.fileio.atomic_write``), so an interrupted run never leaves a
 torn file.
 
-Resuming (``eval``/``compare`` with ``--out FILE.json``, ``demo``): while the run goes on, every finished episode
-is appended to the journal ``FILE.json.partial.jsonl`` (``DIR/run.json.partial.jsonl`` for ``demo``; format in
-``impact_gym.baselines.journal``: a header line saying what the run is, then one line per episode with its record and
-its trace), fsynced per episode. After an interruption (Ctrl-C, a crash, a killed job) the same command with
-``--resume`` skips the (controller, scenario, seed) episodes the journal holds and plays the rest; it refuses
-a journal written for another suite, other controllers, another control period or realism. Once the final
-files are written the journal is deleted. Without ``--resume`` an existing journal is an error (resume, or
+Resuming (``eval``/``compare`` with ``--out FILE.json``, ``demo``): while the run goes on, every finished episode is
+appended to the journal ``FILE.json.partial.jsonl`` (``DIR/run.json.partial.jsonl`` for ``demo``; format in
+``impact_gym.baselines.journal``: a header line saying what the run is, then one line per episode with its record
+and its trace), flushed per episode (fsynced every second). After an interruption (Ctrl-C, a crash, a killed job)
+the same command with ``--resume`` skips the (controller, scenario, seed) episodes the journal holds and plays the
+rest; it refuses a journal written for another suite, other controllers, another control period or realism. Once the
+final files are written the journal is deleted. Without ``--resume`` an existing journal is an error (resume, or
 delete it to start over); ``--resume`` with no journal just runs.
 
 Execution (``eval``, ``compare``, ``demo``): ``--workers N`` local processes (default ``$IMPACT_GYM_WORKERS``,

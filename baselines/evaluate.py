@@ -76,7 +76,7 @@ def evaluate(
     seed only decides the realism draws: under realism every entry gets its own sensor noise, biases, valve lag,
     faults and leakage, and every controller meets the same ones on the same entry.
 
-    ``journal``: append every finished episode (and oracle reference) to this file, fsynced per episode;
+    ``journal``: append every finished episode (and oracle reference) to this file, flushed per episode;
     ``resume``: take the episodes an earlier, interrupted run with the same arguments left there and play only
     the rest (module docstring, "Journal"; ``meta["resumed_episodes"]`` counts them). The journal is left in
     place (``remove_journal`` once the results are saved). ``trust_model``: model files may hold pickled content

@@ -1,8 +1,11 @@
-"""The journal of a resumable evaluation run: every finished episode appended and fsynced as it ends.
+"""The journal of a resumable evaluation run: every finished episode appended as it ends.
 
 Journal (resumable runs): ``evaluate(..., journal=PATH)`` appends every finished episode to ``PATH`` (the CLI
 uses ``journal_path(out)`` = ``FILE.json.partial.jsonl`` beside its output), one JSON object per line, each
-line flushed and fsynced before the next episode starts:
+line flushed to the operating system before the next result is taken (a killed or crashed process loses none),
+and the file fsynced at most every ``FSYNC_INTERVAL_S`` (1 s) and on close (an operating-system crash or power
+cut loses at most the last second's episodes, which a resumed run plays again; an fsync per episode made the
+driver's cost per result the limit of a large parallel run, docs/scale.md):
 
 - line 1, ``{"type": "header", "format": "impact-gym evaluation journal", "version": 1, ...}``: what the run is
   (``JOURNAL_IDENTITY``: the suite (every entry's name, group, seed and scenario), the controllers and the
@@ -14,7 +17,7 @@ line flushed and fsynced before the next episode starts:
   resumed run does not play the reference episodes again);
 - ``{"type": "episode", "record": {...}, "trace_npz": ...}``: one finished episode: its record (before
   ``trace_index``; non-finite floats as JSON ``NaN``/``Infinity``, so they come back exactly) and its trace,
-  the bytes of a compressed npz (arrays ``TRACE_FIELDS``) in base64, inside the same line (``null`` without
+  the bytes of an npz (arrays ``TRACE_FIELDS``) in base64, inside the same line (``null`` without
   traces): record and trace are written together or not at all.
 
 Every line ends with ``"sha256": "<16 hex digits>"``, the first 16 hex digits of the SHA-256 of the line's
@@ -40,6 +43,7 @@ import io
 import json
 import os
 import re
+import time
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -53,6 +57,8 @@ from .episode import EpisodeResult
 from .suites import SuiteEntry
 
 JOURNAL_SUFFIX = ".partial.jsonl"
+#: The longest time [s] a flushed journal line waits for its fsync (module docstring).
+FSYNC_INTERVAL_S = 1.0
 JOURNAL_FORMAT = "impact-gym evaluation journal"
 JOURNAL_VERSION = 2
 _CHECK = re.compile(rb'^(\{.*), "sha256": "([0-9a-f]{16})"\}$')
@@ -151,8 +157,10 @@ def journal_header(entries: Sequence[SuiteEntry], seeds: Sequence[int], names: S
 
 
 def _encode_trace(trace: dict[str, np.ndarray]) -> str:
+    # Stored, not deflated: float64 traces deflate by ~25 % only, at 6x the time (4 ms an episode), and the
+    # journal is temporary; both kinds load (``np.load``).
     buf = io.BytesIO()
-    np.savez_compressed(buf, **trace)
+    np.savez(buf, **trace)
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
@@ -199,6 +207,7 @@ class EvalJournal:
         self.n_loaded = sum(len(v) for v in episodes.values())
         self.n_written = 0
         self._fh = path.open("a", encoding="utf-8")
+        self._synced_at = time.monotonic()
 
     @staticmethod
     def key(controller: str, scenario_name: str, seed: Any) -> tuple[str, str, Any]:
@@ -269,7 +278,12 @@ class EvalJournal:
     def _append(self, obj: dict[str, Any]) -> None:
         self._fh.write(journal_line(obj) + "\n")
         self._fh.flush()
+        if time.monotonic() - self._synced_at >= FSYNC_INTERVAL_S:
+            self._sync()
+
+    def _sync(self) -> None:
         os.fsync(self._fh.fileno())
+        self._synced_at = time.monotonic()
 
     def add_reference(self, index: int, scenario_name: str, peak_force: float, track_peak_force: float) -> None:
         self._append({"type": "reference", "index": index, "scenario_name": scenario_name,
@@ -285,6 +299,9 @@ class EvalJournal:
     def close(self, discard_if_empty: bool = False) -> None:
         """Close; with ``discard_if_empty`` delete a journal that holds nothing but its header (a run that
         failed before its first result leaves nothing to resume)."""
+        if not self._fh.closed:
+            self._fh.flush()
+            self._sync()
         self._fh.close()
         if discard_if_empty and self.n_loaded == 0 and not self.references and self.n_written == 0:
             remove_journal(self.path)

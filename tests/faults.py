@@ -6,7 +6,7 @@
 - ``replace``: just before the k-th ``os.replace`` (every atomic write's rename: journal header, npz, JSON,
   CSV, figures, markdown);
 - ``unlink``: just before the k-th ``os.unlink`` (the journal's and the lock's removal);
-- ``journal``: just after the k-th journal line is written and fsynced;
+- ``journal``: just after the k-th journal line is written (flushed);
 - ``torn``: in the middle of the k-th journal line (half of it written and fsynced).
 
 Returns ``True`` if the child died there, ``False`` if it finished first (fewer than ``k`` such operations).

@@ -347,3 +347,30 @@ def test_kills_at_every_stage_of_writing_lose_and_mix_nothing(tmp_path: Path, mo
             assert comparable_records(d / "run.json") == reference, (mode, k)
             assert len(load_run(d / "run.json").traces) == len(reference)
     assert stages >= 20
+
+
+def test_journal_lines_are_flushed_at_once_and_fsynced_per_interval(tmp_path: Path, monkeypatch) -> None:
+    # Every line reaches the OS when written (a killed process loses nothing: the kill tests above); the fsync,
+    # which made the driver's cost per result the limit of a large run, is at most once per FSYNC_INTERVAL_S
+    # and on close.
+    import impact_gym.baselines.journal as journal_mod
+    from impact_gym.baselines.suites import random_suite
+
+    synced: list[int] = []
+    monkeypatch.setattr(journal_mod.os, "fsync", lambda fd: synced.append(fd))
+    suite = random_suite(2, seed=0)
+    header = journal_mod.journal_header(suite, [e.seed for e in suite], ["eppc"], None, 1e-4, {}, False)
+    path = tmp_path / "run.json.partial.jsonl"
+    jr = journal_mod.EvalJournal.open(path, header, False)
+    synced.clear()  # the header's atomic write syncs too
+    record = {"controller": "eppc", "scenario_name": suite[0].name, "seed": suite[0].seed, "peak_force": 1.0}
+    for _ in range(50):
+        jr.add_episode(record, None)
+    assert len(path.read_text().splitlines()) == 51  # header + 50 lines, all readable before any fsync
+    assert len(synced) <= 1  # 50 appends within a second: not one fsync each
+    monkeypatch.setattr(journal_mod, "FSYNC_INTERVAL_S", 0.0)
+    jr.add_episode(record, None)
+    assert len(synced) >= 1
+    n = len(synced)
+    jr.close()
+    assert len(synced) == n + 1  # close syncs what is left
