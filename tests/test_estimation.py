@@ -148,7 +148,7 @@ def test_on_ideal_sensors_the_estimate_is_the_measurement(scenario: str) -> None
 def test_velocity_follows_a_second_impact_on_lab() -> None:
     """Object II's collision changes object I's velocity within a few samples; during the collision's transient
     the velocity may walk too, so 0.5-3 ms after the arrival the estimate is within 11 mm/s of the truth (about two
-    lab noise stds; mean over 3 draws of the largest error; 15 mm/s without the walk)."""
+    lab noise stds; mean over 3 draws of the largest error: 7.4 mm/s, and 14.3 mm/s without the walk)."""
     worst = []
     for seed in range(3):
         env = gym.make(impact_gym.ENV_ID, realism="lab")
