@@ -45,6 +45,11 @@ the simulator's state):
    the observer hands it the acceleration ``-F_p mu`` with ``mu = v^2 / (2 (d - u) F*)``, for which Eq. (37)
    returns ``F*`` (the way ``docs/experiments/eppc_identification.py`` feeds its filtered masses).
 
+5. *Consistency*: while steering, object II's estimated velocity relative to object I, integrated over each
+   run of contact steps, is the overlap change the estimate implies; in contact the overlap stays within what
+   the contact's stiffness allows (0.05-1.5 mm on the presets here), so an estimate implying more than
+   ``max_overlap_drift_m`` (2 mm) is dropped for good (``memory["estimate_rejected_s"]``) and EPPC finishes.
+
 Until object II is identified the controller is EPPC to the bit: single impacts, and double impacts before
 the contact, are EPPC's. If no fit ever counts (no contact, or one the model does not describe) it stays EPPC.
 
@@ -52,8 +57,9 @@ Limits. The contact law is the model's assumption: a contact of another form (He
 and then the observer leaves EPPC alone, or, if the fit passes, steers by a biased estimate. On the paper's
 Hunt-Crossley presets of env -v1 (Figs. 7 and 10, ``impact_gym.scenario``) both happen: on the three low-damping
 ones no fit passes and it is EPPC (1.38-1.43 of the oracle); on the high and intermediate ones a fit passes with
-M_II = 1.77 and 1.09 kg (true 2 kg) and it does worse than EPPC (2.72 and 10.3 of the oracle, the latter
-bottoming out, against EPPC's 1.01 and 1.12). Use it on linear contacts (the bouncing suite). The estimates come
+M_II = 1.77 and 1.09 kg (true 2 kg), step 5 drops it at 29.7 and 20.9 ms, and it ends at 1.60 and 1.25 of the
+oracle (2.72 and 10.3, bottoming out, without step 5; EPPC alone 1.01 and 1.12). Use it on linear contacts (the
+bouncing suite, where step 5 never fires). The estimates come
 from object I's acceleration and position over a few milliseconds, so they need clean sensors: under the
 ``lab`` and ``harsh`` realism profiles (noise, a low-passed accelerometer, delay) no fit passes the gates and
 the controller is EPPC to the bit (README, "Real sensors and valves"). A second impact within the first
@@ -118,6 +124,11 @@ class ContactObserverState:
     n_fit: int = 0
     candidate: tuple[float, float, float] | None = None  # the last fit, used once the next one agrees
     second: tuple[float, float, float] | None = None  # (M_II [kg], v_II [m/s], relative standard error)
+    # Step 5: the overlap change [m] the estimate implies over the current contact run, its last (t, v_II - v),
+    # and when [s] an estimate was found inconsistent (then no estimate is used again: EPPC to the end).
+    overlap_drift_m: float = 0.0
+    last_relative: tuple[float, float] | None = None
+    rejected_s: float = math.nan
 
     def object_mass_kg(self) -> float:
         return math.nan if self.object_model is None else float(self.object_model[0])
@@ -163,6 +174,7 @@ class EPPCContact(EPPC):
         contact_threshold_rel: float = 0.02,
         identification_window_s: float = 15e-3,
         engage_window_s: float = 6e-3,
+        max_overlap_drift_m: float = 2e-3,
         agreement: float = 0.02,
         max_rel_error: float = 0.05,
         fit_tolerance: float = 0.05,
@@ -176,6 +188,7 @@ class EPPCContact(EPPC):
             ("contact_threshold_rel", contact_threshold_rel, 0.0 <= contact_threshold_rel < 1.0, "in [0, 1)"),
             ("identification_window_s", identification_window_s, identification_window_s > 0.0, "> 0 s"),
             ("engage_window_s", engage_window_s, engage_window_s > 0.0, "> 0 s"),
+            ("max_overlap_drift_m", max_overlap_drift_m, max_overlap_drift_m > 0.0, "> 0 m"),
             ("agreement", agreement, 0.0 < agreement < 1.0, "in (0, 1)"),
             ("max_rel_error", max_rel_error, 0.0 < max_rel_error < 1.0, "in (0, 1)"),
             ("fit_tolerance", fit_tolerance, 0.0 < fit_tolerance < 1.0, "in (0, 1)"),
@@ -197,6 +210,7 @@ class EPPCContact(EPPC):
         self.contact_threshold_rel = float(contact_threshold_rel)
         self.identification_window_s = float(identification_window_s)
         self.engage_window_s = float(engage_window_s)
+        self.max_overlap_drift_m = float(max_overlap_drift_m)
         self.agreement = float(agreement)
         self.max_rel_error = float(max_rel_error)
         self.fit_tolerance = float(fit_tolerance)
@@ -227,7 +241,7 @@ class EPPCContact(EPPC):
             return self._eppc(m, memory, st)
         i1 = self._record_contact(st, t, u, v, acc, f_p)
         m_i = st.object_mass_kg()
-        if st.second is None or not m_i > 0.0:
+        if st.second is None or not m_i > 0.0 or not self._consistent(st, t, u, v, acc, f_p, i1):
             return self._eppc(m, memory, st)
         f_dist = st.disturbance_n(u, v)
         m_ii, v_ii0, _ = st.second
@@ -246,12 +260,34 @@ class EPPCContact(EPPC):
             return area
         return self._eppc(m, memory, st)
 
+    def _consistent(self, st: ContactObserverState, t: float, u: float, v: float, acc: float, f_p: float,
+                    i1: float) -> bool:
+        """Step 5: False (and the estimate dropped for good) once object II, as estimated, would have moved more
+        than ``max_overlap_drift_m`` into (or out of) object I during one run of contact steps: in contact the
+        overlap stays within what the contact's stiffness allows (a few tenths of a mm to 1.5 mm here), so an
+        estimate implying more is not the object that is pushing (a contact law the fit does not describe)."""
+        assert st.second is not None
+        m_ii, v_ii0, _ = st.second
+        relative = v_ii0 - i1 / m_ii - v  # object II's velocity as estimated, relative to object I's [m/s]
+        if st.contact_force_n(acc, f_p, u, v) > self._threshold_n(st):
+            if st.last_relative is not None:
+                t_prev, rel_prev = st.last_relative
+                st.overlap_drift_m += 0.5 * (relative + rel_prev) * (t - t_prev)
+            st.last_relative = (t, relative)
+        else:
+            st.overlap_drift_m, st.last_relative = 0.0, None
+        if abs(st.overlap_drift_m) <= self.max_overlap_drift_m:
+            return True
+        st.second, st.candidate, st.rejected_s = None, None, t
+        return False
+
     def _eppc(self, m: dict[str, float], memory: dict[str, Any], st: ContactObserverState) -> float:
         area = super().decide(m, memory)
         memory["contact_detected"] = st.contact is not None
         memory["object_mass_estimate"] = st.object_mass_kg()
         memory["second_mass_estimate"] = math.nan if st.second is None else st.second[0]
         memory["second_velocity_estimate"] = math.nan if st.second is None else st.second[1]
+        memory["estimate_rejected_s"] = st.rejected_s
         return area
 
     def _threshold_n(self, st: ContactObserverState) -> float:
@@ -314,7 +350,7 @@ class EPPCContact(EPPC):
         i1 = m_i * (v - v0) + p_new
         # In contact the law holds (not in flight after a bounce); refit within the window's samples.
         threshold = self._threshold_n(st)
-        if f_c > threshold and st.n_fit < len(st.fit_rows):
+        if f_c > threshold and st.n_fit < len(st.fit_rows) and math.isnan(st.rejected_s):
             st.fit_rows[st.n_fit] = (t, u, v, f_c, i1, m_i * (u - u0 - v0 * (t - t0)) + q_new)
             st.n_fit += 1
             if st.n_fit > self.min_contact_steps and (st.second is None or st.n_fit % REFIT_EVERY == 0):

@@ -142,6 +142,28 @@ def test_within_115_of_the_oracle_on_every_double_preset(env: gym.Env, scenario:
     assert rec["peak_force_ratio"] <= 1.15, rec["peak_force_ratio"]
 
 
+@pytest.mark.parametrize("scenario, bound", [("double-10.4ms-contact-high", 1.7),
+                                             ("double-10.4ms-contact-intermediate", 1.3)])
+def test_an_estimate_the_contact_contradicts_is_dropped(env: gym.Env, scenario: str, bound: float) -> None:
+    # The paper's Hunt-Crossley contact is not the observer's linear law: its fit passes with a biased object II
+    # (which drove object I into the end stop on the intermediate preset: 10.3 of the oracle, bottomed out).
+    # Object II as estimated would then move millimetres into object I while they touch; the estimate is dropped
+    # and EPPC finishes (measured 1.60 and 1.25; EPPC alone 1.01 and 1.12).
+    ctrl = EPPCContact.from_env(env)
+    rec = run_episode(env, ctrl, scenario, oracle_peak_force=oracle_peak_force(scenario)).record
+    assert math.isfinite(ctrl.memory(0)["estimate_rejected_s"])
+    assert not rec["bottomed_out"]
+    assert rec["peak_force_ratio"] < bound
+
+
+@pytest.mark.parametrize("scenario", DOUBLES)
+def test_a_right_estimate_is_never_dropped(env: gym.Env, scenario: str) -> None:
+    ctrl = EPPCContact.from_env(env)
+    run_episode(env, ctrl, scenario)
+    assert math.isnan(ctrl.memory(0)["estimate_rejected_s"])
+    assert math.isfinite(ctrl.memory(0)["second_mass_estimate"])
+
+
 def test_memory_is_per_episode_and_per_sub_env(env: gym.Env) -> None:
     """A batch of two sub-envs keeps two observers; a new episode starts a new one."""
     ctrl = EPPCContact.from_env(env)
@@ -237,7 +259,8 @@ def test_batch_areas_are_refused(env: gym.Env) -> None:
      ({"engage_window_s": 0.0}, "engage_window_s"), ({"max_rel_error": 0.0}, "max_rel_error"),
      ({"agreement": 1.0}, "agreement"), ({"min_free_steps": 4}, "min_free_steps"),
      ({"min_free_steps": 10.7}, "min_free_steps"), ({"mass_range_kg": (0.0, 100.0)}, "mass_range_kg"),
-     ({"mass_range_kg": (1.0, 2.0, 3.0)}, "mass_range_kg")],
+     ({"mass_range_kg": (1.0, 2.0, 3.0)}, "mass_range_kg"), ({"max_overlap_drift_m": 0.0}, "max_overlap_drift_m"),
+     ({"max_overlap_drift_m": math.nan}, "max_overlap_drift_m")],
 )
 def test_bad_parameters_name_the_field(env: gym.Env, kwargs: dict, field: str) -> None:
     with pytest.raises(ValueError, match=field):
