@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 from gymnasium import spaces
+from numba import njit
 
 OBS_FIELDS: tuple[str, ...] = (
     "displacement_m",
@@ -51,10 +52,34 @@ def observation_space() -> spaces.Box:
     return spaces.Box(OBS_LOW, OBS_HIGH, dtype=np.float32)
 
 
+_SCALES = OBS_SCALES.copy()
+_LOW = OBS_LOW.astype(np.float64)
+_HIGH = OBS_HIGH.astype(np.float64)
+
+
+@njit(cache=True, inline="always")
+def encode_value(j: int, x_si: float) -> float:
+    """Channel ``j``'s SI value on its fixed scale, saturated at the space bounds: the one encoding of the
+    observation (the simulator's ideal sensors, the realism sensors and ``encode_observation`` all use it)."""
+    return min(max(x_si / _SCALES[j], _LOW[j]), _HIGH[j])
+
+
+@njit(cache=True)
+def _encode_rows(values: np.ndarray, obs: np.ndarray) -> None:
+    for i in range(values.shape[0]):
+        for j in range(N_OBS):
+            obs[i, j] = encode_value(j, values[i, j])
+
+
 def encode_observation(values_si: np.ndarray) -> np.ndarray:
     """SI values (``(..., 9)`` in ``OBS_FIELDS`` order, float64) to float32 observations on the fixed scales."""
-    scaled = np.asarray(values_si, dtype=np.float64) / OBS_SCALES
-    return np.clip(scaled, OBS_LOW, OBS_HIGH).astype(np.float32)
+    arr = np.asarray(values_si, dtype=np.float64)
+    if arr.shape[-1:] != (N_OBS,):
+        raise ValueError(f"values must have {N_OBS} entries in their last axis, got shape {arr.shape}")
+    flat = np.ascontiguousarray(arr.reshape(-1, N_OBS))
+    out = np.empty(flat.shape, dtype=np.float32)
+    _encode_rows(flat, out)
+    return out.reshape(arr.shape)
 
 
 def observation_to_si(obs: np.ndarray) -> np.ndarray:

@@ -25,14 +25,11 @@ import math
 import numpy as np
 from numba import njit, uint64
 
-from .observation import N_OBS, OBS_HIGH, OBS_LOW, OBS_SCALES
+from .observation import N_OBS, encode_value
 from .physics import kernel as K
 from .physics.params import S_T1, S_T2, S_TIME, S_U1, S_V1
 
 ACCEL_CHANNEL = 2
-_SCALES = OBS_SCALES.copy()
-_LOW = OBS_LOW.astype(np.float64)
-_HIGH = OBS_HIGH.astype(np.float64)
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)
@@ -137,8 +134,7 @@ def sense_batch(
                 buf[i, h % length, j] = meas[j]
         src = (head[i] - delay[i] + length) % length
         for j in range(N_OBS):
-            x = buf[i, src, j] / _SCALES[j]
-            obs[i, j] = min(max(x, _LOW[j]), _HIGH[j])
+            obs[i, j] = encode_value(j, buf[i, src, j])
 
 
 class SensorBatch:
