@@ -13,7 +13,9 @@ says which control step it was taken at; a repeated stamp is no new sample):
 3. **Motion** (``mechanics.py``): object I's displacement and velocity, the inverse mass ``mu``, the other
    forces' deceleration ``d`` and the motion sensors' biases, a linear Kalman filter driven by the estimated
    pneumatic force; its innovations are checked against their covariance (NIS) and a jump in the force
-   balance (a second impact) re-opens the mass identification.
+   balance (a second impact) re-opens the mass identification; during that collision's transient the velocity
+   walks too (``TRANSIENT_WALK_M_S2 * dt`` per sample), since the collision changes it faster than the estimate
+   of the other forces follows.
 
 Then **delay compensation**: from the latest sample the same nominal model runs forward to the decision time
 through the commands still in flight (the sensor delay, read off the time stamps, plus the identified dead
@@ -100,7 +102,9 @@ N_E = 24
 #: Samples of a collision's transient after a detected change (2.5 ms at 0.1 ms: a contact spring-damper of the
 #: default randomisation, 1e6 N/m with 1500-5000 N s/m on 1-3 kg, has settled by then).
 FORGET_SAMPLES = 25
-TRANSIENT_WALK_M_S2 = 30.0  # random walk of d per sample during the transient [m/s^2]: d follows the contact force
+#: Random walk of d per sample during a collision's transient [m/s^2] (d follows the contact force); v walks by
+#: this times dt.
+TRANSIENT_WALK_M_S2 = 30.0
 # Output ``est``: the state at the decision time (SI units).
 (EST_U, EST_V, EST_A, EST_P1, EST_P2, EST_T1, EST_T2, EST_VALVE, EST_LEAK, EST_MU, EST_D, EST_TAU, EST_DEAD,
  EST_FAULT, EST_AMAX, EST_RATE, EST_DELAY, EST_NIS, EST_BA, EST_BU, EST_BV, EST_LEAK_STD) = range(22)
