@@ -11,7 +11,8 @@ For each run directory (``impact-gym train ... --keep-checkpoints``) it plays th
 with the records of ``evaluate_batched`` (seed, peak force [N], return, bottom-out). Ratios are formed later
 against the references of the same seeds (``agents/seed_report.py``), so this file holds measurements only.
 A run whose ``agent.json`` names an ``init_from`` parent also gets the parent at step 0 (the start of the
-fine-tuning curve).
+fine-tuning curve); a residual run of the ``eppc-robust-residual`` map without a parent gets its prior there
+(the policy at ``b = 0``: ``eppc-robust`` itself, ``agents/robust_prior.py``).
 """
 
 from __future__ import annotations
@@ -28,10 +29,14 @@ from .track_eval import evaluate_batched
 TRACK_NAMES = ("ideal", "lab", "harsh")
 
 
-def policies_of(run: Path) -> list[tuple[int, Path]]:
-    """``(env steps, directory)`` of the run's kept checkpoints, its final policy and its parent (step 0)."""
+#: ``policies_of``'s step-0 entry of a residual run without a parent: its prior, the policy at b = 0.
+PRIOR = "prior"
+
+
+def policies_of(run: Path) -> list[tuple[int, Path | str]]:
+    """``(env steps, directory)`` of the run's kept checkpoints, its final policy and its parent or prior (step 0)."""
     meta = json.loads((run / "agent.json").read_text())
-    out = {int(meta["num_timesteps"]): run}
+    out: dict[int, Path | str] = {int(meta["num_timesteps"]): run}
     for ck in sorted((run / "checkpoints").glob("step_*")):
         out.setdefault(int(ck.name.removeprefix("step_")), ck)
     parent = (meta.get("init_from") or {}).get("path")
@@ -39,7 +44,24 @@ def policies_of(run: Path) -> list[tuple[int, Path]]:
         from .warm_start import resolve_init_from
 
         out.setdefault(0, resolve_init_from(parent))
+    elif meta.get("valve_action") == "eppc-robust-residual":
+        out.setdefault(0, PRIOR)
     return sorted(out.items())
+
+
+class _Zero:
+    """A policy whose every output is 0 (the residual map then sends its prior's command)."""
+
+    def predict(self, x, deterministic=True):
+        import numpy as np
+
+        return np.zeros((len(x), 1), dtype=np.float32), None
+
+
+def load_policy(run: Path, path: Path | str) -> AgentController:
+    if path == PRIOR:
+        return AgentController(_Zero(), json.loads((run / "agent.json").read_text()))
+    return AgentController.load(path)
 
 
 def evaluate_run(run: Path, tracks: tuple[str, ...] = TRACK_NAMES, episodes: int | None = None) -> dict[str, Any]:
@@ -49,7 +71,7 @@ def evaluate_run(run: Path, tracks: tuple[str, ...] = TRACK_NAMES, episodes: int
     meta = json.loads((run / "agent.json").read_text())
     result: dict[str, Any] = {"run": str(run), "seed": meta.get("seed"), "tracks": {t: {} for t in tracks}}
     for steps, path in policies_of(run):
-        agent = AgentController.load(path)
+        agent = load_policy(run, path)
         for name in tracks:
             track = get_track(name)
             result["tracks"][name][str(steps)] = evaluate_batched(agent, track.suite(episodes),

@@ -140,3 +140,11 @@ def test_a_short_run_restores_and_is_scored_by_the_harness(tmp_path: Path) -> No
     assert agent.realism == env.unwrapped.config.realism and agent.obs_rms.mean.shape == (hp["frame_stack"] * 16,)
     rec = run_episode(env, agent, "single-nominal", seed=2).record
     assert np.isfinite(rec["peak_force"]) and rec["n_steps"] > 10
+    # The learning curve starts at the prior: step 0 of the run is the policy at b = 0, i.e. eppc-robust.
+    from impact_gym.agents.seed_eval import PRIOR, load_policy, policies_of
+
+    assert policies_of(run)[0] == (0, PRIOR)
+    prior = load_policy(run, PRIOR)
+    prior.set_realism("harsh")
+    theirs = run_episode(env, make_controller("eppc-robust", env), "single-nominal", seed=2).record
+    assert run_episode(env, prior, "single-nominal", seed=2).record["peak_force"] == theirs["peak_force"]

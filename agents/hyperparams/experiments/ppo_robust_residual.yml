@@ -1,7 +1,8 @@
 # Experiment (docs/agents_robust.md, issue 12): the robust residual agent. PPO correcting the robust scripted
 # controller eppc-robust (EPPC on the state estimator, agents/robust_prior.py) in valve-area space, starting at
 # it (b = 0 is eppc-robust), trained under the realism mix (agents/realism_mix.py) with the peak-force reward
-# term (agents/peak_reward.py); the small policy steps of ppo_residual_peak.yml.
+# term (agents/peak_reward.py); the small policy steps and the 8e4 steps of ppo_residual_peak.yml. (With more
+# exploration, log-std -2.5, and 2e5 steps it walked away from the prior: 3 % worse on ideal and lab.)
 #   impact-gym train --algo ppo --seed 0 --out runs/robust_residual/seed0 \
 #       --conf-file agents/hyperparams/experiments/ppo_robust_residual.yml --eval-freq 0 --checkpoint-freq 20000 --keep-checkpoints
 # valve_action, realism_mix and peak_reward are ours (impact-gym train), not rl-zoo3 keys.
