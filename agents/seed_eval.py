@@ -49,7 +49,7 @@ def policies_of(run: Path) -> list[tuple[int, Path | str]]:
     return sorted(out.items())
 
 
-class _Zero:
+class ZeroPolicy:
     """A policy whose every output is 0 (the residual map then sends its prior's command)."""
 
     def predict(self, x, deterministic=True):
@@ -60,7 +60,7 @@ class _Zero:
 
 def load_policy(run: Path, path: Path | str) -> AgentController:
     if path == PRIOR:
-        return AgentController(_Zero(), json.loads((run / "agent.json").read_text()))
+        return AgentController(ZeroPolicy(), json.loads((run / "agent.json").read_text()))
     return AgentController.load(path)
 
 

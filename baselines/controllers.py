@@ -23,7 +23,7 @@ controller), so the harness reaches the agents only through a string and never i
 | ``oracle-realism``  | the oracle through the episode's own valve and leak       | ``oracle_realism:RealismOracle`` |
 | ``pretrained``      | ``agents/pretrained/``: PPO correcting EPPC (residual)    | ``MODEL_LOADER``                 |
 | ``pretrained-ppo``  | ``agents/pretrained_ppo/``: PPO alone                     | ``MODEL_LOADER``                 |
-| ``pretrained-robust``| ``agents/pretrained_robust/``: PPO tuned on ideal/lab/harsh | ``MODEL_LOADER``          |
+| ``pretrained-robust``| ``agents/pretrained_robust/``: PPO correcting eppc-robust | ``MODEL_LOADER``          |
 | ``PATH.zip``, DIR   | an SB3 model or run directory (PPO, SAC, TD3, TQC)        | ``MODEL_LOADER``                 |
 
 The entry points of the scripted controllers are modules of ``impact_gym.baselines``.

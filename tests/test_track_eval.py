@@ -15,7 +15,8 @@ from impact_gym.baselines.tracks import get_track
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
-@pytest.mark.parametrize(("agent_dir", "track"), [("pretrained_ppo", "harsh"), ("pretrained", "lab")])
+@pytest.mark.parametrize(("agent_dir", "track"),
+                         [("pretrained_ppo", "harsh"), ("pretrained", "lab"), ("pretrained_robust", "harsh")])
 def test_batched_episodes_are_the_harness_episodes(agent_dir: str, track: str) -> None:
     from pathlib import Path
 
@@ -26,6 +27,7 @@ def test_batched_episodes_are_the_harness_episodes(agent_dir: str, track: str) -
     batched = evaluate_batched(AgentController.load(path), suite, realism=get_track(track).realism)
     env = gym.make(impact_gym.ENV_ID, realism=get_track(track).realism)
     agent = AgentController.load(path)
+    agent.set_realism(get_track(track).realism)  # the robust prior's estimator (make_controller does this)
     for entry, rec in zip(suite, batched, strict=True):
         ref = run_episode(env, agent, entry.scenario, seed=entry.seed).record
         # The same episode; the network's float32 sums on a batch of 4 round differently than on one row, so the

@@ -224,7 +224,7 @@ def test_resume_refuses_pickled_files_of_an_older_run(tmp_path: Path, marker: Pa
     assert not marker.exists()
 
 
-@pytest.mark.parametrize("name", ["pretrained", "pretrained_ppo"])
+@pytest.mark.parametrize("name", ["pretrained", "pretrained_ppo", "pretrained_robust"])
 def test_shipped_agents_act_as_with_the_pickle_loader(name: str) -> None:
     """Golden inputs/outputs of the policies, recorded with SB3's pickle load and the former vecnormalize.pkl
     (6 episodes of each agent); the data-only loader gives the same actions to the bit."""
