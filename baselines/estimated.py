@@ -29,6 +29,8 @@ class EstimatedMixin:
 
     estimator_params: EstimatorParams
     compensate_valve: bool
+    #: ``EstimatorParams`` fields ``from_env`` sets beside the realism profile's nominal values (per controller).
+    estimator_overrides: dict[str, Any] = {}
 
     def __init__(
         self,
@@ -69,7 +71,7 @@ class EstimatedMixin:
         """Built for ``env``; the estimator tuned to the nominal values of its realism profile (not its draws)."""
         base = env.unwrapped if hasattr(env, "unwrapped") else env
         if "estimator" not in kwargs:
-            kwargs["estimator"] = EstimatorParams.from_realism(base.config.realism)
+            kwargs["estimator"] = EstimatorParams.from_realism(base.config.realism, **cls.estimator_overrides)
         return super().from_env(env, **kwargs)  # type: ignore[misc]
 
     def _estimator_for(self, index: int) -> StateEstimator:

@@ -111,6 +111,7 @@ def test_estimates_stay_finite_under_harsh_sensors() -> None:
         ("prior_mass_kg", 0.0, "(0, 1000]"),
         ("change_gate", float("nan"), "finite"),
         ("fault_steps", 1.5, "integer"),
+        ("transient_velocity_walk_m_s2", -1.0, "[0, 1e4]"),
     ],
 )
 def test_bad_parameters_name_the_field(field: str, value, words: str) -> None:
@@ -147,14 +148,15 @@ def test_on_ideal_sensors_the_estimate_is_the_measurement(scenario: str) -> None
 
 def test_velocity_follows_a_second_impact_on_lab() -> None:
     """Object II's collision changes object I's velocity within a few samples; during the collision's transient
-    the velocity may walk too, so 0.5-3 ms after the arrival the estimate is within 11 mm/s of the truth (about two
-    lab noise stds; mean over 3 draws of the largest error: 7.4 mm/s, and 14.3 mm/s without the walk)."""
-    worst = []
-    for seed in range(3):
+    the velocity walks too (``transient_velocity_walk_m_s2``), so 0.5-3 ms after the arrival the estimate is
+    within 11 mm/s of the truth (about two lab noise stds; mean over 3 draws of the largest error: 7.4 mm/s),
+    half the error without the walk (14.3 mm/s)."""
+
+    def worst_error(seed: int, walk: float) -> float:
         env = gym.make(impact_gym.ENV_ID, realism="lab")
         base = env.unwrapped
-        est = StateEstimator(EstimatorParams.from_realism("lab"), base.absorber, base.valve_area_max,
-                             base.control_period_s)
+        est = StateEstimator(EstimatorParams.from_realism("lab", transient_velocity_walk_m_s2=walk), base.absorber,
+                             base.valve_area_max, base.control_period_s)
         ctrl = EPPC.from_env(env)
         obs, info = env.reset(seed=seed, options={"scenario": "double-6.8ms"})
         errors, arrival = [], math.inf
@@ -170,5 +172,9 @@ def test_velocity_follows_a_second_impact_on_lab() -> None:
                 break
         r = np.array(errors)
         after = (r[:, 0] >= arrival + 0.5e-3) & (r[:, 0] <= arrival + 3e-3)
-        worst.append(np.abs(r[after, 1]).max())
-    assert np.mean(worst) <= 0.011, worst
+        return float(np.abs(r[after, 1]).max())
+
+    walking = np.mean([worst_error(seed, 30.0) for seed in range(3)])
+    still = np.mean([worst_error(seed, 0.0) for seed in range(3)])
+    assert walking <= 0.011, walking
+    assert still >= 1.5 * walking, (still, walking)

@@ -14,8 +14,8 @@ says which control step it was taken at; a repeated stamp is no new sample):
    forces' deceleration ``d`` and the motion sensors' biases, a linear Kalman filter driven by the estimated
    pneumatic force; its innovations are checked against their covariance (NIS) and a jump in the force
    balance (a second impact) re-opens the mass identification; during that collision's transient the velocity
-   walks too (``TRANSIENT_WALK_M_S2 * dt`` per sample), since the collision changes it faster than the estimate
-   of the other forces follows.
+   walks too (``EstimatorParams.transient_velocity_walk_m_s2`` times ``dt`` per sample), since the collision
+   changes it faster than the estimate of the other forces follows.
 
 Then **delay compensation**: from the latest sample the same nominal model runs forward to the decision time
 through the commands still in flight (the sensor delay, read off the time stamps, plus the identified dead
@@ -90,8 +90,8 @@ from .valve_observer import (
 K_DT, K_AREA, K_V1, K_V2, K_R, K_KAPPA, K_P0, K_T0, K_AMAX, K_MU0 = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
 K_MU0_VAR, K_D0_VAR, K_V0_VAR, K_ALPHA, K_MU_WALK, K_D_WALK, K_GAS_REL, K_GATE = 10, 11, 12, 13, 14, 15, 16, 17
 K_FAULT_THR = 18
-K_FAULT_STEPS, K_MU_MIN, K_CD, K_RLAM, K_LEAK_PRIOR_VAR = 19, 20, 21, 22, 23
-N_K = 24
+K_FAULT_STEPS, K_MU_MIN, K_CD, K_RLAM, K_LEAK_PRIOR_VAR, K_V_WALK = 19, 20, 21, 22, 23, 24
+N_K = 25
 # Scalars ``s`` of the running estimate.
 E_J, E_N, E_FAULT, E_FAULT_COUNT, E_STUCK, E_AMAX_EFF, E_XF, E_BEST, E_F_PREV = 0, 1, 2, 3, 4, 5, 6, 7, 8
 E_LEAK, E_LEAK_STD, E_Q1_PREV, E_I1, E_IV, E_NIS, E_CHANGED, E_AV_BIAS, E_NIS_GAS, E_N_SAMPLES = (
@@ -102,9 +102,7 @@ N_E = 24
 #: Samples of a collision's transient after a detected change (2.5 ms at 0.1 ms: a contact spring-damper of the
 #: default randomisation, 1e6 N/m with 1500-5000 N s/m on 1-3 kg, has settled by then).
 FORGET_SAMPLES = 25
-#: Random walk of d per sample during a collision's transient [m/s^2] (d follows the contact force); v walks by
-#: this times dt.
-TRANSIENT_WALK_M_S2 = 30.0
+TRANSIENT_WALK_M_S2 = 30.0  # random walk of d per sample during the transient [m/s^2]: d follows the contact force
 # Output ``est``: the state at the decision time (SI units).
 (EST_U, EST_V, EST_A, EST_P1, EST_P2, EST_T1, EST_T2, EST_VALVE, EST_LEAK, EST_MU, EST_D, EST_TAU, EST_DEAD,
  EST_FAULT, EST_AMAX, EST_RATE, EST_DELAY, EST_NIS, EST_BA, EST_BU, EST_BV, EST_LEAK_STD) = range(22)
@@ -273,7 +271,7 @@ def _sample(j: int, z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, 
     mu_scale = max(x[X_MU], cfg[K_MU_MIN])
     q[:] = 0.0
     q[X_U] = 1e-18
-    q[X_V] = (TRANSIENT_WALK_M_S2 * dt) ** 2 if s[E_FORGET] > 1.0 else 1e-10  # a collision moves v too
+    q[X_V] = (cfg[K_V_WALK] * dt) ** 2 if s[E_FORGET] > 1.0 else 1e-10  # a collision moves v too
     q[X_MU] = (cfg[K_MU_WALK] * mu_scale) ** 2
     q[X_D] = (TRANSIENT_WALK_M_S2 if s[E_FORGET] > 1.0 else cfg[K_D_WALK]) ** 2
     q[X_Y] = 1e-12  # y follows the model: an innovation moves mu, d or the bias, so -mu F - d is the estimate
@@ -429,6 +427,7 @@ class StateEstimator:
         cfg[K_D_WALK] = params.decel_walk_std_m_s2
         cfg[K_GAS_REL] = params.gas_process_rel_std
         cfg[K_GATE] = params.change_gate
+        cfg[K_V_WALK] = params.transient_velocity_walk_m_s2
         self.rvar = params.measurement_variances()
         cfg[K_FAULT_THR] = max(params.fault_threshold_m2, 5.0 * math.sqrt(self.rvar[5]))
         cfg[K_FAULT_STEPS] = params.fault_steps

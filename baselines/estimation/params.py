@@ -22,6 +22,7 @@ midpoints and bounds, i.e. the profile's documentation; the episode's ``RealismD
 | decel_walk_std_m_s2         | m/s^2 / step| [0, 1e4]        | random walk of the disturbance deceleration d       |
 | gas_process_rel_std         | - / step    | [0, 1]          | model error of the gas prediction (relative)        |
 | change_gate                 | -           | > 0             | accel innovation (normalised squared) that inflates |
+| transient_velocity_walk_m_s2 | m/s^2 / step | [0, 1e4]      | v's random walk (times dt) in a collision's transient |
 | fault_threshold_m2          | m^2         | > 0             | valve residual beyond which a step counts as faulty |
 | fault_steps                 | periods     | 1..100          | consecutive faulty steps that declare a fault       |
 """
@@ -70,6 +71,7 @@ class EstimatorParams:
     decel_walk_std_m_s2: float = 0.5
     gas_process_rel_std: float = 3e-4
     change_gate: float = 50.0
+    transient_velocity_walk_m_s2: float = 30.0
     fault_threshold_m2: float = 1.5e-6
     fault_steps: int = 4
 
@@ -105,6 +107,7 @@ class EstimatorParams:
             "mass_walk_rel_std": (0.0, 1.0, "in [0, 1]"),
             "decel_walk_std_m_s2": (0.0, 1e4, "in [0, 1e4] m/s^2"),
             "gas_process_rel_std": (0.0, 1.0, "in [0, 1]"),
+            "transient_velocity_walk_m_s2": (0.0, 1e4, "in [0, 1e4] m/s^2"),
         }
         for name in (f.name for f in fields(self)):
             if name.startswith(("noise_std_", "bias_", "quant_")) and getattr(self, name) < 0.0:
