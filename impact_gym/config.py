@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from .coerce import dataclass_from
+from .envelope import check_randomization, check_with_absorber
 from .physics.params import AbsorberParams
 from .realism import RealismParams
 from .reward import RewardParams
@@ -37,6 +38,7 @@ class EnvConfig:
     def check_scenario(self, spec: str | Mapping[str, Any] | Scenario) -> Scenario:
         """A scenario given by the user (reset options, ``scenario=``), validated against this config too."""
         sc = resolve_scenario(spec)
+        check_with_absorber(sc, self.absorber)
         if sc.has_second_impact and not sc.second_time < self.max_episode_time_s:  # type: ignore[operator]
             raise ValueError(
                 f"scenario.second_time must be < max_episode_time_s = {self.max_episode_time_s:g} s (the second "
@@ -76,4 +78,5 @@ class EnvConfig:
         )
         if config.scenario is not None:
             config.check_scenario(config.scenario)
+        check_randomization(config.randomization, config.absorber, config.max_episode_time_s)
         return config

@@ -52,6 +52,7 @@ from typing import Any
 import numpy as np
 
 from .coerce import check_keys, dataclass_from
+from .envelope import check_envelope
 
 DEFAULT_CONTACT_STIFFNESS_N_M = 1e6
 DEFAULT_CONTACT_DAMPING_N_S_M = 4000.0
@@ -131,6 +132,7 @@ class Scenario:
         if self.contact_bonded and not given:
             raise ValueError("scenario.contact_bonded needs a second impact (second_mass, second_velocity, "
                              "second_time); got a single impact")
+        check_envelope(self)  # the ranges the integrator handles (``envelope.py``)
 
     @property
     def has_second_impact(self) -> bool:

@@ -22,8 +22,10 @@ from .physics.params import (
     P_C_CONTACT,
     P_CONTACT_EXP,
     P_DAMP,
+    P_E0,
     P_EIMP,
     P_ERR_CAP,
+    P_ETOL,
     P_F_EXT,
     P_FREF,
     P_FRICTION,
@@ -34,6 +36,8 @@ from .physics.params import (
     P_T_CONTACT,
     P_TREF,
     P_VEL2_0,
+    S_M1,
+    S_M2,
     S_SECOND_ACTIVE,
     S_STOP_KE,
     S_T1,
@@ -62,6 +66,46 @@ _SCALES = OBS_SCALES.copy()
 _LOW = OBS_LOW.astype(np.float64)
 _HIGH = OBS_HIGH.astype(np.float64)
 EQUIVALENT_MASS_LIMIT_KG = 1e6  # |M_eq| passes through infinity when the acceleration changes sign
+
+
+class PhysicsGuardError(FloatingPointError):
+    """The kernel's physical guard refused a step (``kernel.GUARD_*``): a state it cannot integrate soundly."""
+
+
+def energy_tolerance_j(absorber: AbsorberParams, scenario: Scenario) -> float:
+    """The energy guard's tolerance [J] (``kernel.ENERGY_TOLERANCE``), measured in docs/envelope.md:
+
+    - ``ENERGY_TOLERANCE`` of the energy in play, the impact energy plus the most work the external force can do
+      along the cylinder (``|F_ext| (V1_0 + V2_0) / A``);
+    - ``GAS_ENERGY_TOLERANCE`` of the gas's initial internal energy (RK4's error on the gas's own energy, which
+      dominates for impacts of millijoules: 94 J of gas in Table 2's absorber);
+    - for the unilateral linear contact with damping, ``RECONTACT_TOLERANCE z^2`` of the energy in play, with
+      ``z = c_c MAX_SUBSTEP_S / mu``: its force jumps from 0 to ``c_c`` times the closing speed when the objects
+      meet again inside a sub-step (no event there, unlike the first arrival), an error measured at up to
+      0.03 z^2 of the energy in play (a light object thrown back into a heavy one).
+    """
+    length_m = (absorber.top_volume0_m3 + absorber.bottom_volume0_m3) / absorber.piston_area_m2
+    gas_j = absorber.pressure0_pa * (absorber.top_volume0_m3 + absorber.bottom_volume0_m3) / (absorber.kappa - 1.0)
+    in_play_j = scenario.impact_energy_j + abs(scenario.external_force) * length_m
+    rel = K.ENERGY_TOLERANCE
+    if scenario.has_second_impact and scenario.contact_law == "linear" and not scenario.contact_bonded:
+        mu = scenario.mass * scenario.second_mass / (scenario.mass + scenario.second_mass)
+        rel += K.RECONTACT_TOLERANCE * (scenario.contact_damping * K.MAX_SUBSTEP_S / mu) ** 2
+    return rel * in_play_j + K.GAS_ENERGY_TOLERANCE * gas_j
+
+
+def _guard_reason(bits: int, out: np.ndarray, state: np.ndarray, prm: np.ndarray) -> str:
+    """What the physical guard found in one row, in words."""
+    reasons = []
+    if bits & K.GUARD_NEGATIVE_GAS:
+        reasons.append(f"gas masses {state[S_M1]:.3g}, {state[S_M2]:.3g} kg and temperatures {state[S_T1]:.3g}, "
+                       f"{state[S_T2]:.3g} K (top, bottom) must stay positive")
+    if bits & K.GUARD_ENERGY:
+        reasons.append(f"the energy balance is off by {out[K.O_ENERGY_RESIDUAL]:.3g} J, more than its tolerance "
+                       f"{prm[P_ETOL]:.3g} J (energy_tolerance_j)")
+    if bits & K.GUARD_SUBSTEP_CAP:
+        reasons.append("the state needs more RK4 sub-steps than the cap allows")
+    return "; ".join(reasons)
 
 
 @njit(cache=True)
@@ -190,6 +234,8 @@ class AbsorberBatch:
         row[P_ERR_CAP] = self.reward_params.error_cap
         self.prm[i] = row
         self.state[i] = initial_state(self.absorber, scenario.velocity, row[P_VEL2_0])
+        self.prm[i, P_E0] = K.energy_total(self.state[i], row)
+        self.prm[i, P_ETOL] = energy_tolerance_j(self.absorber, scenario)
         self.area[i] = 0.0
         self.scenarios[i] = scenario
         self.peak_force[i] = 0.0
@@ -234,13 +280,8 @@ class AbsorberBatch:
         self.valve_travel += np.abs(area_m2 - self.area)
         self.area[:] = area_m2
         self._v_start[:] = self.state[:, S_V1]
-        self._step(self.state, self.prm, self.area, self.dt, self.out)
-        if not np.isfinite(self.state).all() or not np.isfinite(self.out).all():
-            bad = np.flatnonzero(~np.isfinite(self.state).all(axis=1) | ~np.isfinite(self.out).all(axis=1))
-            raise FloatingPointError(
-                f"impact-gym kernel produced a non-finite state for env(s) {bad.tolist()}; scenarios "
-                f"{[self.scenarios[i] for i in bad[:3]]}. This is a bug: please report it with the scenario."
-            )
+        if self._step(self.state, self.prm, self.area, self.dt, self.out):
+            self._refuse()
         np.maximum(self.peak_force, self.out[:, K.O_PEAK_FORCE], out=self.peak_force)
         np.maximum(self.max_displacement, self.state[:, S_U1], out=self.max_displacement)
         _post_step(
@@ -259,6 +300,25 @@ class AbsorberBatch:
         _encode(self.state, self.out, self.area, self.obs)
         if self.realism is not None:  # the sensor model replaces the ideal observation
             self.realism.sense(self)
+
+    def _refuse(self) -> None:
+        """Raise for the rows the kernel flagged: non-finite values, or refused by the physical guard."""
+        finite = np.isfinite(self.state).all(axis=1) & np.isfinite(self.out).all(axis=1)
+        bad = np.flatnonzero(~finite)
+        if bad.size:
+            raise FloatingPointError(
+                f"impact-gym kernel produced a non-finite state for env(s) {bad.tolist()}; scenarios "
+                f"{[self.scenarios[i] for i in bad[:3]]}. This is a bug: please report it with the scenario."
+            )
+        bad = np.flatnonzero(self.out[:, K.O_GUARD] != 0.0)
+        i = bad[0]
+        reason = _guard_reason(int(self.out[i, K.O_GUARD]), self.out[i], self.state[i], self.prm[i])
+        raise PhysicsGuardError(
+            f"impact-gym kernel: physical guard refused the step of env(s) {bad.tolist()} at t = "
+            f"{self.state[i, S_TIME]:.6g} s: {reason}; "
+            f"scenario {self.scenarios[i]}. The scenario is in the validated envelope (docs/envelope.md), so this is "
+            "a bug: please report it with the scenario and the valve signal."
+        )
 
     def equivalent_mass(self) -> np.ndarray:
         """M_eq = -F_p / a from the true state (Eq. 36) [kg], limited to +-1e6 kg where a passes through zero."""

@@ -26,7 +26,8 @@ _G, _B, _A = "impact_gym", "impact_gym.baselines", "impact_gym.agents"
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("files", (f"{_G}.fileio", f"{_G}.coerce", f"{_G}.jit_cache")),
     ("physics", (f"{_G}.physics", f"{_G}.physics.flow", f"{_G}.physics.kernel", f"{_G}.physics.params")),
-    ("scenario and reward", (f"{_G}.scenario", f"{_G}.reward", f"{_G}.observation", f"{_G}.action")),
+    ("scenario and reward", (f"{_G}.scenario", f"{_G}.envelope", f"{_G}.reward", f"{_G}.observation",
+                             f"{_G}.action")),
     ("envs", (_G, f"{_G}.config", f"{_G}.realism", f"{_G}.realism_fields", f"{_G}.realism_batch", f"{_G}.sensors",
               f"{_G}.valve", f"{_G}.simulator", f"{_G}.env", f"{_G}.vector_env", f"{_G}.rendering")),
     ("controllers", (_B, f"{_B}.base", f"{_B}.eppc", f"{_B}.contact_fit", f"{_B}.eppc_contact", f"{_B}.hpc",

@@ -7,15 +7,18 @@ accumulators) holds within a stated tolerance.
 Stated energy tolerances (relative to the energy in play: kinetic energy of both objects, the gas's
 internal energy and the work the external force can do over the stroke):
 
-- ``ENERGY_TOL_WIDE`` = 2e-2 over the extreme ranges (masses 0.1-100 kg, velocities 0.1-30 m/s, stiff
-  disturbances, hard or very damped contacts, control periods 20 us to 10 ms). The kernel keeps RK4 at
-  rate * h <= 1 (``STABILITY_NUMBER``), where RK4's error on a strongly damped mode is ~0.7 % per step: the
-  hardest examples (a 0.2 kg object meeting a 15 kg one through a 7500 N s/m contact, a light object
-  slammed into the stroke end) lose up to ~1 % of the energy in play. Garbage (the 1e190 J of a diverged
-  integration) fails it by far.
-- ``ENERGY_TOL_NOMINAL`` = 2e-5 at the default control period over a widened default range (1-20 kg,
-  1-10 m/s, the paper's disturbances, contacts of the default kind); typically 1e-9, at most 7e-6 over
-  300 examples (a valve slammed from closed to wide open on 10 MPa).
+- ``ENERGY_TOL_WIDE`` = 1e-3 over the extreme ranges (masses 0.1-100 kg, velocities 0.1-30 m/s, stiff
+  disturbances, hard or very damped contacts, control periods 20 us to 10 ms), each draw moved onto the
+  validated envelope (``impact_gym.envelope``) where it lies beyond one of its bounds, so the bounds are drawn
+  often. Before the envelope (RK4 at rate * h = 1 for any disturbance) the hardest examples (a 0.2 kg object
+  meeting a 15 kg one through a 7500 N s/m contact) lost ~1 % and needed 2e-2; the kernel's own guard now
+  refuses more than 1e-3 of the energy in play (``kernel.ENERGY_TOLERANCE``). Garbage (the 1e190 J of a
+  diverged integration) fails it by far.
+- ``ENERGY_TOL_NOMINAL`` = 5e-5 at the default control period over a widened default range (1-20 kg,
+  1-10 m/s, the paper's disturbances, contacts of the default kind, moved onto the envelope where beyond it);
+  typically 1e-9, 7e-6 for a valve slammed from closed to wide open on 10 MPa, and 2.09e-5 for 10 kg at
+  10 m/s with a random valve (a hard bottom-out into the end stop; the same on main before the envelope,
+  whose draws had not reached it: the explicit example below).
 
 The explicit ``@example`` cases are regressions of kernel bugs this suite found (see each comment).
 """
@@ -31,15 +34,33 @@ from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 import impact_gym
+from impact_gym import envelope as E
 from impact_gym.physics.params import S_M1, S_M2, S_T1, S_T2, S_U1, S_W_CONTACT, S_W_DIST
 
 ABSORBER = impact_gym.AbsorberParams()
 AREA = math.pi * ABSORBER.piston_diameter_m**2 / 4.0
 GAS_ENERGY0 = ABSORBER.pressure0_pa * (ABSORBER.top_volume0_m3 + ABSORBER.bottom_volume0_m3) / (ABSORBER.kappa - 1)
 M_GAS0 = sum(ABSORBER.initial_gas_mass_kg)
-ENERGY_TOL_WIDE = 2e-2
-ENERGY_TOL_NOMINAL = 2e-5
+ENERGY_TOL_WIDE = 1e-3
+ENERGY_TOL_NOMINAL = 5e-5
 MASS_TOL = 1e-11
+
+
+def within_envelope(scenario: dict) -> dict:
+    """``scenario`` with each value beyond a bound of the envelope (``impact_gym.envelope``) moved onto it."""
+    sc, m = dict(scenario), scenario["mass"]
+    caps = {"stiffness": E.DISTURBANCE_RATE_1_S**2 * m, "damping": E.DISTURBANCE_RATE_1_S * m,
+            "friction": E.CAP_RATE_1_S * E.FRICTION_VELOCITY_M_S * m}
+    if "second_mass" in sc:
+        mu = m * sc["second_mass"] / (m + sc["second_mass"])
+        caps.update(contact_stiffness=E.DISTURBANCE_RATE_1_S**2 * mu, contact_damping=E.CONTACT_DAMPING_RATE_1_S * mu)
+    for name, cap in caps.items():
+        if name in sc:
+            sc[name] = min(sc[name], cap)
+    if "external_force" in sc:
+        a = E.EXTERNAL_ACCELERATION_LIMIT_M_S2 * m
+        sc["external_force"] = min(max(sc["external_force"], -a), a)
+    return sc
 
 
 def log_uniform(lo: float, hi: float) -> st.SearchStrategy[float]:
@@ -165,7 +186,8 @@ _PULLED_OUT = {"mass": 0.726, "velocity": 0.565, "stiffness": 3403.0, "external_
 # a 10 ms control period with the valve wide open (RK4 diverged to 1e190 J at the old 2000 sub-step cap);
 _LONG_PERIOD = {"mass": 0.669, "velocity": 11.54, "stiffness": 10196.0, "friction": 1.136, "second_mass": 0.796,
                 "second_velocity": 15.83, "second_time": 0.0266, "contact_stiffness": 183225.0, "contact_damping": 0.0}
-# the stated worst case of the tolerance: a light object meeting a heavy one through a very damped contact.
+# the worst case of the former tolerance: a light object meeting a heavy one through a very damped contact (now
+# moved onto the envelope's contact damping, 1e4 mu = 2211 N s/m).
 _DAMPED_CONTACT = {"mass": 0.2243, "velocity": 20.91, "stiffness": 13609.0, "second_mass": 15.42,
                    "second_velocity": 0.994, "second_time": 1.415e-4, "contact_stiffness": 27811.0,
                    "contact_damping": 7500.0}
@@ -182,10 +204,11 @@ _DAMPED_CONTACT = {"mass": 0.2243, "velocity": 20.91, "stiffness": 13609.0, "sec
     control_period_s=st.sampled_from([2e-5, 1e-4, 1e-3, 1e-2]),
 )
 def test_extreme_scenarios_stay_finite_conserve_mass_and_energy(scenario, signal, control_period_s) -> None:
-    check_episode(scenario, signal, control_period_s, max(0.04, control_period_s), ENERGY_TOL_WIDE)
+    check_episode(within_envelope(scenario), signal, control_period_s, max(0.04, control_period_s), ENERGY_TOL_WIDE)
 
 
+@example(scenario={"mass": 10.0, "velocity": 10.0}, signal=("random", 1, 0.0))  # 2.09e-5
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow], derandomize=True)
 @given(scenario=scenarios_nominal, signal=valve_signals)
 def test_energy_balance_is_tight_at_the_default_control_period(scenario, signal) -> None:
-    check_episode(scenario, signal, 1e-4, 0.06, ENERGY_TOL_NOMINAL)
+    check_episode(within_envelope(scenario), signal, 1e-4, 0.06, ENERGY_TOL_NOMINAL)

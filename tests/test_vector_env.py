@@ -205,6 +205,7 @@ def test_a_refused_step_advances_no_sub_env(realism, monkeypatch) -> None:
         def step_then_fail(state, prm, area, dt, out):
             real(state, prm, area, dt, out)
             state[3, 0] = np.nan  # as if sub-env 3 diverged, after the kernel advanced all of them
+            return 1  # the kernel's count of failed rows (``kernel.step_batch``)
 
         monkeypatch.setattr(sim, "_step", step_then_fail)
         try:

@@ -45,6 +45,12 @@ Nothing here produces NaN or inf for any valve signal: volumes, masses and tempe
 they divide, pressure ratios are clipped to [0, 1], and the integration stops where the stop would be crushed
 (``crush_position``, 80 % of the gas gap behind its face) and at the top end of the cylinder (``top_position``;
 no sub-step carries the piston more than a quarter of the end margin near either).
+
+Nor finite garbage: every control step ends with the physical guard (``_guard``): positive gas masses and
+temperatures, the energy balance of Eq. (21) (``energy_total`` against its initial value ``P_E0``, within
+``P_ETOL``), and no state that needed more sub-steps than ``substep_cap``. ``step_batch`` returns how many rows
+failed it (or are not finite) and the env refuses the step. The scenarios the env accepts are those whose rates
+the sub-steps resolve (``impact_gym.envelope``, docs/envelope.md), so inside them the guard never fires.
 """
 
 from __future__ import annotations
@@ -65,8 +71,10 @@ from .params import (
     P_CD,
     P_CONTACT_EXP,
     P_DAMP,
+    P_E0,
     P_END,
     P_ERR_CAP,
+    P_ETOL,
     P_F_EXT,
     P_FREF,
     P_FRICTION,
@@ -129,7 +137,27 @@ O_FORCE_ABS, O_FORCE_PNEU, O_FORCE_OPT, O_FORCE_CONTACT = 0, 1, 2, 3
 O_ACCEL1, O_ERR2_MEAN, O_PEAK_FORCE, O_KINETIC = 4, 5, 6, 7
 O_REACHED_END, O_N_SUBSTEPS, O_P1, O_P2 = 8, 9, 10, 11
 O_GAS_ENERGY, O_MASS_FLOW, O_FORCE_STOP = 12, 13, 14
-N_OUT = 15
+O_GUARD, O_ENERGY_RESIDUAL = 15, 16  # the physical guard's verdict (bits ``GUARD_*``, 0: sound), E - E0 [J]
+N_OUT = 17
+
+# The physical guard (``_guard``), evaluated at the end of every control step. A finite state can still be
+# garbage (RK4 past its stability limit diverges without overflowing: -1.3e9 K, 1.9e10 J out of a 0.005 J
+# impact), so besides finiteness the step is refused (the env raises ``simulator.PhysicsGuardError``) when:
+GUARD_SUBSTEP_CAP = 1  # the state needed more sub-steps than ``substep_cap`` (RK4 would run past its bound)
+GUARD_NEGATIVE_GAS = 2  # a gas mass or temperature is at or below its floor (the floors would hide it)
+GUARD_ENERGY = 4  # the total energy (``energy_total``) departs from its initial value by more than ``P_ETOL``
+# ``P_ETOL`` = ENERGY_TOLERANCE * (E_imp + |F_ext| L) + GAS_ENERGY_TOLERANCE * U_gas0, and for the unilateral
+# linear contact RECONTACT_TOLERANCE * z^2 (E_imp + |F_ext| L) (``simulator.energy_tolerance_j``). Measured on
+# valid episodes (docs/envelope.md): at most 3.4e-5 of E_imp + |F_ext| L over the paper presets and 1000 draws of
+# the default randomization (a re-contact of the unilateral linear contact inside a sub-step, where its force
+# jumps from 0 to c_c v), about 1e-4 at the edges of the envelope, up to 0.03 z^2 for such a re-contact
+# (1.8e-3 at the contact damping's bound, z = c_c 25 us / mu = 0.25: a light object thrown back into a heavy one),
+# and 4.4e-8 of the gas's internal energy for impacts of millijoules with a slammed valve. The tolerances leave
+# a factor of 7 and more above that; garbage (a 4 % or 49 % energy error of a too stiff disturbance, 1e10 J) is
+# far beyond.
+ENERGY_TOLERANCE = 1e-3
+GAS_ENERGY_TOLERANCE = 1e-6
+RECONTACT_TOLERANCE = 0.2
 
 
 @njit(cache=True, inline="always")
@@ -301,15 +329,30 @@ def top_position(prm: np.ndarray) -> float:
     return TOP_MARGIN_FRACTION * prm[P_END] - prm[P_VOL1_0] / prm[P_AREA]
 
 
+@njit(cache=True, inline="always")
+def substep_cap(dt: float) -> int:
+    """Most RK4 sub-steps in a control step of ``dt`` [s]: ``MAX_SUBSTEPS``, or sub-steps of ``MIN_SUBSTEP_S``."""
+    return max(MAX_SUBSTEPS, int(dt / MIN_SUBSTEP_S))
+
+
 @njit(cache=True)
 def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, contact: bool) -> int:
-    """Number of RK4 sub-steps for a control step of ``dt`` [s], from the fastest rate of the model."""
+    """Number of RK4 sub-steps for a control step of ``dt`` [s]: ``substeps_needed``, at most ``substep_cap``."""
+    return min(substeps_needed(y, prm, area_m2, dt, contact), substep_cap(dt))
+
+
+@njit(cache=True)
+def substeps_needed(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, contact: bool) -> int:
+    """RK4 sub-steps the fastest rate of the model needs for a control step of ``dt`` [s] (not capped)."""
     kappa = prm[P_KAPPA]
     gas_r = prm[P_R]
     p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
     # Bottom volume at the end of the step if the piston keeps its speed: the chamber shrinks fastest there.
     vol2_end = max(vol2 - prm[P_AREA] * max(y[S_V1], 0.0) * dt, prm[P_AREA] * (prm[P_STROKE] - crush_position(prm)))
-    vol1_end = max(vol1 + prm[P_AREA] * min(y[S_V1], 0.0) * dt, VOLUME_FLOOR_M3)
+    # The top chamber likewise down to half its volume at the top end (the integration stops there, and no
+    # sub-step carries the piston more than half the top margin near it); a floor of ``VOLUME_FLOOR_M3`` made a
+    # fast rebound within a long step ask for 1e9 sub-steps.
+    vol1_end = max(vol1 + prm[P_AREA] * min(y[S_V1], 0.0) * dt, 0.5 * TOP_MARGIN_FRACTION * prm[P_END] * prm[P_AREA])
     vmin1 = min(vol1, vol1_end)
     vmin2 = min(vol2, vol2_end)
     t_up = max(t1, t2)
@@ -339,20 +382,29 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
     rate = max(rate, (prm[P_DAMP] + prm[P_FRICTION] / FRICTION_VELOCITY_M_S) / m1, math.sqrt(prm[P_STIFF] / m1))
     n_rate = int(math.ceil(rate * dt / STABILITY_NUMBER))
     n_acc = int(math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
-    # If the piston can reach the end stop within this step, no sub-step may carry it more than a quarter of the
-    # gas gap, so no RK4 stage lands beyond the crushed stop where the bottom chamber would vanish (a fast
-    # bottom-out, e.g. 35 kg at 27 m/s); the stop's own rates then bound the sub-step. The same at the top end
-    # of the cylinder (``top_position``), reached on a rebound.
+    # If the piston can reach the end stop within this step, no sub-step may carry it more than half the gas gap
+    # behind the crushed stop (a tenth of the end margin, 0.2 mm), so no RK4 stage lands beyond the cylinder's
+    # bottom where the bottom chamber would vanish (a fast bottom-out, e.g. 35 kg at 27 m/s, or 500 kg at 50 m/s:
+    # a quarter of the margin, the former bound, let the last stage overshoot the 0.4 mm left); below 8 m/s the
+    # 25 us sub-step is shorter anyway. The stop's own rates then bound the sub-step. The same at the top end of
+    # the cylinder (``top_position``), reached on a rebound, where the backward speed can grow within the step by
+    # what the forces on object I now (the gas, the spring, the stop, a pulling external force) give it, but not
+    # beyond what the energy that can throw it back allows (the bottom chamber's internal energy, the spring's and
+    # the stop's, the pulling force's work up to the top end): a light object squeezed on a crushed gas would
+    # otherwise be credited 1e5 m/s.
     v_fwd = max(y[S_V1], 0.0) + max(prm[P_F_EXT], 0.0) / m1 * dt
     m_push = m1
     if contact:
         v_fwd = max(v_fwd, y[S_V2])
         m_push = m1 + prm[P_MASS2]
-    v_back = max(-y[S_V1], 0.0) + max(-prm[P_F_EXT], 0.0) / m1 * dt
-    n_end = 1
+    u1 = y[S_U1]
     face = stop_face(prm)
+    f_back = (prm[P_AREA] * (p2 - p1) + prm[P_STIFF] * u1 + prm[P_DAMP] * y[S_V1] + prm[P_FRICTION]
+              + stop_force(u1, y[S_V1], prm))  # the friction at its largest: no tanh
+    v_back = max(-y[S_V1], 0.0) + max(-prm[P_F_EXT], f_back - prm[P_F_EXT], 0.0) / m1 * dt
+    n_end = 1
     if y[S_U1] + v_fwd * dt >= face:
-        n_end = int(math.ceil(v_fwd * dt / (0.25 * prm[P_END])))
+        n_end = int(math.ceil(v_fwd * dt / (0.5 * (1.0 - CRUSH_FRACTION) * prm[P_END])))
         # Deepest penetration this step can reach: the crush depth at most, less where the energy that can
         # arrive (the objects' kinetic energy and the external force's work over the step) is absorbed sooner.
         ke = 0.5 * m_push * v_fwd * v_fwd + max(prm[P_F_EXT], 0.0) * v_fwd * dt
@@ -363,9 +415,12 @@ def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, con
         rate_stop = max(math.sqrt(k_tan / m1) / STOP_STABILITY_NUMBER, c_eff / m1)
         n_end = max(n_end, int(math.ceil(rate_stop * dt)))
     if y[S_U1] - v_back * dt <= top_position(prm):
+        e_back = gas_r / (kappa - 1.0) * max(y[S_M2], 0.0) * t2 + 0.5 * prm[P_STIFF] * u1 * u1
+        e_back += stop_force(u1, 0.0, prm) * max(u1 - face, 0.0)
+        e_back += max(-prm[P_F_EXT], 0.0) * max(u1 - top_position(prm), 0.0)
+        v_back = min(v_back, math.sqrt(max(-y[S_V1], 0.0) ** 2 + 2.0 * e_back / m1))
         n_end = max(n_end, int(math.ceil(v_back * dt / (0.5 * TOP_MARGIN_FRACTION * prm[P_END]))))
-    n_max = max(MAX_SUBSTEPS, int(dt / MIN_SUBSTEP_S))
-    return min(max(n_rate, n_acc, n_end, 1), n_max)
+    return max(n_rate, n_acc, n_end, 1)
 
 
 @njit(cache=True)
@@ -408,7 +463,8 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     end_pos = crush_position(prm)
     face = stop_face(prm)
     arrives = y[S_SECOND_ACTIVE] < 0.5 and t_contact < t_end and prm[P_MASS2] > 0.0
-    n = substep_count(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
+    n_need = substeps_needed(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
+    n = min(n_need, substep_cap(dt))
     err_prev = _observe(y, prm, out)
     peak = out[O_FORCE_ABS]
     err_sum = 0.0
@@ -459,20 +515,68 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     out[O_GAS_ENERGY] = (p1 * vol1 + p2 * vol2) / (prm[P_KAPPA] - 1.0)
     q, t_up = mass_flow(area_m2 + prm[P_LEAK_AREA], p1, t1, p2, t2, prm[P_KAPPA], prm[P_R], prm[P_CD], prm[P_RLAM])
     out[O_MASS_FLOW] = q
+    _guard(y, prm, n_need > n, out)
+
+
+@njit(cache=True, inline="always")
+def energy_total(y: np.ndarray, prm: np.ndarray) -> float:
+    """Total energy of Eq. (21) [J]: kinetic energy of both objects, internal energy ``c_v (m1 T1 + m2 T2)`` of the
+    gas, and the work the absorber's surroundings took (disturbance, end stop, external force, contact).
+
+    Conserved by the model (every force's work is in one of the terms), so it stays at its value at the first
+    contact (``P_E0``) up to RK4's truncation. From the raw state (no floors), so a non-physical state shows."""
+    cv = prm[P_R] / (prm[P_KAPPA] - 1.0)
+    kinetic = 0.5 * prm[P_MASS1] * y[S_V1] ** 2 + 0.5 * prm[P_MASS2] * y[S_V2] ** 2
+    return kinetic + cv * (y[S_M1] * y[S_T1] + y[S_M2] * y[S_T2]) + y[S_W_DIST] + y[S_W_CONTACT]
+
+
+@njit(cache=True, inline="always")
+def _guard(y: np.ndarray, prm: np.ndarray, capped: bool, out: np.ndarray) -> None:
+    """The physical guard's bits (``GUARD_*``) and the energy residual into ``out`` (see ``ENERGY_TOLERANCE``)."""
+    bits = GUARD_SUBSTEP_CAP if capped else 0
+    if min(y[S_M1], y[S_M2]) <= MASS_FLOOR_KG or min(y[S_T1], y[S_T2]) <= TEMPERATURE_FLOOR_K:
+        bits |= GUARD_NEGATIVE_GAS
+    residual = energy_total(y, prm) - prm[P_E0]
+    out[O_ENERGY_RESIDUAL] = residual
+    # ``not <=`` so that a NaN residual also fails; rows without a tolerance (``P_ETOL`` = 0) are not checked.
+    if prm[P_ETOL] > 0.0 and not abs(residual) <= prm[P_ETOL]:
+        bits |= GUARD_ENERGY
+    out[O_GUARD] = bits
+
+
+@njit(cache=True, inline="always")
+def _row_failed(y: np.ndarray, out: np.ndarray) -> int:
+    """1 if the guard refused the step or any state or output value is not finite, else 0."""
+    if out[O_GUARD] != 0.0:
+        return 1
+    for j in range(y.shape[0]):
+        if not math.isfinite(y[j]):
+            return 1
+    for j in range(out.shape[0]):
+        if not math.isfinite(out[j]):
+            return 1
+    return 0
 
 
 @njit(cache=True)
-def step_batch(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, dt: float, out: np.ndarray) -> None:
-    """``step_one`` over every row (serial; the single env and small batches)."""
+def step_batch(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, dt: float, out: np.ndarray) -> int:
+    """``step_one`` over every row (serial; the single env and small batches); returns how many rows failed
+    (``_row_failed``: non-finite, or refused by the physical guard)."""
+    failed = 0
     for i in range(state.shape[0]):
         step_one(state[i], prm[i], area_m2[i], dt, out[i])
+        failed += _row_failed(state[i], out[i])
+    return failed
 
 
 @njit(cache=True, parallel=True)
-def step_batch_parallel(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, dt: float, out: np.ndarray) -> None:
-    """``step_one`` over every row on all cores; per row bit-identical to ``step_batch``."""
+def step_batch_parallel(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, dt: float, out: np.ndarray) -> int:
+    """``step_one`` over every row on all cores; per row bit-identical to ``step_batch`` (same return value)."""
+    failed = 0
     for i in prange(state.shape[0]):
         step_one(state[i], prm[i], area_m2[i], dt, out[i])
+        failed += _row_failed(state[i], out[i])
+    return failed
 
 
 @njit(cache=True)
@@ -489,3 +593,5 @@ def observe_batch(state: np.ndarray, prm: np.ndarray, area_m2: np.ndarray, out: 
         p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm[i])
         out[i, O_GAS_ENERGY] = (p1 * vol1 + p2 * vol2) / (prm[i, P_KAPPA] - 1.0)
         out[i, O_MASS_FLOW] = 0.0
+        out[i, O_GUARD] = 0.0
+        out[i, O_ENERGY_RESIDUAL] = energy_total(y, prm[i]) - prm[i, P_E0]

@@ -56,6 +56,25 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+#: Accepted range of each field (``AbsorberParams``; docs/envelope.md): around Table 2's absorber, within which
+#: the kernel's rates (gas spring, flow through the valve, end stop) stay resolvable within the sub-step cap for
+#: every scenario of the envelope (``impact_gym.envelope``); the kernel's guard refuses any state that would not.
+#: Besides: kappa in (1, 5/3], laminar_pressure_ratio in [0.9, 1), end_margin_m in (0, stroke / 10), the valve at
+#: most the piston's area, and the chambers' volumes hold the stroke (below).
+ABSORBER_RANGES: dict[str, tuple[float, float, str]] = {
+    "piston_diameter_m": (5e-3, 0.5, "m"),
+    "top_volume0_m3": (1e-9, 1.0, "m^3"),
+    "bottom_volume0_m3": (1e-9, 1.0, "m^3"),
+    "stroke_m": (0.01, 1.0, "m"),
+    "pressure0_pa": (1e4, 1e7, "Pa"),
+    "temperature0_k": (100.0, 1000.0, "K"),
+    "gas_constant_j_kgk": (100.0, 5000.0, "J/(kg K)"),
+    "discharge_coefficient": (0.1, 1.0, "-"),
+    "valve_area_max_m2": (1e-9, 1.0, "m^2"),
+    "stop_stiffness_n_m": (1e7, 1e11, "N/m^1.5"),
+    "stop_damping_n_s_m2": (0.0, 1e10, "N s/m^2.5"),
+}
+
 
 @dataclass(frozen=True)
 class AbsorberParams:
@@ -77,32 +96,29 @@ class AbsorberParams:
     stop_damping_n_s_m2: float = 3.7e9
 
     def __post_init__(self) -> None:
-        positive = (
-            "piston_diameter_m",
-            "top_volume0_m3",
-            "bottom_volume0_m3",
-            "stroke_m",
-            "pressure0_pa",
-            "temperature0_k",
-            "gas_constant_j_kgk",
-            "discharge_coefficient",
-            "valve_area_max_m2",
-            "stop_stiffness_n_m",
-        )
         for f in fields(self):
             value = getattr(self, f.name)
-            if not isinstance(value, (int, float)) or not math.isfinite(value):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"AbsorberParams.{f.name} must be a finite number, got {value!r}")
-        for name in positive:
-            if getattr(self, name) <= 0.0:
-                raise ValueError(f"AbsorberParams.{name} must be > 0, got {getattr(self, name)!r}")
-        if self.stop_damping_n_s_m2 < 0.0:
-            raise ValueError(f"AbsorberParams.stop_damping_n_s_m2 must be >= 0, got {self.stop_damping_n_s_m2!r}")
+        for name, (lo, hi, unit) in ABSORBER_RANGES.items():
+            value = getattr(self, name)
+            if not lo <= value <= hi:
+                raise ValueError(f"AbsorberParams.{name} must be in [{lo:g}, {hi:g}] {unit}, got {value!r}")
+        if not self.valve_area_max_m2 <= self.piston_area_m2:
+            raise ValueError(f"AbsorberParams.valve_area_max_m2 must be in (0, {self.piston_area_m2:.6g}] m^2 (at most "
+                             f"the piston's area), got {self.valve_area_max_m2!r}")
         if not 1.0 < self.kappa <= 5.0 / 3.0:
             raise ValueError(f"AbsorberParams.kappa must be in (1, 5/3], got {self.kappa!r}")
         if not 0.9 <= self.laminar_pressure_ratio < 1.0:
             raise ValueError(
                 f"AbsorberParams.laminar_pressure_ratio must be in [0.9, 1), got {self.laminar_pressure_ratio!r}"
+            )
+        # The top end of the cylinder (``kernel.top_position``, where the top chamber is down to an eighth of the
+        # end margin) must lie behind the piston's start, with room for a rebound.
+        if self.top_volume0_m3 < self.piston_area_m2 * self.end_margin_m:
+            raise ValueError(
+                "AbsorberParams.top_volume0_m3 must hold at least end_margin_m of cylinder (>= piston area * "
+                f"end_margin = {self.piston_area_m2 * self.end_margin_m:.6g} m^3), got {self.top_volume0_m3!r}"
             )
         if not 0.0 < self.end_margin_m < 0.1 * self.stroke_m:
             raise ValueError(
@@ -153,7 +169,10 @@ P_FREF, P_TREF, P_EIMP, P_ERR_CAP = 20, 21, 22, 23
 P_BONDED = 24  # 1.0: the contact spring-damper also pulls once object II has arrived (Scenario.contact_bonded)
 P_STOP_K, P_STOP_C = 25, 26  # end stop: stiffness [N/m^1.5], mixed stiffness-damping coefficient [N s/m^2.5]
 P_CONTACT_EXP = 27  # contact law: 0 the linear spring-damper, n > 0 Hunt-Crossley k delta^n + c delta^n d(delta)/dt
-N_PARAMS = 28
+# The kernel's energy guard (``kernel.energy_total``): the episode's conserved total energy [J] and the largest
+# departure from it accepted [J] (0: no check, e.g. the controllers' prediction rows).
+P_E0, P_ETOL = 28, 29
+N_PARAMS = 30
 
 # Column layout of the kernel state row (float64).
 S_U1, S_V1, S_U2, S_V2, S_M1, S_M2, S_T1, S_T2 = 0, 1, 2, 3, 4, 5, 6, 7

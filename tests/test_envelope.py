@@ -1,0 +1,266 @@
+"""The validated envelope (``impact_gym.envelope``, ``AbsorberParams`` ranges) and the kernel's physical guard.
+
+- The crash values and the stiff cases of issue 15 are refused at the boundary, naming the field and its range.
+- Just inside every bound an episode integrates with the energy balance held (checked from ``info``, not by
+  the guard); just outside it is refused, with the field named. The same for the absorber's fields.
+- Seeded in-envelope draws (``envelope_fuzz``) run without a guard trip, with positive gas and the balance held;
+  draws outside are all refused.
+- The guard itself: a parameter row pushed outside the envelope behind the boundary's back (finite garbage:
+  the -1.3e9 K, the 4 % and the 49 % of the issue) is refused by the kernel, and the refused step leaves the
+  state as it was.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from envelope_fuzz import ABSORBER, GAS_ENERGY0_J, MASS_MIN_KG, OUTSIDE, case, draw_outside, run_checked
+
+import impact_gym
+from impact_gym import envelope as E
+from impact_gym.config import EnvConfig
+from impact_gym.physics import kernel as K
+from impact_gym.physics.params import ABSORBER_RANGES, P_DAMP, P_E0, P_ETOL, P_MASS1, P_STIFF
+from impact_gym.simulator import PhysicsGuardError
+
+CONFIG = EnvConfig.build()
+
+ISSUE_CRASHES = [  # accepted before, then crashed in the kernel or the reward's normalisation
+    ({"mass": 5.0, "velocity": 1e-170}, "velocity"),  # ZeroDivisionError
+    ({"mass": 5.0, "velocity": 1e300}, "velocity"),  # OverflowError
+    ({"mass": 1e-80, "velocity": 5.0}, "mass"),  # FloatingPointError "This is a bug"
+]
+ISSUE_STIFF = [  # accepted before, integrated into finite garbage
+    ({"mass": 0.01, "velocity": 1.0, "damping": 8e5}, "damping"),  # past the cap: -1.3e9 K (and too light: below)
+    ({"mass": 0.05, "velocity": 1.0, "damping": 8e5}, "damping"),  # the same damper on the lightest object allowed
+    ({"mass": 5.0, "velocity": 5.0, "damping": 1e6}, "damping"),  # 4 % of the impact energy lost
+    ({"mass": 0.05, "velocity": 1.0, "stiffness": 1e9}, "stiffness"),  # 49 % lost (0.01 kg in the issue)
+]
+
+
+def _env(**kw):
+    return gym.make(impact_gym.ENV_ID, **kw)
+
+
+@pytest.mark.parametrize("scenario, field", ISSUE_CRASHES + ISSUE_STIFF)
+def test_issue_values_are_refused_naming_the_field(scenario, field) -> None:
+    pattern = rf"scenario\.{field} must be in \["
+    with pytest.raises(ValueError, match=pattern):
+        _env().reset(options={"scenario": scenario})
+    with pytest.raises(ValueError, match=pattern):
+        _env(scenario=scenario)
+    venv = gym.make_vec(impact_gym.ENV_ID, num_envs=2, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    before = venv.unwrapped.simulator.state.copy()
+    with pytest.raises(ValueError, match=pattern):
+        venv.reset(options={"scenarios": ["single-nominal", scenario]})
+    assert venv.unwrapped.simulator.state.tobytes() == before.tobytes()  # refused before any sub-env changed
+
+
+def test_every_error_is_one_line() -> None:
+    for scenario, _ in ISSUE_CRASHES + ISSUE_STIFF:
+        with pytest.raises(ValueError) as err:
+            _env(scenario=scenario)
+        assert "\n" not in str(err.value)
+
+
+# ------------------------------------------------------------------------------------------ bounds, both sides
+def _bounds():
+    """(scenario just inside, the same just outside, field): every bound of the envelope."""
+    base = {"mass": 5.0, "velocity": 5.0}
+    light = {"mass": MASS_MIN_KG, "velocity": 5.0}
+    out = []
+    for name, limits in OUTSIDE.items():
+        for sc in (base,) if name in ("mass", "velocity") else (base, light):
+            lo, hi = limits(sc)
+            if name in ("mass", "velocity"):
+                out.append(({**sc, name: lo * (1 + 1e-9)}, {**sc, name: lo * (1 - 1e-6)}, name))
+            if name == "external_force":
+                out.append(({**sc, name: lo * (1 - 1e-9)}, {**sc, name: lo * (1 + 1e-6)}, name))
+            out.append(({**sc, name: hi * (1 - 1e-9)}, {**sc, name: hi * (1 + 1e-6)}, name))
+    double = {**base, "mass": 4.0, "velocity": 4.5, "second_mass": 2.0, "second_velocity": 5.0, "second_time": 4e-3}
+    mu = 4.0 * 2.0 / 6.0
+    soft = {**double, "contact_stiffness": 1e3, "contact_damping": 1.0}  # inside for a 10 g object II too
+    for name, lo, hi in (("second_mass", E.MASS_RANGE_KG[0], E.MASS_RANGE_KG[1]),
+                         ("second_velocity", *E.VELOCITY_RANGE_M_S)):
+        out.append(({**soft, name: lo * (1 + 1e-9)}, {**soft, name: lo * (1 - 1e-6)}, name))
+        out.append(({**soft, name: hi * (1 - 1e-9)}, {**soft, name: hi * (1 + 1e-6)}, name))
+    k_max, c_max = E.DISTURBANCE_RATE_1_S**2 * mu, E.CONTACT_DAMPING_RATE_1_S * mu
+    for name, hi, extra in (("contact_stiffness", k_max, {}), ("contact_damping", c_max, {}),
+                            ("contact_stiffness", k_max, {"contact_bonded": True})):
+        out.append(({**double, **extra, name: hi * (1 - 1e-9)}, {**double, **extra, name: hi * (1 + 1e-6)}, name))
+    return out
+
+
+BOUNDS = _bounds()
+
+
+@pytest.mark.parametrize("inside, outside, field", BOUNDS, ids=[f"{b[2]}-{i}" for i, b in enumerate(BOUNDS)])
+def test_just_inside_integrates_just_outside_is_refused(inside, outside, field) -> None:
+    with pytest.raises(ValueError, match=rf"scenario\.{field} must be in \[") as err:
+        _env().reset(options={"scenario": outside})
+    assert "\n" not in str(err.value)
+    for signal in ("closed", "open", "random"):
+        ep = run_checked(inside, signal, 1e-4, 0.05, seed=3)
+        assert ep.worst_tolerance <= 1.0 and ep.worst_in_play <= 1e-3, (field, signal, ep)
+
+
+def test_hunt_crossley_contact_rate_is_bounded_by_the_cap() -> None:
+    sc = {"mass": 4.0, "velocity": 4.5, "second_mass": 2.0, "second_velocity": 5.0, "second_time": 4e-3,
+          "contact_law": "hunt-crossley", "contact_exponent": 1.5, "contact_stiffness": 1e8}
+    mu = 4.0 / 3.0
+    depth = (2.5 * 0.5 * mu * 19.0**2 / 1e8) ** (1.0 / 2.5)  # the deepest overlap at the bound's closing speed
+    c_max = E.CAP_RATE_1_S * mu / depth**1.5  # where the damping rate c delta^n / mu reaches the cap
+    assert E.hunt_crossley_rate_1_s(1e8, c_max, 1.5, mu, 19.0) == pytest.approx(E.CAP_RATE_1_S)
+    with pytest.raises(ValueError, match=r"scenario\.contact_stiffness and contact_damping \(Hunt-Crossley\)"):
+        impact_gym.Scenario.from_dict({**sc, "contact_damping": c_max * 1.001})
+    ep = run_checked({**sc, "contact_damping": c_max * 0.999}, "random", 1e-4, 0.05, seed=4)
+    assert ep.worst_tolerance <= 1.0
+    for name in ("double-10.4ms-contact-high", "double-10.4ms-contact-low"):  # the paper's contacts are well inside
+        s = impact_gym.PRESETS[name]
+        rate = E.hunt_crossley_rate_1_s(s.contact_stiffness, s.contact_damping, 1.5, mu, 19.0)
+        assert rate < 0.1 * E.CAP_RATE_1_S
+
+
+def test_the_paper_presets_and_the_default_randomization_are_inside() -> None:
+    for sc in [*impact_gym.PRESETS.values(), *impact_gym.BOUNCING_PRESETS.values()]:
+        _env().reset(options={"scenario": sc})
+    E.check_randomization.cache_clear()
+    E.check_randomization(impact_gym.RandomizationSpec(), ABSORBER, 0.15)  # every corner of its ranges
+
+
+@pytest.mark.parametrize(
+    "randomization, field",
+    [({"mass_kg": (0.015, 5.0), "p_second_impact": 0.0}, "mass"), ({"damping_rel": (0.0, 500.0)}, "damping"),
+     ({"velocity_m_s": (1.0, 80.0)}, "velocity"), ({"second_mass_kg": (1e-3, 1.0)}, "second_mass"),
+     ({"contact_damping_n_s_m": (1500.0, 5e4)}, "contact_damping")],
+)
+def test_a_randomization_that_can_leave_the_envelope_is_refused(randomization, field) -> None:
+    with pytest.raises(ValueError, match=rf"randomization can draw .* scenario\.{field} must be in \["):
+        _env(randomization=randomization)
+
+
+# ------------------------------------------------------------------------------------------------- absorber
+@pytest.mark.parametrize("field", list(ABSORBER_RANGES))
+def test_absorber_fields_outside_their_range_are_refused(field) -> None:
+    lo, hi, _ = ABSORBER_RANGES[field]
+    for bad in (lo * 0.5 if lo > 0 else -1.0, hi * 2.0):
+        with pytest.raises(ValueError, match=rf"AbsorberParams\.{field} must be in \[") as err:
+            impact_gym.AbsorberParams(**{field: bad})
+        assert "\n" not in str(err.value)
+
+
+def test_an_absorber_at_the_edges_of_its_ranges_integrates() -> None:
+    """Two absorbers far from Table 2's (small and stiff, large and soft), inside the ranges: sound episodes."""
+    small = {"piston_diameter_m": 0.01, "top_volume0_m3": 1e-6, "bottom_volume0_m3": 2e-6, "stroke_m": 0.02,
+             "pressure0_pa": 1e7, "temperature0_k": 1000.0, "valve_area_max_m2": 1e-6, "end_margin_m": 1e-3,
+             "stop_stiffness_n_m": 1e11, "stop_damping_n_s_m2": 1e10}
+    large = {"piston_diameter_m": 0.5, "top_volume0_m3": 0.05, "bottom_volume0_m3": 0.2, "stroke_m": 1.0,
+             "pressure0_pa": 1e4, "temperature0_k": 100.0, "gas_constant_j_kgk": 5000.0, "kappa": 5.0 / 3.0,
+             "discharge_coefficient": 0.1, "valve_area_max_m2": 0.19, "stop_stiffness_n_m": 1e7}
+    for absorber, scenario in ((small, {"mass": 2.0, "velocity": 3.0}), (large, {"mass": 500.0, "velocity": 2.0})):
+        env = _env(absorber=absorber, scenario=scenario, max_episode_time_s=0.2)
+        for action in (-1.0, 1.0):
+            env.reset()
+            sim = env.unwrapped.simulator
+            while True:  # the guard is on: a broken balance or a negative gas would raise
+                *_, terminated, truncated, info = env.step(np.array([action], dtype=np.float32))
+                assert 0.0 <= abs(sim.out[0, K.O_ENERGY_RESIDUAL]) <= sim.prm[0, P_ETOL]
+                if terminated or truncated:
+                    break
+
+
+def test_too_light_an_object_for_the_end_stop_is_refused() -> None:
+    assert pytest.approx(0.0237, rel=1e-3) == MASS_MIN_KG  # Table 2's absorber with our end stop
+    with pytest.raises(ValueError, match=r"scenario\.mass must be in \[0\.0236\d*, 1000\] kg for this absorber"):
+        _env().reset(options={"scenario": {"mass": 0.02, "velocity": 1.0}})
+    soft = dataclasses.replace(ABSORBER, stop_damping_n_s_m2=3.7e8)  # a tenth of the damping: lighter objects
+    _env(absorber=soft).reset(options={"scenario": {"mass": 0.01, "velocity": 1.0}})
+
+
+# --------------------------------------------------------------------------------------------------- fuzzing
+@pytest.mark.parametrize("seed", range(40))
+def test_fuzzed_scenarios_inside_the_envelope_are_sound(seed) -> None:
+    scenario, signal, dt, max_time = case(seed)
+    ep = run_checked(scenario, signal, dt, max_time, seed)
+    assert ep.worst_tolerance <= 1.0, (scenario, signal, dt, ep)
+
+
+def test_fuzzed_scenarios_outside_the_envelope_are_all_refused() -> None:
+    rng = np.random.default_rng(2026)
+    for _ in range(300):
+        scenario, field = draw_outside(rng)
+        with pytest.raises(ValueError, match=rf"scenario\.{field} must be in \["):
+            CONFIG.check_scenario(scenario)
+
+
+# ------------------------------------------------------------------------------------------------ the guard
+def _nominal_then(column: int, value: float, mass: float | None = None):
+    """An env reset on the nominal case whose kernel row is then pushed outside the envelope (as a bug in the
+    boundary would), with the guard's initial energy and tolerance made consistent with the new row."""
+    env = _env()
+    env.reset(options={"scenario": "single-nominal"})
+    sim = env.unwrapped.simulator
+    prm = sim.prm[0]
+    prm[column] = value
+    if mass is not None:
+        prm[P_MASS1] = mass
+    prm[P_E0] = K.energy_total(sim.state[0], prm)
+    prm[P_ETOL] = K.ENERGY_TOLERANCE * 0.5 * prm[P_MASS1] * 5.0**2 + K.GAS_ENERGY_TOLERANCE * GAS_ENERGY0_J
+    return env, sim
+
+
+@pytest.mark.parametrize(
+    "column, value, mass, reason",
+    [
+        (P_DAMP, 8e5, 0.01, "must stay positive"),  # past the cap: the -1.3e9 K of the issue
+        (P_DAMP, 1e6, None, "the energy balance is off"),  # 4 % of the impact energy, finite
+        (P_STIFF, 1e9, 0.01, "the energy balance is off"),  # 49 %, finite
+    ],
+)
+def test_the_guard_refuses_finite_garbage_and_rolls_back(column, value, mass, reason) -> None:
+    env, sim = _nominal_then(column, value, mass)
+    before = sim.state.copy()
+    with pytest.raises(PhysicsGuardError, match=reason) as err:
+        for _ in range(50):
+            env.step(np.array([1.0], dtype=np.float32))
+            before = sim.state.copy()
+    assert "\n" not in str(err.value)
+    assert sim.state.tobytes() == before.tobytes()  # the refused step changed nothing
+    assert isinstance(err.value, FloatingPointError)  # callers of the non-finite guard catch it too
+
+
+def test_the_guard_flags_a_state_past_the_substep_cap() -> None:
+    env, sim = _nominal_then(P_DAMP, 0.0)
+    y, prm = sim.state[0].copy(), sim.prm[0].copy()
+    prm[P_DAMP] = 1e12  # a rate of 2e11 1/s: 2e7 sub-steps wanted in 0.1 ms
+    assert K.substeps_needed(y, prm, 0.0, 1e-4, False) > K.substep_cap(1e-4)
+    out = np.zeros(K.N_OUT)
+    K.step_one(y, prm, 0.0, 1e-4, out)
+    assert int(out[K.O_GUARD]) & K.GUARD_SUBSTEP_CAP
+
+
+def test_the_guard_is_quiet_on_valid_episodes_and_off_for_rows_without_a_tolerance() -> None:
+    env = _env(scenario="double-10.4ms-contact-low")
+    env.reset()
+    sim = env.unwrapped.simulator
+    worst = 0.0
+    while True:
+        *_, terminated, truncated, _ = env.step(np.array([0.3], dtype=np.float32))
+        assert sim.out[0, K.O_GUARD] == 0.0
+        worst = max(worst, abs(sim.out[0, K.O_ENERGY_RESIDUAL]) / sim.prm[0, P_ETOL])
+        if terminated or truncated:
+            break
+    assert 0.0 < worst < 0.01  # the balance is really computed, and far inside the tolerance
+    y, prm = sim.state[0].copy(), sim.prm[0].copy()
+    prm[P_ETOL] = 0.0  # e.g. a controller's prediction row with an estimated mass: no energy check
+    prm[P_MASS1] *= 3.0
+    out = np.zeros(K.N_OUT)
+    K.step_one(y, prm, 0.0, 1e-4, out)
+    assert out[K.O_GUARD] == 0.0 and math.isfinite(out[K.O_ENERGY_RESIDUAL])
+
+
