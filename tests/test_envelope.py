@@ -264,3 +264,25 @@ def test_the_guard_is_quiet_on_valid_episodes_and_off_for_rows_without_a_toleran
     assert out[K.O_GUARD] == 0.0 and math.isfinite(out[K.O_ENERGY_RESIDUAL])
 
 
+
+
+def test_cli_refuses_a_bad_scenario_file_and_reports_a_guard_refusal_in_one_line(tmp_path, monkeypatch,
+                                                                                 capsys) -> None:
+    from baselines.cli import main
+    from impact_gym.simulator import AbsorberBatch
+
+    bad = tmp_path / "bad.json"
+    bad.write_text('[{"mass": 5.0, "velocity": 1e-170}]')
+    assert main(["eval", "--controller", "passive", "--scenarios", str(bad), "--no-progress"]) == 2
+    assert "scenario.velocity must be in [0.01, 30] m/s" in capsys.readouterr().err
+
+    def refuse(self, area_m2):
+        raise PhysicsGuardError("impact-gym kernel: physical guard refused the step of env(s) [0] (test)")
+
+    monkeypatch.setattr(AbsorberBatch, "step", refuse)
+    good = tmp_path / "good.json"
+    good.write_text('[{"mass": 5.0, "velocity": 5.0}]')
+    status = main(["eval", "--controller", "passive", "--scenarios", str(good), "--no-progress"])
+    err = capsys.readouterr().err
+    assert status == 3 and err.startswith("impact-gym: error: impact-gym kernel: physical guard refused")
+    assert err.count("\n") == 1 and "Traceback" not in err
