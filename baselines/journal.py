@@ -3,9 +3,10 @@
 Journal (resumable runs): ``evaluate(..., journal=PATH)`` appends every finished episode to ``PATH`` (the CLI
 uses ``journal_path(out)`` = ``FILE.json.partial.jsonl`` beside its output), one JSON object per line, each
 line flushed to the operating system before the next result is taken (a killed or crashed process loses none),
-and the file fsynced at most every ``FSYNC_INTERVAL_S`` (1 s) and on close (an operating-system crash or power
-cut loses at most the last second's episodes, which a resumed run plays again; an fsync per episode made the
-driver's cost per result the limit of a large parallel run, docs/scale.md):
+and the file fsynced with the first line written at least ``FSYNC_INTERVAL_S`` (1 s) after the last fsync, and
+on close (an operating-system crash or power cut loses the lines since the last fsync, which a resumed run
+plays again; an fsync per episode made the driver's cost per result the limit of a large parallel run,
+docs/scale.md):
 
 - line 1, ``{"type": "header", "format": "impact-gym evaluation journal", "version": 1, ...}``: what the run is
   (``JOURNAL_IDENTITY``: the suite (every entry's name, group, seed and scenario), the controllers and the
@@ -57,7 +58,7 @@ from .episode import EpisodeResult
 from .suites import SuiteEntry
 
 JOURNAL_SUFFIX = ".partial.jsonl"
-#: The longest time [s] a flushed journal line waits for its fsync (module docstring).
+#: The least time [s] between two fsyncs of the journal while it is written (module docstring).
 FSYNC_INTERVAL_S = 1.0
 JOURNAL_FORMAT = "impact-gym evaluation journal"
 JOURNAL_VERSION = 2

@@ -103,6 +103,27 @@ def hold_force(ep: dict[str, Any], t0_ms: float) -> float:
     return float(np.median(f[sel]))
 
 
+#: The low-damping Hunt-Crossley presets of Figs. 7 and 10 by the element inside the absorber.
+ELEMENT = {"double-10.4ms-contact-low": "no element", "double-elastic-contact-low": "spring",
+           "double-viscous-contact-low": "damper"}
+
+
+def _partly(checks: list[bool]) -> bool | str:
+    """``True`` when every check holds, ``"partly"`` when some do, ``False`` when none does."""
+    return True if all(checks) else ("partly" if any(checks) else False)
+
+
+def stage_spread(ep: dict[str, Any], k: int) -> float:
+    """std / mean of the total force over the ``k``-th held stage: from the end of the ``k``-th closed build-up to
+    the next one (or to the final approach), skipping the first 0.5 ms after the build-up."""
+    t, f = ep["tr"]["t"][1:] * 1e3, ep["tr"]["force_abs"][1:]
+    cs = closed_stretches(ep)
+    start = cs[k][1] + 0.5
+    end = cs[k + 1][0] if k + 1 < len(cs) else math.inf
+    seg = f[(t >= start) & (t < end) & tracked(ep)]
+    return float(np.std(seg) / np.mean(seg)) if seg.size > 1 else math.nan
+
+
 def hc_double(alpha_s_m: float, **kw: float) -> Scenario:
     """Table 3's pair at 10.4 ms with the Hunt-Crossley contact of the Fig. 7/10 presets at another ``alpha``."""
     base = impact_gym.PRESETS["double-10.4ms-contact-low"].to_dict()
@@ -151,7 +172,7 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
         all(len(jp[s]) > 20 * max(len(js[s]), 1) and jp[s].max() > 15.0 for s in jp))
     jn = jumps(prof["nominal"])
     row("5.1 (why)", "the optimal strategy's jumps compensate the disturbance at each step start",
-        f"undisturbed (nominal): {len(jn)} jumps, the same as EPPC's {len(jumps(single['nominal']))}",
+        f"undisturbed (nominal): {len(jn)} jumps (EPPC: {len(jumps(single['nominal']))})",
         len(jn) <= 2 * max(len(jumps(single["nominal"])), 1))
     spreads = {s: e["rec"]["hold_force_spread"] for s, e in single.items()}
     first = {s: closed_stretches(e)[0] for s, e in single.items()}
@@ -248,7 +269,9 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
         "(intermediate), growing and staying large (low)", "oscillation [A_max/ms] at 10.4-15 / 15-20 / 20-25 / 25 ms-"
         "end, one-period prediction: " + ", ".join(f"{lv} {fmt(c)}" for lv, c in c7.items()) +
         " (two-period: " + ", ".join(f"{lv} {fmt(course(e))}" for lv, e in hc.items()) + ")",
-        c7["high"][3] < c7["high"][1] and c7["low"][3] >= c7["low"][1] and min(c7["intermediate"][1:]) > 0.3)
+        _partly([c7["high"][3] < max(c7["high"]),  # declining, from its largest stage to the end
+                 min(c7["intermediate"][1:]) >= 0.5 * max(c7["intermediate"][1:]),  # similar: within a factor 2
+                 c7["low"][2] > c7["low"][0] and c7["low"][3] >= 0.5 * c7["low"][2]]))  # grows, then stays
     row("Fig. 7", "the entire energy is dissipated and both objects stop at the stroke end",
         "bottomed out: " + ", ".join(f"{lv} {e['rec']['bottomed_out']}" for lv, e in hc.items()) +
         "; stroke used " + ", ".join(f"{e['rec']['max_displacement'] * 1e3:.1f}" for e in hc.values()) + " mm",
@@ -256,10 +279,13 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
 
     # Section 5.3, Figs. 8-11.
     dist = {s: episode(f"double-{s}") for s in ("elastic", "viscous")}
-    row("Fig. 8", "with the disturbances: constant force, the whole energy absorbed, the whole stroke used",
-        "EPPC / oracle: " + ", ".join(f"{s} {e['rec']['ratio']:.3f} (spread {e['rec']['hold_force_spread']:.3f}, "
-                                      f"stroke {e['rec']['max_displacement'] * 1e3:.1f} mm)" for s, e in dist.items()),
-        all(e["rec"]["ratio"] < 1.03 and not e["rec"]["bottomed_out"] for e in dist.values()))
+    spread8 = {s: (stage_spread(e, 0), stage_spread(e, 1)) for s, e in dist.items()}
+    row("Fig. 8", "with the disturbances: constant force after each impact, the whole energy absorbed, the whole "
+        "stroke used", "EPPC / oracle: " + ", ".join(
+            f"{s} {e['rec']['ratio']:.3f} (force spread after the first / second build-up {spread8[s][0]:.3f} / "
+            f"{spread8[s][1]:.3f}; stroke {e['rec']['max_displacement'] * 1e3:.1f} mm)" for s, e in dist.items()),
+        all(e["rec"]["ratio"] < 1.03 and not e["rec"]["bottomed_out"] and max(spread8[s]) < 0.05
+            for s, e in dist.items()))
     second = {n: oscillation(one[n], 10.4, 20.0) for n in ("double-10.4ms", "double-elastic", "double-viscous")}
     first8 = {n: early(one[n]) for n in second}
     row("Fig. 8a,c vs 5c", "smaller valve oscillations at the start of both impacts with the disturbances than "
@@ -281,13 +307,15 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
     row("Fig. 10a,c", "low contact damping with an elastic element: the valve's rapid changes after the second "
         "impact gradually decrease (stabilisation); with a viscous one they decrease, then rise at the end",
         "oscillation [A_max/ms] at 10.4-15 / 15-20 / 20-25 / 25 ms-end, one-period prediction: " + ", ".join(
-            f"{n.split('-contact')[0]} {fmt(c)}" for n, c in c10.items()),
+            f"{ELEMENT[n]} {fmt(c)}" for n, c in c10.items()),
         sum(el10[2:]) < 0.5 * sum(no10[2:]) and vi10[3] > vi10[2] and sum(vi10[2:]) < sum(no10[2:]))
     r10 = {s: e["rec"]["ratio"] for s, e in low.items()}
+    by_element = (("none", "double-10.4ms-contact-low"), ("elastic", "double-elastic-contact-low"),
+                  ("viscous", "double-viscous-contact-low"))
     row("Fig. 10b,d", "the elements stabilise the control: the force is kept about constant (issue 13: a peak "
         "ratio below the low-damping Fig. 7 preset's)", "EPPC / oracle: " + ", ".join(
-            f"{s} {r:.3f}" for s, r in r10.items()) + "; one-period prediction: " + ", ".join(
-            f"{n.split('-contact')[0]} {one[n]['rec']['ratio']:.3f}" for n in c10),
+            f"{ELEMENT[n]} {r10[s]:.3f}" for s, n in by_element) + "; one-period prediction: " + ", ".join(
+            f"{ELEMENT[n]} {one[n]['rec']['ratio']:.3f}" for n in c10),
         r10["elastic"] < r10["none"] and r10["viscous"] < r10["none"])
 
     # Sensitivity to the values the paper leaves open.
@@ -299,6 +327,7 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
     for dt in (5e-5, 1e-4, 2e-4):
         sens["period"][dt] = {s: episode(s, "eppc", dt)["rec"]["ratio"]
                               for s in ("single-elastic", "double-10.4ms", "double-10.4ms-contact-low")}
+    sens["one_period_double"] = one["double-10.4ms"]["rec"]["ratio"]
     eps = {"single": single, "profile": prof, "double": dbl, "hc": hc, "low": low, "one": one}
     return rows, sens, eps
 
@@ -376,7 +405,8 @@ def write(rows: list[dict[str, str]], sens: dict[str, Any], figs: list[str], pat
     lines += [f"| {dt * 1e3:g} | " + " | ".join(f"{r:.3f}" for r in v.values()) + " |"
               for dt, v in sens["period"].items()]
     lines += ["", "## Where the project departs, and why", "",
-              EXPLANATIONS.format(fig10=fig10_sensitivity(sens["alpha"])), "", "## Figures", ""]
+              EXPLANATIONS.format(fig10=fig10_sensitivity(sens["alpha"]), h1=f"{sens['one_period_double']:.3f}"),
+              "", "## Figures", ""]
     lines += [f"![{f}]({fig_rel}/{f})" for f in figs]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
@@ -384,12 +414,17 @@ def write(rows: list[dict[str, str]], sens: dict[str, Any], figs: list[str], pat
 EXPLANATIONS = """\
 - **The valve's oscillations (Figs. 5, 7, 8, 10) depend on the prediction horizon.** EPPC here predicts over two
   control periods by default (`baselines/eppc.py`: with the paper's one period the valve chatters at half the
-  control frequency once object II rides on object I, 4 % above the optimum on `double-10.4ms`). That valve is
+  control frequency once object II rides on object I: {h1} of the oracle on `double-10.4ms`). That valve is
   nearly monotone wherever the force is held, so the paper's statements about oscillations are checked with the
   paper's one-period prediction (`horizon_steps=1`), with the default beside it. With one period the
   oscillations the paper describes appear: declining, lasting and growing with the contact damping (Fig. 7), much
   smaller with the elastic or viscous disturbance (Fig. 8), and stabilised by the elements on the low-damping
   contact (Fig. 10: the elastic one removes them, the viscous one rises again at the end).
+- **Fig. 7a,c,e** (partly): with the one-period prediction the high-damping oscillations decline from their
+  largest stage and the low-damping ones grow and stay, as the paper says; the intermediate ones fall by more
+  than half in the last stage instead of staying similar, and the low-damping ones are smaller than the high
+  ones at every stage, where the paper's figure suggests the reverse. The contact values are ours (the paper gives
+  none), so the amplitudes between presets are the least comparable part.
 - **Fig. 5 vs Fig. 3e-f** (no): at the start of the hold phase EPPC's valve moves almost monotonically on every
   case (an oscillating part of at most 0.013 A_max per ms), and the single elastic impact oscillates more than the
   undisturbed double impact, not less. The paper's difference lies below what this valve and control period show.
@@ -422,7 +457,8 @@ def main() -> None:
     figs = figures(eps, figdir)
     rel = Path("figures") if figdir.resolve() == (out.parent / "figures").resolve() else figdir.resolve()
     write(rows, sens, figs, out, str(rel))
-    data = {"rows": rows, "sensitivity": {k: {str(a): v for a, v in d.items()} for k, d in sens.items()}}
+    data = {"rows": rows, "sensitivity": {k: {str(a): v for a, v in d.items()} if isinstance(d, dict) else d
+                                          for k, d in sens.items()}}
     out.with_suffix(".json").write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     for r in rows:
         print(f"{r['agree']:>8}  {r['ref']}: {r['ours']}")
