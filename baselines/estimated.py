@@ -49,7 +49,8 @@ class EstimatedMixin:
             raise ValueError(f"estimator must be an EstimatorParams or None, got {type(estimator).__name__}")
         if not isinstance(compensate_valve, bool):
             raise ValueError(f"compensate_valve must be true or false, got {compensate_valve!r}")
-        self.estimator_params = estimator if estimator is not None else EstimatorParams()
+        # Without an estimator: the ideal profile's, with this controller's overrides (as ``from_env`` gives them).
+        self.estimator_params = estimator if estimator is not None else EstimatorParams(**self.estimator_overrides)
         self.compensate_valve = compensate_valve
         self._estimators: dict[int, StateEstimator] = {}
         self._decide_index = 0  # the sub-env ``decide`` acts for (-1: the warm-up's throw-away estimator)

@@ -178,3 +178,17 @@ def test_velocity_follows_a_second_impact_on_lab() -> None:
     still = np.mean([worst_error(seed, 0.0) for seed in range(3)])
     assert walking <= 0.011, walking
     assert still >= 1.5 * walking, (still, walking)
+
+
+def test_a_controllers_estimator_overrides_hold_on_every_construction_path() -> None:
+    # hpc-robust runs without the collision velocity walk (it made its lab track worse): built from an env or
+    # directly, with no estimator given, it gets the same override.
+    from impact_gym.baselines.eppc_robust import EPPCRobust
+    from impact_gym.baselines.hpc_robust import HPCAnalogRobust
+
+    env = gym.make(impact_gym.ENV_ID)
+    direct = HPCAnalogRobust(env.unwrapped.valve_area_max, env.unwrapped.control_period_s)
+    assert direct.estimator_params.transient_velocity_walk_m_s2 == 0.0
+    assert HPCAnalogRobust.from_env(env).estimator_params.transient_velocity_walk_m_s2 == 0.0
+    assert EPPCRobust(env.unwrapped.valve_area_max, env.unwrapped.control_period_s).estimator_params \
+        .transient_velocity_walk_m_s2 > 0.0
