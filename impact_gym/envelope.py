@@ -8,7 +8,8 @@ range, before any physics runs. The reasons (``docs/envelope.md`` has the table 
   allows, ``lightest_mass_kg``), velocities 1e-2 to 30 m/s, external force up to 1e4 m/s^2 times the mass.
   Outside, the reward's normalisations overflow or divide by zero (``velocity=1e-170``, ``1e300``), the gas is
   compressed past any meaning (``mass=1e-80``), or fast light objects near the cylinder's ends need more
-  sub-steps than the cap (found by the fuzz at 50 m/s).
+  sub-steps than the cap (found by the fuzz at 50 m/s); object II at most 100 times object I (the sub-steps
+  near the ends are sized on object I).
 - **Accuracy of RK4** (rates relative to the mass): the kernel's sub-step is at most ``MAX_SUBSTEP_S`` = 25 us and
   keeps every rate times the sub-step below 1 (stability), but at 1 RK4 loses 2.4 % of an oscillator's energy
   per sub-step and misplaces 2 % of a damped mode's: the disturbance's spring and damper, which act over the
@@ -49,6 +50,7 @@ Scenario = RandomizationSpec = Any
 MASS_RANGE_KG = (1e-2, 1e3)  # both objects
 VELOCITY_RANGE_M_S = (1e-2, 30.0)  # both objects
 EXTERNAL_ACCELERATION_LIMIT_M_S2 = 1e4  # |F_ext| / M_I
+MASS_RATIO_LIMIT = 100.0  # M_II / M_I
 ACCURACY_NUMBER = 0.1  # largest rate * MAX_SUBSTEP_S of the disturbance's spring and damper, the contact spring
 CONTACT_DAMPING_ACCURACY_NUMBER = 0.25  # the same for the linear contact's damper
 CAP_RATE_1_S = 0.5 / MIN_SUBSTEP_S  # largest rate resolved within half the sub-step cap [1/s]
@@ -84,7 +86,9 @@ def check_envelope(sc: Scenario) -> None:
     if not sc.has_second_impact:
         return
     m2, v2 = float(sc.second_mass), float(sc.second_velocity)  # type: ignore[arg-type]
-    _within("second_mass", m2, *MASS_RANGE_KG, "kg")
+    _within("second_mass", m2, MASS_RANGE_KG[0], min(MASS_RANGE_KG[1], MASS_RATIO_LIMIT * m), "kg",
+            f" for mass {m:g} kg (at most {MASS_RATIO_LIMIT:g} times object I: the sub-steps near the ends are sized "
+            "on object I, the energy a heavier object II pushes into them is not resolved)")
     _within("second_velocity", v2, *VELOCITY_RANGE_M_S, "m/s")
     mu = m * m2 / (m + m2)
     pair = f" for masses {m:g} and {m2:g} kg (reduced mass {mu:.4g} kg"

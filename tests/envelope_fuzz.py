@@ -57,7 +57,8 @@ def draw_inside(rng: np.random.Generator, max_time_s: float) -> dict:
     if rng.random() < 0.3:
         sc["external_force"] = float(rng.choice([-1.0, 1.0])) * _up_to(rng, E.EXTERNAL_ACCELERATION_LIMIT_M_S2 * m)
     if rng.random() < 0.4:
-        m2, v2 = _range(rng, *E.MASS_RANGE_KG), _range(rng, *E.VELOCITY_RANGE_M_S)
+        m2 = _range(rng, E.MASS_RANGE_KG[0], min(E.MASS_RANGE_KG[1], E.MASS_RATIO_LIMIT * m))
+        v2 = _range(rng, *E.VELOCITY_RANGE_M_S)
         mu = m * m2 / (m + m2)
         sc.update(second_mass=m2, second_velocity=v2, second_time=_log(rng, 1e-4, 0.9 * max_time_s))
         if rng.random() < 0.7:

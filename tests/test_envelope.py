@@ -85,7 +85,7 @@ def _bounds():
     double = {**base, "mass": 4.0, "velocity": 4.5, "second_mass": 2.0, "second_velocity": 5.0, "second_time": 4e-3}
     mu = 4.0 * 2.0 / 6.0
     soft = {**double, "contact_stiffness": 1e3, "contact_damping": 1.0}  # inside for a 10 g object II too
-    for name, lo, hi in (("second_mass", E.MASS_RANGE_KG[0], E.MASS_RANGE_KG[1]),
+    for name, lo, hi in (("second_mass", E.MASS_RANGE_KG[0], E.MASS_RATIO_LIMIT * 4.0),  # 400 kg for 4 kg
                          ("second_velocity", *E.VELOCITY_RANGE_M_S)):
         out.append(({**soft, name: lo * (1 + 1e-9)}, {**soft, name: lo * (1 - 1e-6)}, name))
         out.append(({**soft, name: hi * (1 - 1e-9)}, {**soft, name: hi * (1 + 1e-6)}, name))

@@ -52,6 +52,7 @@ def within_envelope(scenario: dict) -> dict:
     caps = {"stiffness": E.DISTURBANCE_RATE_1_S**2 * m, "damping": E.DISTURBANCE_RATE_1_S * m,
             "friction": E.CAP_RATE_1_S * E.FRICTION_VELOCITY_M_S * m}
     if "second_mass" in sc:
+        sc["second_mass"] = min(sc["second_mass"], E.MASS_RATIO_LIMIT * m)
         mu = m * sc["second_mass"] / (m + sc["second_mass"])
         caps.update(contact_stiffness=E.DISTURBANCE_RATE_1_S**2 * mu, contact_damping=E.CONTACT_DAMPING_RATE_1_S * mu)
     for name, cap in caps.items():
