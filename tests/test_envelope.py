@@ -238,7 +238,7 @@ def test_the_guard_flags_a_state_past_the_substep_cap() -> None:
     env, sim = _nominal_then(P_DAMP, 0.0)
     y, prm = sim.state[0].copy(), sim.prm[0].copy()
     prm[P_DAMP] = 1e12  # a rate of 2e11 1/s: 2e7 sub-steps wanted in 0.1 ms
-    assert K.substeps_needed(y, prm, 0.0, 1e-4, False) > K.substep_cap(1e-4)
+    assert K.substeps_needed(y, prm, 0.0, 1e-4, False)[0] > K.substep_cap(1e-4)
     out = np.zeros(K.N_OUT)
     K.step_one(y, prm, 0.0, 1e-4, out)
     assert int(out[K.O_GUARD]) & K.GUARD_SUBSTEP_CAP
@@ -286,3 +286,16 @@ def test_cli_refuses_a_bad_scenario_file_and_reports_a_guard_refusal_in_one_line
     err = capsys.readouterr().err
     assert status == 3 and err.startswith("impact-gym: error: impact-gym kernel: physical guard refused")
     assert err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_a_step_the_old_count_resolved_is_integrated_as_before() -> None:
+    # The envelope's new sub-step estimates alone asked for fewer sub-steps here (722 against 3200: a pulling
+    # external force within a 10 ms step) and changed the result of a valid scenario; the kernel takes the larger
+    # of the new count and -v1's first one, so this reproduces the kernel before the envelope (main 60bcee2:
+    # reward -71.14739576141191, top pressure 29526741.23268604 Pa, measured there) to the last digits.
+    env = gym.make(impact_gym.ENV_ID, control_period_s=1e-2)
+    env.reset(seed=0, options={"scenario": {"mass": 5.0, "velocity": 5.0, "external_force": -20000.0}})
+    _, reward, terminated, truncated, info = env.step(np.array([-1.0], np.float32))
+    assert info["substeps"] == 3200
+    assert reward == pytest.approx(-71.14739576141191, rel=1e-12)
+    assert info["pressure_top"] == pytest.approx(29526741.23268604, rel=1e-12)

@@ -50,7 +50,8 @@ Nor finite garbage: every control step ends with the physical guard (``_guard``)
 temperatures, the energy balance of Eq. (21) (``energy_total`` against its initial value ``P_E0``, within
 ``P_ETOL``), and no state that needed more sub-steps than ``substep_cap``. ``step_batch`` returns how many rows
 failed it (or are not finite) and the env refuses the step. The scenarios the env accepts are those whose rates
-the sub-steps resolve (``impact_gym.envelope``, docs/envelope.md), so inside them the guard never fires.
+the sub-steps resolve (``impact_gym.envelope``, docs/envelope.md); inside them the guard fired on 1 of
+5000 fuzzed episodes (a very stiff Hunt-Crossley contact), and refused that step rather than return it.
 """
 
 from __future__ import annotations
@@ -337,13 +338,23 @@ def substep_cap(dt: float) -> int:
 
 @njit(cache=True)
 def substep_count(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, contact: bool) -> int:
-    """Number of RK4 sub-steps for a control step of ``dt`` [s]: ``substeps_needed``, at most ``substep_cap``."""
-    return min(substeps_needed(y, prm, area_m2, dt, contact), substep_cap(dt))
+    """Number of RK4 sub-steps used for a control step of ``dt`` [s]: the larger of ``substeps_needed``'s two
+    counts, each at most ``substep_cap`` (the guard refuses a step whose needed count is above the cap)."""
+    needed, legacy = substeps_needed(y, prm, area_m2, dt, contact)
+    cap = substep_cap(dt)
+    return max(min(needed, cap), min(legacy, cap))
 
 
 @njit(cache=True)
-def substeps_needed(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, contact: bool) -> int:
-    """RK4 sub-steps the fastest rate of the model needs for a control step of ``dt`` [s] (not capped)."""
+def substeps_needed(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, contact: bool) -> tuple[int, int]:
+    """RK4 sub-steps for a control step of ``dt`` [s], not capped: ``(needed, legacy)``.
+
+    ``needed`` is what the fastest rate of the model needs (the guard compares it with the cap). ``legacy`` is
+    the count of env -v1 as first released, whose three estimates (the top chamber's volume floor, the stop
+    approach, the backward speed at the top end) could ask for fewer sub-steps than RK4 needs, or for far more;
+    the kernel uses the larger of both, so a step the old count integrated well is integrated exactly as before
+    (the dynamics of -v1 are unchanged) and only steps it under-resolved get more sub-steps.
+    """
     kappa = prm[P_KAPPA]
     gas_r = prm[P_R]
     p1, p2, t1, t2, vol1, vol2 = gas_state(y, prm)
@@ -352,15 +363,17 @@ def substeps_needed(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, c
     # The top chamber likewise down to half its volume at the top end (the integration stops there, and no
     # sub-step carries the piston more than half the top margin near it); a floor of ``VOLUME_FLOOR_M3`` made a
     # fast rebound within a long step ask for 1e9 sub-steps.
-    vol1_end = max(vol1 + prm[P_AREA] * min(y[S_V1], 0.0) * dt, 0.5 * TOP_MARGIN_FRACTION * prm[P_END] * prm[P_AREA])
-    vmin1 = min(vol1, vol1_end)
+    vol1_shrunk = vol1 + prm[P_AREA] * min(y[S_V1], 0.0) * dt
     vmin2 = min(vol2, vol2_end)
     t_up = max(t1, t2)
     g = laminar_conductance(area_m2 + prm[P_LEAK_AREA], t_up, kappa, gas_r, prm[P_CD], prm[P_RLAM])
-    rate = kappa * gas_r * t_up * g * (1.0 / vmin1 + 1.0 / vmin2)
     p_hi = max(p1, p2) * (vol2 / vmin2) ** kappa
-    omega_gas = math.sqrt(kappa * prm[P_AREA] ** 2 * (p1 / vmin1 + p_hi / vmin2) / prm[P_MASS1])
-    rate = max(rate, omega_gas)
+    rates = np.empty(2)  # the gas's rate with the top volume floored as now, and as in -v1's first release
+    for i, floor in enumerate((0.5 * TOP_MARGIN_FRACTION * prm[P_END] * prm[P_AREA], VOLUME_FLOOR_M3)):
+        vmin1 = min(vol1, max(vol1_shrunk, floor))
+        omega_gas = math.sqrt(kappa * prm[P_AREA] ** 2 * (p1 / vmin1 + p_hi / vmin2) / prm[P_MASS1])
+        rates[i] = max(kappa * gas_r * t_up * g * (1.0 / vmin1 + 1.0 / vmin2), omega_gas)
+    rate = 0.0
     if contact:
         inv_mu = 1.0 / prm[P_MASS1] + 1.0 / prm[P_MASS2]
         n_c = prm[P_CONTACT_EXP]
@@ -380,7 +393,8 @@ def substeps_needed(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, c
     # the viscous c and the spring k; light objects with strong friction would make RK4 unstable at the stop.
     m1 = prm[P_MASS1]
     rate = max(rate, (prm[P_DAMP] + prm[P_FRICTION] / FRICTION_VELOCITY_M_S) / m1, math.sqrt(prm[P_STIFF] / m1))
-    n_rate = int(math.ceil(rate * dt / STABILITY_NUMBER))
+    n_rate = int(math.ceil(max(rate, rates[0]) * dt / STABILITY_NUMBER))
+    n_rate_legacy = int(math.ceil(max(rate, rates[1]) * dt / STABILITY_NUMBER))
     n_acc = int(math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
     # If the piston can reach the end stop within this step, no sub-step may carry it more than half the gas gap
     # behind the crushed stop (a tenth of the end margin, 0.2 mm), so no RK4 stage lands beyond the cylinder's
@@ -402,9 +416,12 @@ def substeps_needed(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, c
     f_back = (prm[P_AREA] * (p2 - p1) + prm[P_STIFF] * u1 + prm[P_DAMP] * y[S_V1] + prm[P_FRICTION]
               + stop_force(u1, y[S_V1], prm))  # the friction at its largest: no tanh
     v_back = max(-y[S_V1], 0.0) + max(-prm[P_F_EXT], f_back - prm[P_F_EXT], 0.0) / m1 * dt
+    v_back_legacy = max(-y[S_V1], 0.0) + max(-prm[P_F_EXT], 0.0) / m1 * dt
     n_end = 1
+    n_end_legacy = 1
     if y[S_U1] + v_fwd * dt >= face:
         n_end = int(math.ceil(v_fwd * dt / (0.5 * (1.0 - CRUSH_FRACTION) * prm[P_END])))
+        n_end_legacy = int(math.ceil(v_fwd * dt / (0.25 * prm[P_END])))
         # Deepest penetration this step can reach: the crush depth at most, less where the energy that can
         # arrive (the objects' kinetic energy and the external force's work over the step) is absorbed sooner.
         ke = 0.5 * m_push * v_fwd * v_fwd + max(prm[P_F_EXT], 0.0) * v_fwd * dt
@@ -414,13 +431,17 @@ def substeps_needed(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, c
         c_eff = prm[P_STOP_C] * depth**STOP_EXPONENT
         rate_stop = max(math.sqrt(k_tan / m1) / STOP_STABILITY_NUMBER, c_eff / m1)
         n_end = max(n_end, int(math.ceil(rate_stop * dt)))
+        n_end_legacy = max(n_end_legacy, int(math.ceil(rate_stop * dt)))
+    if y[S_U1] - v_back_legacy * dt <= top_position(prm):
+        top_step = 0.5 * TOP_MARGIN_FRACTION * prm[P_END]
+        n_end_legacy = max(n_end_legacy, int(math.ceil(v_back_legacy * dt / top_step)))
     if y[S_U1] - v_back * dt <= top_position(prm):
         e_back = gas_r / (kappa - 1.0) * max(y[S_M2], 0.0) * t2 + 0.5 * prm[P_STIFF] * u1 * u1
         e_back += stop_force(u1, 0.0, prm) * max(u1 - face, 0.0)
         e_back += max(-prm[P_F_EXT], 0.0) * max(u1 - top_position(prm), 0.0)
         v_back = min(v_back, math.sqrt(max(-y[S_V1], 0.0) ** 2 + 2.0 * e_back / m1))
         n_end = max(n_end, int(math.ceil(v_back * dt / (0.5 * TOP_MARGIN_FRACTION * prm[P_END]))))
-    return max(n_rate, n_acc, n_end, 1)
+    return max(n_rate, n_acc, n_end, 1), max(n_rate_legacy, n_acc, n_end_legacy, 1)
 
 
 @njit(cache=True)
@@ -463,8 +484,8 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     end_pos = crush_position(prm)
     face = stop_face(prm)
     arrives = y[S_SECOND_ACTIVE] < 0.5 and t_contact < t_end and prm[P_MASS2] > 0.0
-    n_need = substeps_needed(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
-    n = min(n_need, substep_cap(dt))
+    n_need, n_legacy = substeps_needed(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
+    n = max(min(n_need, substep_cap(dt)), min(n_legacy, substep_cap(dt)))  # ``substep_count``
     err_prev = _observe(y, prm, out)
     peak = out[O_FORCE_ABS]
     err_sum = 0.0
