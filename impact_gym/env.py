@@ -138,7 +138,10 @@ class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):
       peak force; ``info["force_stop"]``); Eq. (29)'s ``d`` is its face (92 mm); the episode ends when object I
       has stopped or rebounds (the step after the stop played) instead of 0.25 mm before the stroke end, and
       ``bottomed_out`` means reaching the
-      stop with more than 2 % of the impact energy.
+      stop with more than 2 % of the impact energy. Later in v1, with the same dynamics for every accepted input:
+      a validated envelope (docs/envelope.md) refuses scenarios the integrator cannot resolve (one-line errors
+      naming the field; some were accepted before and gave finite garbage), and the kernel's physical guard
+      refuses a step that breaks positivity or the energy balance (``PhysicsGuardError``).
     * v0: initial version.
     """
 

@@ -132,7 +132,15 @@ class Scenario:
         if self.contact_bonded and not given:
             raise ValueError("scenario.contact_bonded needs a second impact (second_mass, second_velocity, "
                              "second_time); got a single impact")
-        check_envelope(self)  # the ranges the integrator handles (``envelope.py``)
+        try:
+            check_envelope(self)  # the ranges the integrator handles (``envelope.py``)
+        except ValueError as exc:
+            # The default contact damping (perfectly inelastic for the paper's pair) is too stiff for light
+            # pairs: say so, since the user may never have set it.
+            if "contact_damping" in str(exc) and self.contact_damping == DEFAULT_CONTACT_DAMPING_N_S_M:
+                raise ValueError(f"{exc} ({DEFAULT_CONTACT_DAMPING_N_S_M:g} N s/m is the default: give a lower "
+                                 "contact_damping)") from None
+            raise
 
     @property
     def has_second_impact(self) -> bool:

@@ -299,3 +299,12 @@ def test_a_step_the_old_count_resolved_is_integrated_as_before() -> None:
     assert info["substeps"] == 3200
     assert reward == pytest.approx(-71.14739576141191, rel=1e-12)
     assert info["pressure_top"] == pytest.approx(29526741.23268604, rel=1e-12)
+
+
+def test_a_refused_default_says_it_is_the_default() -> None:
+    # A light object I with a heavy object II is refused for the default contact damping, which the user may
+    # never have set: the message says that it is the default.
+    with pytest.raises(ValueError, match=r"scenario\.contact_damping must be in \[0, 980\.392\] N s/m .*got 4000\.0 "
+                                         r"\(4000 N s/m is the default"):
+        impact_gym.Scenario.from_dict({"mass": 0.1, "velocity": 3.0, "second_mass": 5.0, "second_velocity": 3.0,
+                                       "second_time": 5e-3})
