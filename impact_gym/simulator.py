@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from .observation import N_OBS, OBS_HIGH, OBS_LOW, OBS_SCALES
+from .observation import N_OBS, encode_value
 from .physics import kernel as K
 from .physics.params import (
     N_STATE,
@@ -62,9 +62,6 @@ from .reward import (
 )
 from .scenario import Scenario
 
-_SCALES = OBS_SCALES.copy()
-_LOW = OBS_LOW.astype(np.float64)
-_HIGH = OBS_HIGH.astype(np.float64)
 EQUIVALENT_MASS_LIMIT_KG = 1e6  # |M_eq| passes through infinity when the acceleration changes sign
 
 
@@ -123,8 +120,7 @@ def _encode(state: np.ndarray, out: np.ndarray, area: np.ndarray, obs: np.ndarra
             state[i, S_TIME],
         )
         for j in range(N_OBS):
-            x = vals[j] / _SCALES[j]
-            obs[i, j] = min(max(x, _LOW[j]), _HIGH[j])
+            obs[i, j] = encode_value(j, vals[j])
 
 
 @njit(cache=True)
