@@ -328,7 +328,7 @@ def optimal_step(
     work = np.empty(N_STATE)
     out = np.empty(N_OUT)
     if mean_force:
-        area_m2, phase = _mean_force_root(state0, prm, f0, f_star, prev_area, c, dt, n_sub, n_eval, work, out)
+        area_m2, phase = _opening_root(state0, prm, f0, f_star, prev_area, c, dt, n_sub, n_eval, False, work, out)
         return area_m2, m_raw, mu, f_star, phase
     ratio = 0.5 * (math.sqrt(5.0) - 1.0)
     lo, hi = 0.0, amax
@@ -382,28 +382,6 @@ def _prediction_start(
 
 
 @njit(cache=True)
-def _mean_force_root(
-    state0: np.ndarray, prm: np.ndarray, f0: float, f_star: float, prev_area: float, c: np.ndarray, dt: float,
-    n_sub: int, n_eval: int, work: np.ndarray, out: np.ndarray,
-) -> tuple[float, int]:
-    """The constant opening over ``dt`` [s] whose predicted mean force is ``F*`` (bisection; the force decreases
-    with the opening), the extremes when none reaches it. Returns ``(area [m^2], phase)``."""
-    amax = c[C_AMAX]
-    if _predicted_cost(0.0, state0, prm, f0, f_star, n_sub, dt, True, work, out) <= 0.0:
-        return _rate_limited(0.0, prev_area, c), PH_BUILD
-    if _predicted_cost(amax, state0, prm, f0, f_star, n_sub, dt, True, work, out) >= 0.0:
-        return _rate_limited(amax, prev_area, c), PH_OPEN
-    lo, hi = 0.0, amax
-    for _ in range(n_eval):
-        mid = 0.5 * (lo + hi)
-        if _predicted_cost(mid, state0, prm, f0, f_star, n_sub, dt, True, work, out) > 0.0:
-            lo = mid
-        else:
-            hi = mid
-    return _rate_limited(0.5 * (lo + hi), prev_area, c), PH_TRACK
-
-
-@njit(cache=True)
 def _end_force_error(
     area_m2: float, state0: np.ndarray, prm: np.ndarray, f_star: float, n_sub: int, dt: float, work: np.ndarray,
     out: np.ndarray,
@@ -418,24 +396,33 @@ def _end_force_error(
     return out[O_FORCE_PNEU] - f_star
 
 
+@njit(cache=True, inline="always")
+def _force_excess(area_m2: float, state0: np.ndarray, prm: np.ndarray, f0: float, f_star: float, n_sub: int,
+                  dt: float, end_point: bool, work: np.ndarray, out: np.ndarray) -> float:
+    """The predicted force over ``dt`` [s] at a constant opening less ``F*`` [N]: at the end (``end_point``) or
+    its mean; both decrease with the opening."""
+    if end_point:
+        return _end_force_error(area_m2, state0, prm, f_star, n_sub, dt, work, out)
+    return _predicted_cost(area_m2, state0, prm, f0, f_star, n_sub, dt, True, work, out)
+
+
 @njit(cache=True)
-def _end_force_root(
-    state0: np.ndarray, prm: np.ndarray, f_star: float, prev_area: float, c: np.ndarray, n_sub: int, n_eval: int,
-    work: np.ndarray, out: np.ndarray,
+def _opening_root(
+    state0: np.ndarray, prm: np.ndarray, f0: float, f_star: float, prev_area: float, c: np.ndarray, dt: float,
+    n_sub: int, n_eval: int, end_point: bool, work: np.ndarray, out: np.ndarray,
 ) -> tuple[float, int]:
-    """The constant opening over one valve period ``c[C_DT]`` that brings the predicted force to ``F*`` at its end
-    (bisection; the force decreases with the opening): closed while even the closed valve stays below ``F*``,
-    fully open while even the open one stays above. Returns ``(area [m^2], phase)``."""
+    """The constant opening over ``dt`` [s] whose predicted force (its mean, or at the end: ``_force_excess``)
+    is ``F*`` (bisection): closed while even the closed valve stays below ``F*``, fully open while even the
+    open one stays above. Returns ``(area [m^2], phase)``."""
     amax = c[C_AMAX]
-    dt = c[C_DT]
-    if _end_force_error(0.0, state0, prm, f_star, n_sub, dt, work, out) <= 0.0:
+    if _force_excess(0.0, state0, prm, f0, f_star, n_sub, dt, end_point, work, out) <= 0.0:
         return _rate_limited(0.0, prev_area, c), PH_BUILD
-    if _end_force_error(amax, state0, prm, f_star, n_sub, dt, work, out) >= 0.0:
+    if _force_excess(amax, state0, prm, f0, f_star, n_sub, dt, end_point, work, out) >= 0.0:
         return _rate_limited(amax, prev_area, c), PH_OPEN
     lo, hi = 0.0, amax
     for _ in range(n_eval):
         mid = 0.5 * (lo + hi)
-        if _end_force_error(mid, state0, prm, f_star, n_sub, dt, work, out) > 0.0:
+        if _force_excess(mid, state0, prm, f0, f_star, n_sub, dt, end_point, work, out) > 0.0:
             lo = mid
         else:
             hi = mid
@@ -469,7 +456,8 @@ def optimal_profile(
     out = np.empty(N_OUT)
     first_phase = PH_TRACK
     for k in range(n_steps):
-        area_k, phase_k = _end_force_root(state0, prm, f_star, prev_area, c, n_sub, n_eval, work, out)
+        area_k, phase_k = _opening_root(state0, prm, f0, f_star, prev_area, c, c[C_DT], n_sub, n_eval, True, work,
+                                        out)
         if k == 0:
             first_phase = phase_k
         areas_out[k] = area_k
