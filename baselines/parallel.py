@@ -157,8 +157,16 @@ def import_ray() -> Any:
     return ray
 
 
-def _call_chunk(fn: Callable[[T], R], items: Sequence[T]) -> list[R]:
-    return [fn(item) for item in items]
+def _call_chunk(fn: Callable[[T], R], items: Sequence[T]) -> tuple[list[R], BaseException | None]:
+    """The results of a chunk's items up to the first that raises, and that exception (None if none did): the
+    items before it are kept (a journalled run does not play them again)."""
+    out: list[R] = []
+    for item in items:
+        try:
+            out.append(fn(item))
+        except Exception as exc:  # noqa: BLE001 - handed to the driver, which raises it after the results
+            return out, exc
+    return out, None
 
 
 def chunk_size(n_items: int, workers: int, per_worker: int = 16, largest: int = 64) -> int:
@@ -213,12 +221,14 @@ class RayBackend:
                 for ref in done:
                     start = pending.pop(ref)
                     try:
-                        results = ray.get(ref)
+                        results, error = ray.get(ref)
                     except ray.exceptions.RayTaskError as exc:
                         cause = getattr(exc, "cause", None)
                         raise (cause if isinstance(cause, BaseException) else exc) from None
                     for k, result in enumerate(results):
                         yield start + k, result
+                    if error is not None:
+                        raise error
         finally:
             for ref in pending:
                 ray.cancel(ref, force=True)

@@ -128,6 +128,15 @@ def test_ray_chunks_keep_the_order_and_every_item(ray_instance) -> None:
         finally:
             backend.close()
         assert out == [abs(x) for x in items] and sorted(seen) == list(range(len(items)))
+    # The items of a failing chunk before the failure still come back (a journalled run keeps them).
+    backend = RayBackend("local", chunk=4)
+    got: list[int] = []
+    try:
+        with pytest.raises(ValueError, match="math domain error"):
+            ordered_map(math.sqrt, [4.0, 1.0, -1.0, 9.0], backend, on_result=lambda i, r: got.append(i))
+    finally:
+        backend.close()
+    assert got == [0, 1]
     with pytest.raises(ValueError, match="chunk must be an integer >= 1 or None, got 0"):
         RayBackend("local", chunk=0)
     assert [chunk_size(n, 2) for n in (1, 31, 32, 640, 10**6)] == [1, 1, 1, 20, 64]
