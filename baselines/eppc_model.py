@@ -53,26 +53,17 @@ def _floored(p1: float, p2: float, t1: float, t2: float) -> tuple[float, float, 
 
 
 @njit(cache=True)
-def _required_area(
-    beta: float,
-    tau: float,
-    f0: float,
-    mu: float,
-    v0: float,
-    u0: float,
-    p1i: float,
-    p2i: float,
-    t1i: float,
-    t2i: float,
-    c: np.ndarray,
-) -> float:
+def _required_area(beta: float, tau: float, start: tuple[float, ...], c: np.ndarray) -> float:
     """Valve area [m^2] that the linear force law ``F_p(t_i) + beta tau`` needs at ``tau`` (Eqs. 55-63).
+
+    ``start``: the step's start, ``(F_p [N], mu [1/kg], v [m/s], u [m], p1, p2 [Pa], T1, T2 [K])``.
 
     Analytical dynamics prediction of the equivalent model ``M_eq a = -F_p`` (``mu = 1 / M_eq``), gas energy
     from the work on the gas, isentropic upstream chamber, mass flow in closed form, divided by the flow
     through a unit area. ``+-_BIG`` where the law needs an infinite opening (predicted force reaching zero)
     or an impossible state (non-positive pressure).
     """
+    f0, mu, v0, u0, p1i, p2i, t1i, t2i = start
     area = c[C_AREA]
     kappa = c[C_KAPPA]
     f = f0 + beta * tau
@@ -117,29 +108,19 @@ def _required_area(
 
 @njit(cache=True)
 def _beta_at_area_end(
-    target: float,
-    tau: float,
-    beta_guess: float,
-    beta_floor: float,
-    f0: float,
-    mu: float,
-    v0: float,
-    u0: float,
-    p1i: float,
-    p2i: float,
-    t1i: float,
-    t2i: float,
-    c: np.ndarray,
+    target: float, tau: float, beta_guess: float, beta_floor: float, start: tuple[float, ...], c: np.ndarray
 ) -> float:
-    """``beta`` with ``A_v(beta, tau) = target`` (bisection; ``A_v`` decreases in ``beta``), ``beta >= beta_floor``."""
+    """``beta`` with ``A_v(beta, tau) = target`` (bisection; ``A_v`` decreases in ``beta``), ``beta >= beta_floor``;
+    ``start`` as for ``_required_area``."""
+    f0 = start[0]
     lo = max(beta_guess, beta_floor)
     hi = lo
     width = max(abs(beta_guess), abs(f0) / tau, 1.0) * 0.05
     # Bracket: A_v(lo) >= target >= A_v(hi).
-    if _required_area(lo, tau, f0, mu, v0, u0, p1i, p2i, t1i, t2i, c) >= target:
+    if _required_area(lo, tau, start, c) >= target:
         for _ in range(80):
             hi = lo + width
-            if _required_area(hi, tau, f0, mu, v0, u0, p1i, p2i, t1i, t2i, c) < target:
+            if _required_area(hi, tau, start, c) < target:
                 break
             lo = hi
             width *= 2.0
@@ -147,13 +128,13 @@ def _beta_at_area_end(
         hi = lo
         for _ in range(80):
             lo = max(hi - width, beta_floor)
-            if lo <= beta_floor or _required_area(lo, tau, f0, mu, v0, u0, p1i, p2i, t1i, t2i, c) >= target:
+            if lo <= beta_floor or _required_area(lo, tau, start, c) >= target:
                 break
             hi = lo
             width *= 2.0
     for _ in range(_BISECT_ITERS):
         mid = 0.5 * (lo + hi)
-        if _required_area(mid, tau, f0, mu, v0, u0, p1i, p2i, t1i, t2i, c) >= target:
+        if _required_area(mid, tau, start, c) >= target:
             lo = mid
         else:
             hi = mid
@@ -247,8 +228,9 @@ def eppc_step(
     beta_closed0 = scale * base
     beta_open0 = scale * (base - amax * q_unit0 / m2i * vol_t * kappa * p2)
     # tau = horizon: bisection from the tau = 0 edges.
-    beta_closed1 = _beta_at_area_end(0.0, horizon, beta_closed0, beta_floor, f0, mu, v, u, p1, p2, t1, t2, c)
-    beta_open1 = _beta_at_area_end(amax, horizon, beta_open0, beta_floor, f0, mu, v, u, p1, p2, t1, t2, c)
+    start = (f0, mu, v, u, p1, p2, t1, t2)
+    beta_closed1 = _beta_at_area_end(0.0, horizon, beta_closed0, beta_floor, start, c)
+    beta_open1 = _beta_at_area_end(amax, horizon, beta_open0, beta_floor, start, c)
     beta_hi = min(beta_closed0, beta_closed1)  # A_v >= 0 at both ends
     beta_lo = max(beta_open0, beta_open1, beta_floor)  # A_v <= A_max at both ends
     if beta_lo <= beta_hi:
@@ -261,9 +243,9 @@ def eppc_step(
         # No beta keeps the opening in range at both ends of the step: take the one between the two edges
         # closest to beta* and clip the opening.
         beta = min(max(beta_star, beta_hi), beta_lo)
-    a0 = _required_area(beta, 0.0, f0, mu, v, u, p1, p2, t1, t2, c)
-    am = _required_area(beta, 0.5 * dt, f0, mu, v, u, p1, p2, t1, t2, c)
-    a1 = _required_area(beta, dt, f0, mu, v, u, p1, p2, t1, t2, c)
+    a0 = _required_area(beta, 0.0, start, c)
+    am = _required_area(beta, 0.5 * dt, start, c)
+    a1 = _required_area(beta, dt, start, c)
     a0 = min(max(a0, 0.0), amax)
     am = min(max(am, 0.0), amax)
     a1 = min(max(a1, 0.0), amax)
