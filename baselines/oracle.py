@@ -18,7 +18,7 @@ bouncing (non-perfectly inelastic, Fig. 7) contacts it follows the momentum of t
 absorber and external forces change, instead of the spikes of ``F_c``: a bounced object II will hit again, and
 the oracle, which knows its state, brakes for it. It is the reference of every ratio: a lower bound for single
 impacts; it does not anticipate object II before that arrives, so on a double impact a controller can come in
-just under it. ``d - u_I`` is floored as in the env's Eq. (29) (``kernel.remaining_stroke``) and a
+just under it. ``d - u_I`` is floored as in the env's Eq. (29) (``forces.remaining_stroke``) and a
 receding object has no energy to absorb (``v_c <= 0`` gives ``F_ext``).
 
 ``oracle-reactive`` (``Oracle(..., count_separated=False)``) counts object II only while it touches object I
@@ -66,7 +66,8 @@ import numpy as np
 # The njit(cache=True) functions of this module are cached under its import name, impact_gym.baselines.
 from numba import njit
 
-from impact_gym.physics.kernel import N_OUT, O_FORCE_ABS, remaining_stroke, step_one, stop_face
+from impact_gym.physics.forces import remaining_stroke, stop_face
+from impact_gym.physics.kernel import N_OUT, O_FORCE_ABS, step_one
 from impact_gym.physics.params import (
     N_STATE,
     P_BONDED,

@@ -20,7 +20,7 @@ range, before any physics runs. The reasons (``docs/envelope.md`` has the table 
 - **The sub-step cap** (rates that are stiff only briefly: the smoothed Coulomb friction near rest, the
   Hunt-Crossley contact at its deepest overlap): the kernel resolves them at rate * h <= 1 with h down to
   ``MIN_SUBSTEP_S`` = 50 ns; they must need at most half the cap (rate <= 1e7 1/s), so the sub-step count never
-  hits it. A state that would still need more is refused at run time by the kernel's guard (``kernel._guard``).
+  hits it. A state that would still need more is refused at run time by the kernel's guard (``guard.check``).
 """
 
 from __future__ import annotations
@@ -32,14 +32,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .physics.kernel import (
-    CRUSH_FRACTION,
-    FRICTION_VELOCITY_M_S,
-    MAX_SUBSTEP_S,
-    MIN_SUBSTEP_S,
-    STOP_EXPONENT,
-    STOP_STABILITY_NUMBER,
-)
+from .physics.forces import CRUSH_FRACTION, FRICTION_VELOCITY_M_S, STOP_EXPONENT
+from .physics.substeps import MAX_SUBSTEP_S, MIN_SUBSTEP_S, STOP_STABILITY_NUMBER
 
 if TYPE_CHECKING:
     from .physics.params import AbsorberParams
@@ -113,7 +107,7 @@ def check_envelope(sc: Scenario) -> None:
 
 def lightest_mass_kg(absorber: AbsorberParams) -> float:
     """The lightest object I [kg] for ``absorber``'s end stop: its stiffness and damping rates at the crush depth
-    over the mass (``kernel.substeps_needed``'s stop rates) within half the sub-step cap (23.7 g for Table 2's)."""
+    over the mass (``substeps.substeps_needed``'s stop rates) within half the sub-step cap (23.7 g for Table 2's)."""
     depth = CRUSH_FRACTION * absorber.end_margin_m
     k_tan = STOP_EXPONENT * absorber.stop_stiffness_n_m * depth ** (STOP_EXPONENT - 1.0)
     per_kg = max(k_tan / (STOP_STABILITY_NUMBER * CAP_RATE_1_S) ** 2,

@@ -15,6 +15,7 @@ import numpy as np
 from numba import njit
 
 from .observation import N_OBS, encode_value
+from .physics import guard
 from .physics import kernel as K
 from .physics.params import (
     N_STATE,
@@ -50,6 +51,7 @@ from .physics.params import (
     absorber_row,
     initial_state,
 )
+from .physics.substeps import MAX_SUBSTEP_S
 from .realism import RealismParams
 from .realism_batch import RealismBatch
 from .reward import (
@@ -66,11 +68,11 @@ EQUIVALENT_MASS_LIMIT_KG = 1e6  # |M_eq| passes through infinity when the accele
 
 
 class PhysicsGuardError(FloatingPointError):
-    """The kernel's physical guard refused a step (``kernel.GUARD_*``): a state it cannot integrate soundly."""
+    """The kernel's physical guard refused a step (``physics.guard.GUARD_*``): a state it cannot integrate soundly."""
 
 
 def energy_tolerance_j(absorber: AbsorberParams, scenario: Scenario) -> float:
-    """The energy guard's tolerance [J] (``kernel.ENERGY_TOLERANCE``), measured in docs/envelope.md:
+    """The energy guard's tolerance [J] (``physics.guard.ENERGY_TOLERANCE``), measured in docs/envelope.md:
 
     - ``ENERGY_TOLERANCE`` of the energy in play, the impact energy plus the most work the external force can do
       along the cylinder (``|F_ext| (V1_0 + V2_0) / A``);
@@ -84,23 +86,23 @@ def energy_tolerance_j(absorber: AbsorberParams, scenario: Scenario) -> float:
     length_m = (absorber.top_volume0_m3 + absorber.bottom_volume0_m3) / absorber.piston_area_m2
     gas_j = absorber.pressure0_pa * (absorber.top_volume0_m3 + absorber.bottom_volume0_m3) / (absorber.kappa - 1.0)
     in_play_j = scenario.impact_energy_j + abs(scenario.external_force) * length_m
-    rel = K.ENERGY_TOLERANCE
+    rel = guard.ENERGY_TOLERANCE
     if scenario.has_second_impact and scenario.contact_law == "linear" and not scenario.contact_bonded:
         mu = scenario.mass * scenario.second_mass / (scenario.mass + scenario.second_mass)
-        rel += K.RECONTACT_TOLERANCE * (scenario.contact_damping * K.MAX_SUBSTEP_S / mu) ** 2
-    return rel * in_play_j + K.GAS_ENERGY_TOLERANCE * gas_j
+        rel += guard.RECONTACT_TOLERANCE * (scenario.contact_damping * MAX_SUBSTEP_S / mu) ** 2
+    return rel * in_play_j + guard.GAS_ENERGY_TOLERANCE * gas_j
 
 
 def _guard_reason(bits: int, out: np.ndarray, state: np.ndarray, prm: np.ndarray) -> str:
     """What the physical guard found in one row, in words."""
     reasons = []
-    if bits & K.GUARD_NEGATIVE_GAS:
+    if bits & guard.GUARD_NEGATIVE_GAS:
         reasons.append(f"gas masses {state[S_M1]:.3g}, {state[S_M2]:.3g} kg and temperatures {state[S_T1]:.3g}, "
                        f"{state[S_T2]:.3g} K (top, bottom) must stay positive")
-    if bits & K.GUARD_ENERGY:
+    if bits & guard.GUARD_ENERGY:
         reasons.append(f"the energy balance is off by {out[K.O_ENERGY_RESIDUAL]:.3g} J, more than its tolerance "
                        f"{prm[P_ETOL]:.3g} J (energy_tolerance_j)")
-    if bits & K.GUARD_SUBSTEP_CAP:
+    if bits & guard.GUARD_SUBSTEP_CAP:
         reasons.append("the state needs more RK4 sub-steps than the cap allows")
     return "; ".join(reasons)
 
@@ -230,7 +232,7 @@ class AbsorberBatch:
         row[P_ERR_CAP] = self.reward_params.error_cap
         self.prm[i] = row
         self.state[i] = initial_state(self.absorber, scenario.velocity, row[P_VEL2_0])
-        self.prm[i, P_E0] = K.energy_total(self.state[i], row)
+        self.prm[i, P_E0] = guard.energy_total(self.state[i], row)
         self.prm[i, P_ETOL] = energy_tolerance_j(self.absorber, scenario)
         self.area[i] = 0.0
         self.scenarios[i] = scenario

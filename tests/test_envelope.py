@@ -23,6 +23,7 @@ from envelope_fuzz import ABSORBER, GAS_ENERGY0_J, MASS_MIN_KG, OUTSIDE, case, d
 import impact_gym
 from impact_gym import envelope as E
 from impact_gym.config import EnvConfig
+from impact_gym.physics import guard, substeps
 from impact_gym.physics import kernel as K
 from impact_gym.physics.params import ABSORBER_RANGES, P_DAMP, P_E0, P_ETOL, P_MASS1, P_STIFF
 from impact_gym.simulator import PhysicsGuardError
@@ -209,8 +210,8 @@ def _nominal_then(column: int, value: float, mass: float | None = None):
     prm[column] = value
     if mass is not None:
         prm[P_MASS1] = mass
-    prm[P_E0] = K.energy_total(sim.state[0], prm)
-    prm[P_ETOL] = K.ENERGY_TOLERANCE * 0.5 * prm[P_MASS1] * 5.0**2 + K.GAS_ENERGY_TOLERANCE * GAS_ENERGY0_J
+    prm[P_E0] = guard.energy_total(sim.state[0], prm)
+    prm[P_ETOL] = guard.ENERGY_TOLERANCE * 0.5 * prm[P_MASS1] * 5.0**2 + guard.GAS_ENERGY_TOLERANCE * GAS_ENERGY0_J
     return env, sim
 
 
@@ -238,10 +239,10 @@ def test_the_guard_flags_a_state_past_the_substep_cap() -> None:
     env, sim = _nominal_then(P_DAMP, 0.0)
     y, prm = sim.state[0].copy(), sim.prm[0].copy()
     prm[P_DAMP] = 1e12  # a rate of 2e11 1/s: 2e7 sub-steps wanted in 0.1 ms
-    assert K.substeps_needed(y, prm, 0.0, 1e-4, False)[0] > K.substep_cap(1e-4)
+    assert substeps.substeps_needed(y, prm, 0.0, 1e-4, False)[0] > substeps.substep_cap(1e-4)
     out = np.zeros(K.N_OUT)
     K.step_one(y, prm, 0.0, 1e-4, out)
-    assert int(out[K.O_GUARD]) & K.GUARD_SUBSTEP_CAP
+    assert int(out[K.O_GUARD]) & guard.GUARD_SUBSTEP_CAP
 
 
 def test_the_guard_is_quiet_on_valid_episodes_and_off_for_rows_without_a_tolerance() -> None:

@@ -424,7 +424,7 @@ def test_piston_pulled_back_past_the_top_stops_at_the_top_end() -> None:
     scenario = Scenario(mass=0.726, velocity=0.565, external_force=-423.0, second_mass=26.8, second_velocity=4.67,
                         second_time=10e-3)
     infos, final, states = run_env(scenario, [A_MAX])
-    top_margin = 0.25e-3  # the top chamber down to 0.25 mm of cylinder (kernel.top_position)
+    top_margin = 0.25e-3  # the top chamber down to 0.25 mm of cylinder (forces.top_position)
     top_pos = top_margin - ABSORBER.top_volume0_m3 / (math.pi * ABSORBER.piston_diameter_m**2 / 4)
     assert final["displacement"] <= top_pos < final["displacement"] + 0.5 * top_margin
     assert final["time"] < scenario.second_time and final["bottomed_out"]

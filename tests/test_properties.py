@@ -12,7 +12,7 @@ internal energy and the work the external force can do over the stroke):
   validated envelope (``impact_gym.envelope``) where it lies beyond one of its bounds, so the bounds are drawn
   often. Before the envelope (RK4 at rate * h = 1 for any disturbance) the hardest examples (a 0.2 kg object
   meeting a 15 kg one through a 7500 N s/m contact) lost ~1 % and needed 2e-2; the kernel's own guard now
-  refuses more than 1e-3 of the energy in play (``kernel.ENERGY_TOLERANCE``). Garbage (the 1e190 J of a
+  refuses more than 1e-3 of the energy in play (``guard.ENERGY_TOLERANCE``). Garbage (the 1e190 J of a
   diverged integration) fails it by far.
 - ``ENERGY_TOL_NOMINAL`` = 5e-5 at the default control period over a widened default range (1-20 kg,
   1-10 m/s, the paper's disturbances, contacts of the default kind, moved onto the envelope where beyond it);

@@ -28,6 +28,7 @@ from impact_gym.physics.params import (
     absorber_row,
     initial_state,
 )
+from impact_gym.physics.substeps import substep_count
 from impact_gym.realism_batch import derive_generator
 from impact_gym.sensors import gaussian
 from impact_gym.valve import _advance
@@ -436,8 +437,8 @@ def test_leak_counts_in_the_substep_bound() -> None:
     open_row, leak_row = absorber_row(absorber), absorber_row(absorber)
     open_row[P_MASS1] = leak_row[P_MASS1] = 5.0
     leak_row[P_LEAK_AREA] = 30e-6
-    assert K.substep_count(y, leak_row, 0.0, DT, False) == K.substep_count(y, open_row, 30e-6, DT, False)
-    assert K.substep_count(y, leak_row, 0.0, DT, False) > K.substep_count(y, open_row, 0.0, DT, False)
+    assert substep_count(y, leak_row, 0.0, DT, False) == substep_count(y, open_row, 30e-6, DT, False)
+    assert substep_count(y, leak_row, 0.0, DT, False) > substep_count(y, open_row, 0.0, DT, False)
 
 
 def test_leakage_in_the_env_and_its_energy_balance() -> None:

@@ -44,7 +44,7 @@ compress it by 1.2 mm (60 %, peak about 1.1e5 N), its secant stiffness at 10 % s
 ring of about 110 MPa compression modulus, hard polyurethane), and a 5 kg object touching it at 5 cm/s feels
 about 450 N. ``c_s = alpha k_s`` with ``alpha`` = 1.43 s/m: a coefficient of restitution of 0.5 at 1 m/s
 (polyurethane; for this law ``e`` depends only on ``alpha v_in``: 0.94 at 0.04 m/s, 0.21 at 4.6 m/s).
-Compressed to 80 % of its thickness (``kernel.crush_position``, 106 J stored) the stop is crushed and the
+Compressed to 80 % of its thickness (``forces.crush_position``, 106 J stored) the stop is crushed and the
 episode ends there (far outside the paper's cases: e.g. the default randomization's worst, 181 J into a
 wide-open valve).
 """
@@ -113,7 +113,7 @@ class AbsorberParams:
             raise ValueError(
                 f"AbsorberParams.laminar_pressure_ratio must be in [0.9, 1), got {self.laminar_pressure_ratio!r}"
             )
-        # The top end of the cylinder (``kernel.top_position``, where the top chamber is down to an eighth of the
+        # The top end of the cylinder (``forces.top_position``, where the top chamber is down to an eighth of the
         # end margin) must lie behind the piston's start, with room for a rebound.
         if self.top_volume0_m3 < self.piston_area_m2 * self.end_margin_m:
             raise ValueError(
@@ -169,7 +169,7 @@ P_FREF, P_TREF, P_EIMP, P_ERR_CAP = 20, 21, 22, 23
 P_BONDED = 24  # 1.0: the contact spring-damper also pulls once object II has arrived (Scenario.contact_bonded)
 P_STOP_K, P_STOP_C = 25, 26  # end stop: stiffness [N/m^1.5], mixed stiffness-damping coefficient [N s/m^2.5]
 P_CONTACT_EXP = 27  # contact law: 0 the linear spring-damper, n > 0 Hunt-Crossley k delta^n + c delta^n d(delta)/dt
-# The kernel's energy guard (``kernel.energy_total``): the episode's conserved total energy [J] and the largest
+# The kernel's energy guard (``guard.energy_total``): the episode's conserved total energy [J] and the largest
 # departure from it accepted [J] (0: no check, e.g. the controllers' prediction rows).
 P_E0, P_ETOL = 28, 29
 N_PARAMS = 30
@@ -181,6 +181,15 @@ N_ODE = 10  # integrated variables: the above
 S_TIME, S_SECOND_ACTIVE = 10, 11  # time since first contact [s]; 1.0 once object II has arrived
 S_STOP_KE = 12  # largest kinetic energy of the objects on arriving at the end stop [J] (-1: never arrived)
 N_STATE = 13
+
+# Column layout of the kernel's output row (one float64 row per environment, ``kernel.step_batch``), read by the env
+# and the harness.
+O_FORCE_ABS, O_FORCE_PNEU, O_FORCE_OPT, O_FORCE_CONTACT = 0, 1, 2, 3
+O_ACCEL1, O_ERR2_MEAN, O_PEAK_FORCE, O_KINETIC = 4, 5, 6, 7
+O_REACHED_END, O_N_SUBSTEPS, O_P1, O_P2 = 8, 9, 10, 11
+O_GAS_ENERGY, O_MASS_FLOW, O_FORCE_STOP = 12, 13, 14
+O_GUARD, O_ENERGY_RESIDUAL = 15, 16  # the physical guard's verdict (``guard.GUARD_*`` bits, 0: sound), E - E0 [J]
+N_OUT = 17
 
 
 def absorber_row(params: AbsorberParams) -> np.ndarray:
