@@ -460,7 +460,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:  # every I/O error (disk full, permissions, a file gone...): one line, and the way on
         print(f"impact-gym: error: {one_line(exc)}{_resume_hint(args)}", file=sys.stderr)
         return 2
-    except FloatingPointError as exc:  # the kernel refused a step (``simulator.PhysicsGuardError``): a bug to report
+    except FloatingPointError as exc:  # the kernel refused a step (``guard_errors.PhysicsGuardError``): a bug to report
         print(f"impact-gym: error: {one_line(exc)}{_resume_hint(args)}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:

@@ -46,8 +46,8 @@ from typing import Any
 
 import numpy as np
 
+from impact_gym.absorber_batch import AbsorberBatch
 from impact_gym.action import action_to_area
-from impact_gym.simulator import AbsorberBatch
 from impact_gym.valve import FAULT_STUCK
 
 from .oracle import (

@@ -28,7 +28,7 @@ sys.path.insert(0, str(REPO / "tests"))  # the draws and the episode check
 from envelope_fuzz import case, draw_outside, run_checked  # noqa: E402
 
 from impact_gym.config import EnvConfig  # noqa: E402
-from impact_gym.simulator import PhysicsGuardError  # noqa: E402
+from impact_gym.guard_errors import PhysicsGuardError  # noqa: E402
 
 
 def inside(seeds: range) -> dict:

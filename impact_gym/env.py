@@ -8,11 +8,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .absorber_batch import AbsorberBatch
 from .action import action_to_area
 from .config import DEFAULT_CONTROL_PERIOD_S, DEFAULT_MAX_EPISODE_TIME_S, EnvConfig
+from .env_facts import AbsorberEnvFacts
 from .observation import observation_space
 from .scenario import Scenario
-from .simulator import AbsorberBatch, AbsorberEnvFacts
 
 
 def validate_actions(action: Any, n: int, vector: bool = False) -> np.ndarray:

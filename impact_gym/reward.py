@@ -59,7 +59,7 @@ def reference_time_s(stroke_m: float, velocity_m_s: float) -> float:
     return stroke_m / velocity_m_s
 
 
-# The reward's pure functions, compiled so that the simulator's batch loop (``simulator._post_step``) calls
+# The reward's pure functions, compiled so that the simulator's batch loop (``absorber_batch._post_step``) calls
 # them per row; they are as callable from Python, e.g. by a harness re-scoring a trace. The squared tracking
 # error itself, clipped at ``error_cap`` and averaged over the sub-steps, comes from the kernel (``O_ERR2_MEAN``).
 

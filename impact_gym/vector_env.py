@@ -29,12 +29,13 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .absorber_batch import AbsorberBatch
 from .action import action_to_area
 from .config import DEFAULT_CONTROL_PERIOD_S, DEFAULT_MAX_EPISODE_TIME_S, EnvConfig
 from .env import validate_actions
+from .env_facts import AbsorberEnvFacts
 from .observation import observation_space
 from .scenario import Scenario
-from .simulator import AbsorberBatch, AbsorberEnvFacts
 
 PARALLEL_MIN_ENVS = 64  # below this, threading overhead outweighs the gain of the parallel kernel
 

@@ -124,7 +124,7 @@ def valve(signal: str, rng: np.random.Generator) -> float:
 def run_checked(scenario: dict, signal: str, control_period_s: float, max_time_s: float, seed: int) -> Episode:
     """One episode, asserting finiteness, positivity and mass conservation at every step; the energy residual
     from ``info`` and the state. The kernel's guard stays on: a refused step raises (``PhysicsGuardError``)."""
-    from impact_gym.simulator import energy_tolerance_j
+    from impact_gym.guard_errors import energy_tolerance_j
 
     env = gym.make(impact_gym.ENV_ID, control_period_s=control_period_s, max_episode_time_s=max_time_s)
     _, info = env.reset(seed=seed, options={"scenario": scenario})

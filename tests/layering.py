@@ -25,11 +25,13 @@ PACKAGE_DIRS: dict[str, str] = {"impact_gym": "impact_gym", "impact_gym.baseline
 _G, _B, _A = "impact_gym", "impact_gym.baselines", "impact_gym.agents"
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("files", (f"{_G}.fileio", f"{_G}.coerce", f"{_G}.jit_cache")),
-    ("physics", (f"{_G}.physics", f"{_G}.physics.flow", f"{_G}.physics.kernel", f"{_G}.physics.params")),
+    ("physics", (f"{_G}.physics", f"{_G}.physics.params", f"{_G}.physics.gas", f"{_G}.physics.flow",
+                 f"{_G}.physics.forces", f"{_G}.physics.substeps", f"{_G}.physics.guard", f"{_G}.physics.kernel")),
     ("scenario and reward", (f"{_G}.scenario", f"{_G}.envelope", f"{_G}.reward", f"{_G}.observation",
                              f"{_G}.action")),
     ("envs", (_G, f"{_G}.config", f"{_G}.realism", f"{_G}.realism_fields", f"{_G}.realism_batch", f"{_G}.sensors",
-              f"{_G}.valve", f"{_G}.simulator", f"{_G}.env", f"{_G}.vector_env", f"{_G}.rendering")),
+              f"{_G}.valve", f"{_G}.guard_errors", f"{_G}.absorber_batch", f"{_G}.env_facts", f"{_G}.env",
+              f"{_G}.vector_env", f"{_G}.rendering")),
     ("controllers", (_B, f"{_B}.base", f"{_B}.eppc", f"{_B}.contact_fit", f"{_B}.eppc_contact", f"{_B}.hpc",
                      f"{_B}.passive", f"{_B}.oracle", f"{_B}.oracle_realism", f"{_B}.controllers")),
     ("evaluation", (f"{_B}.suites", f"{_B}.episode", f"{_B}.oracle_reference", f"{_B}.journal", f"{_B}.runfiles",

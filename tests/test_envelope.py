@@ -23,10 +23,10 @@ from envelope_fuzz import ABSORBER, GAS_ENERGY0_J, MASS_MIN_KG, OUTSIDE, case, d
 import impact_gym
 from impact_gym import envelope as E
 from impact_gym.config import EnvConfig
+from impact_gym.guard_errors import PhysicsGuardError
 from impact_gym.physics import guard, substeps
 from impact_gym.physics import kernel as K
 from impact_gym.physics.params import ABSORBER_RANGES, P_DAMP, P_E0, P_ETOL, P_MASS1, P_STIFF
-from impact_gym.simulator import PhysicsGuardError
 
 CONFIG = EnvConfig.build()
 
@@ -270,7 +270,7 @@ def test_the_guard_is_quiet_on_valid_episodes_and_off_for_rows_without_a_toleran
 def test_cli_refuses_a_bad_scenario_file_and_reports_a_guard_refusal_in_one_line(tmp_path, monkeypatch,
                                                                                  capsys) -> None:
     from baselines.cli import main
-    from impact_gym.simulator import AbsorberBatch
+    from impact_gym.absorber_batch import AbsorberBatch
 
     bad = tmp_path / "bad.json"
     bad.write_text('[{"mass": 5.0, "velocity": 1e-170}]')

@@ -17,11 +17,11 @@ import pytest
 import reference as ref
 
 import impact_gym
+from impact_gym.absorber_batch import AbsorberBatch
 from impact_gym.physics import kernel as K
 from impact_gym.physics.flow import flow_function, laminar_conductance, mass_flow
 from impact_gym.physics.params import N_ODE, S_M1, S_M2, S_W_CONTACT, S_W_DIST, AbsorberParams
 from impact_gym.scenario import PRESETS, Scenario
-from impact_gym.simulator import AbsorberBatch
 
 ABSORBER = AbsorberParams()
 DT = 1e-4  # default control period [s]

@@ -1,7 +1,7 @@
 """The physical guard at the end of every control step: a finite state can still be garbage.
 
 RK4 past its stability limit diverges without overflowing (-1.3e9 K, 1.9e10 J out of a 0.005 J impact), so
-besides finiteness ``check`` refuses the step (the env raises ``simulator.PhysicsGuardError``) when the gas
+besides finiteness ``check`` refuses the step (the env raises ``guard_errors.PhysicsGuardError``) when the gas
 masses or temperatures are not positive, when the energy balance of Eq. (21) (``energy_total`` against its
 initial value ``P_E0``) is off by more than ``P_ETOL``, or when the state needed more sub-steps than
 ``substeps.substep_cap``. ``kernel.step_batch`` returns how many rows failed it (``row_failed``: also any
@@ -42,7 +42,7 @@ GUARD_SUBSTEP_CAP = 1  # the state needed more sub-steps than ``substeps.substep
 GUARD_NEGATIVE_GAS = 2  # a gas mass or temperature is at or below its floor (the floors would hide it)
 GUARD_ENERGY = 4  # the total energy (``energy_total``) departs from its initial value by more than ``P_ETOL``
 # ``P_ETOL`` = ENERGY_TOLERANCE * (E_imp + |F_ext| L) + GAS_ENERGY_TOLERANCE * U_gas0, and for the unilateral
-# linear contact RECONTACT_TOLERANCE * z^2 (E_imp + |F_ext| L) (``simulator.energy_tolerance_j``). Measured on
+# linear contact RECONTACT_TOLERANCE * z^2 (E_imp + |F_ext| L) (``guard_errors.energy_tolerance_j``). Measured on
 # valid episodes (docs/envelope.md): at most 3.4e-5 of E_imp + |F_ext| L over the paper presets and 1000 draws of
 # the default randomization (a re-contact of the unilateral linear contact inside a sub-step, where its force
 # jumps from 0 to c_c v), about 1e-4 at the edges of the envelope, up to 0.03 z^2 for such a re-contact

@@ -3,17 +3,18 @@
 ``AbsorberBatch`` owns the float64 kernel state of ``n`` absorbers and turns it into what the envs return:
 float32 observations (sensor model of ``observation.py``), rewards (``reward.py``), episode flags and the
 physical quantities of ``info``. The single env is a batch of width one, so both envs run the same code
-path and agree bit for bit on the same seeds.
+path and agree bit for bit on the same seeds. A step the kernel's guard refuses is rolled back and raised
+(``guard_errors.py``); what the envs expose about themselves is ``env_facts.py``.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 from numba import njit
 
+from .guard_errors import PhysicsGuardError, energy_tolerance_j, guard_reason
 from .observation import N_OBS, encode_value
 from .physics import guard
 from .physics import kernel as K
@@ -37,8 +38,6 @@ from .physics.params import (
     P_T_CONTACT,
     P_TREF,
     P_VEL2_0,
-    S_M1,
-    S_M2,
     S_SECOND_ACTIVE,
     S_STOP_KE,
     S_T1,
@@ -51,7 +50,6 @@ from .physics.params import (
     absorber_row,
     initial_state,
 )
-from .physics.substeps import MAX_SUBSTEP_S
 from .realism import RealismParams
 from .realism_batch import RealismBatch
 from .reward import (
@@ -65,46 +63,6 @@ from .reward import (
 from .scenario import Scenario
 
 EQUIVALENT_MASS_LIMIT_KG = 1e6  # |M_eq| passes through infinity when the acceleration changes sign
-
-
-class PhysicsGuardError(FloatingPointError):
-    """The kernel's physical guard refused a step (``physics.guard.GUARD_*``): a state it cannot integrate soundly."""
-
-
-def energy_tolerance_j(absorber: AbsorberParams, scenario: Scenario) -> float:
-    """The energy guard's tolerance [J] (``physics.guard.ENERGY_TOLERANCE``), measured in docs/envelope.md:
-
-    - ``ENERGY_TOLERANCE`` of the energy in play, the impact energy plus the most work the external force can do
-      along the cylinder (``|F_ext| (V1_0 + V2_0) / A``);
-    - ``GAS_ENERGY_TOLERANCE`` of the gas's initial internal energy (RK4's error on the gas's own energy, which
-      dominates for impacts of millijoules: 94 J of gas in Table 2's absorber);
-    - for the unilateral linear contact with damping, ``RECONTACT_TOLERANCE z^2`` of the energy in play, with
-      ``z = c_c MAX_SUBSTEP_S / mu``: its force jumps from 0 to ``c_c`` times the closing speed when the objects
-      meet again inside a sub-step (no event there, unlike the first arrival), an error measured at up to
-      0.03 z^2 of the energy in play (a light object thrown back into a heavy one).
-    """
-    length_m = (absorber.top_volume0_m3 + absorber.bottom_volume0_m3) / absorber.piston_area_m2
-    gas_j = absorber.pressure0_pa * (absorber.top_volume0_m3 + absorber.bottom_volume0_m3) / (absorber.kappa - 1.0)
-    in_play_j = scenario.impact_energy_j + abs(scenario.external_force) * length_m
-    rel = guard.ENERGY_TOLERANCE
-    if scenario.has_second_impact and scenario.contact_law == "linear" and not scenario.contact_bonded:
-        mu = scenario.mass * scenario.second_mass / (scenario.mass + scenario.second_mass)
-        rel += guard.RECONTACT_TOLERANCE * (scenario.contact_damping * MAX_SUBSTEP_S / mu) ** 2
-    return rel * in_play_j + guard.GAS_ENERGY_TOLERANCE * gas_j
-
-
-def _guard_reason(bits: int, out: np.ndarray, state: np.ndarray, prm: np.ndarray) -> str:
-    """What the physical guard found in one row, in words."""
-    reasons = []
-    if bits & guard.GUARD_NEGATIVE_GAS:
-        reasons.append(f"gas masses {state[S_M1]:.3g}, {state[S_M2]:.3g} kg and temperatures {state[S_T1]:.3g}, "
-                       f"{state[S_T2]:.3g} K (top, bottom) must stay positive")
-    if bits & guard.GUARD_ENERGY:
-        reasons.append(f"the energy balance is off by {out[K.O_ENERGY_RESIDUAL]:.3g} J, more than its tolerance "
-                       f"{prm[P_ETOL]:.3g} J (energy_tolerance_j)")
-    if bits & guard.GUARD_SUBSTEP_CAP:
-        reasons.append("the state needs more RK4 sub-steps than the cap allows")
-    return "; ".join(reasons)
 
 
 @njit(cache=True)
@@ -310,7 +268,7 @@ class AbsorberBatch:
             )
         bad = np.flatnonzero(self.out[:, K.O_GUARD] != 0.0)
         i = bad[0]
-        reason = _guard_reason(int(self.out[i, K.O_GUARD]), self.out[i], self.state[i], self.prm[i])
+        reason = guard_reason(int(self.out[i, K.O_GUARD]), self.out[i], self.state[i], self.prm[i])
         raise PhysicsGuardError(
             f"impact-gym kernel: physical guard refused the step of env(s) {bad.tolist()} at t = "
             f"{self.state[i, S_TIME]:.6g} s: {reason}; "
@@ -401,33 +359,3 @@ class AbsorberBatch:
             "impact_energy": e_imp.copy(),
             "valve_travel": self.valve_travel.copy(),
         }
-
-
-class AbsorberEnvFacts:
-    """What both envs expose about themselves (``config`` and ``_sim`` are set by the env).
-
-    ``absorber``, ``valve_area_max`` and ``control_period_s`` are the absorber's design: public facts a
-    controller may use. ``simulator`` is the kernel batch behind the env: privileged (oracle, harness).
-    """
-
-    config: Any
-    _sim: AbsorberBatch
-
-    @property
-    def absorber(self) -> AbsorberParams:
-        return self.config.absorber
-
-    @property
-    def valve_area_max(self) -> float:
-        """Largest valve opening A_max [m^2]."""
-        return self.config.absorber.valve_area_max_m2
-
-    @property
-    def control_period_s(self) -> float:
-        """Control period [s]: how long each action holds the valve."""
-        return self.config.control_period_s
-
-    @property
-    def simulator(self) -> AbsorberBatch:
-        """The kernel batch behind this env (privileged)."""
-        return self._sim
