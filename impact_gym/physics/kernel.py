@@ -25,6 +25,12 @@ Integration: classic RK4 with sub-steps inside each control step, as many as ``s
 for. The arrival of object II is an event: the step is split there. The integration stops where the stop would
 be crushed (``forces.crush_position``) and at the top end of the cylinder (``forces.top_position``).
 
+The reward's tracking error stays here, on purpose: ``_observe`` evaluates the clipped normalised squared error
+against Eq. (29) at every sub-step and ``step_one`` integrates it over the sub-steps (trapezoid, ``O_ERR2_MEAN``),
+which is the reward's definition; only the kernel has the sub-step states, and the same error from the control
+step's ends would be another reward (docs/physics.md, "Why part of the reward stays in the kernel"). Hence the
+two reward columns of the parameter row, ``P_FREF`` and ``P_ERR_CAP``.
+
 Nothing here produces NaN or inf for any valve signal: volumes, masses and temperatures are floored before
 they divide (``gas.py``), pressure ratios are clipped to [0, 1] (``flow.py``). Nor finite garbage: every control
 step ends with the physical guard (``guard.check``), and ``step_batch`` returns how many rows failed it (or are
