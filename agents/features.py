@@ -57,7 +57,18 @@ from impact_gym.action import fraction_to_action
 from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
 from impact_gym.observation import N_OBS, observation_to_si
 from impact_gym.physics.flow import mass_flow
-from impact_gym.physics.params import AbsorberParams
+from impact_gym.physics.params import (
+    G_AREA,
+    G_CD,
+    G_KAPPA,
+    G_R,
+    G_RLAM,
+    G_V1_0,
+    G_V2_0,
+    N_GAS,
+    AbsorberParams,
+    gas_model_constants,
+)
 
 #: Feature sets and how many features each appends to the 9 sensor channels.
 FEATURE_SETS: dict[str, int] = {"basic": 5, "model": 6, "eppc": 7, "eppc-robust": 7}
@@ -80,7 +91,8 @@ def feature_width(feature_set: str | None) -> int:
 def _hold_area(u: np.ndarray, v: np.ndarray, p1: np.ndarray, p2: np.ndarray, t1: np.ndarray, t2: np.ndarray,
                c: np.ndarray) -> np.ndarray:
     """Valve area [m^2] with dF_p/dt = 0 (module docstring), elementwise; ``c`` from ``_model_constants``."""
-    area, v1_0, v2_0, kappa, gas_r, cd, r_lam, limit = c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7]
+    area, v1_0, v2_0, kappa, gas_r = c[G_AREA], c[G_V1_0], c[G_V2_0], c[G_KAPPA], c[G_R]
+    cd, r_lam, limit = c[G_CD], c[G_RLAM], c[N_GAS]
     out = np.zeros(u.shape[0])
     for i in range(u.shape[0]):
         if not (v[i] > 0.0 and p2[i] >= p1[i] and p1[i] > 0.0 and t1[i] > 0.0 and t2[i] > 0.0):
@@ -94,9 +106,8 @@ def _hold_area(u: np.ndarray, v: np.ndarray, p1: np.ndarray, p2: np.ndarray, t1:
 
 
 def _model_constants(absorber: AbsorberParams) -> np.ndarray:
-    return np.array([absorber.piston_area_m2, absorber.top_volume0_m3, absorber.bottom_volume0_m3,
-                     absorber.kappa, absorber.gas_constant_j_kgk, absorber.discharge_coefficient,
-                     absorber.laminar_pressure_ratio, absorber.valve_area_max_m2])
+    """The nominal gas model's constants (``params.gas_model_constants``, layout ``G_*``), then ``A_max`` [m^2]."""
+    return np.append(gas_model_constants(absorber), absorber.valve_area_max_m2)
 
 
 def hold_area(si: np.ndarray, absorber: AbsorberParams) -> np.ndarray:

@@ -16,6 +16,14 @@ from numba import njit
 from impact_gym.physics.flow import mass_flow
 from impact_gym.physics.kernel import N_OUT, O_FORCE_PNEU, step_one
 from impact_gym.physics.params import (
+    G_AREA,
+    G_CD,
+    G_KAPPA,
+    G_R,
+    G_RLAM,
+    G_V1_0,
+    G_V2_0,
+    N_GAS,
     N_STATE,
     P_MASS1,
     S_M1,
@@ -26,10 +34,12 @@ from impact_gym.physics.params import (
     S_U2,
     S_V1,
     AbsorberParams,
+    gas_model_constants,
 )
 
-# Layout of the constant model vector ``c`` (nominal absorber and controller settings), built once.
-C_AREA, C_V1_0, C_V2_0, C_KAPPA, C_R, C_CD, C_RLAM = 0, 1, 2, 3, 4, 5, 6
+# Layout of the constant model vector ``c`` (nominal absorber and controller settings), built once: the nominal
+# gas model's constants first (``params.gas_model_constants``, layout ``G_*``), then the controller's.
+C_AREA, C_V1_0, C_V2_0, C_KAPPA, C_R, C_CD, C_RLAM = G_AREA, G_V1_0, G_V2_0, G_KAPPA, G_R, G_CD, G_RLAM
 C_AMAX, C_STROKE, C_DT, C_MU_MIN, C_F_MIN, C_V_STOP, C_RATE, C_HORIZON = 7, 8, 9, 10, 11, 12, 13, 14
 N_C = 15
 
@@ -463,13 +473,7 @@ def model_constants(
 ) -> np.ndarray:
     """The constant vector ``c`` of the compiled steps (layout ``C_*``) from the nominal absorber (SI)."""
     c = np.zeros(N_C)
-    c[C_AREA] = absorber.piston_area_m2
-    c[C_V1_0] = absorber.top_volume0_m3
-    c[C_V2_0] = absorber.bottom_volume0_m3
-    c[C_KAPPA] = absorber.kappa
-    c[C_R] = absorber.gas_constant_j_kgk
-    c[C_CD] = absorber.discharge_coefficient
-    c[C_RLAM] = absorber.laminar_pressure_ratio
+    c[:N_GAS] = gas_model_constants(absorber)
     c[C_AMAX] = valve_area_max_m2
     c[C_STROKE] = absorber.stop_position_m - stroke_margin_m
     c[C_DT] = control_period_s

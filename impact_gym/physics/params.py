@@ -192,18 +192,35 @@ O_GUARD, O_ENERGY_RESIDUAL = 15, 16  # the physical guard's verdict (``guard.GUA
 N_OUT = 17
 
 
+#: The nominal gas model's constants: the ``AbsorberParams`` fields every gas model reads (the kernel, EPPC's
+#: prediction, the agents' hold opening), each with its column of the kernel's parameter row. Their order is the
+#: layout ``G_*`` of ``gas_model_constants``, which EPPC's constant vector ``c`` and the agents' hold-area model
+#: start with; the kernel's row takes them from the same list (``absorber_row``). Values are copied, never
+#: computed, so every layout holds the same float64 numbers.
+GAS_MODEL_FIELDS: tuple[tuple[str, int], ...] = (
+    ("piston_area_m2", P_AREA),
+    ("top_volume0_m3", P_VOL1_0),
+    ("bottom_volume0_m3", P_VOL2_0),
+    ("kappa", P_KAPPA),
+    ("gas_constant_j_kgk", P_R),
+    ("discharge_coefficient", P_CD),
+    ("laminar_pressure_ratio", P_RLAM),
+)
+G_AREA, G_V1_0, G_V2_0, G_KAPPA, G_R, G_CD, G_RLAM = range(7)
+N_GAS = len(GAS_MODEL_FIELDS)
+
+
+def gas_model_constants(params: AbsorberParams) -> np.ndarray:
+    """The nominal gas model's constants ``(A [m^2], V1_0, V2_0 [m^3], kappa, R [J/(kg K)], Cd, r_lam)`` (``G_*``)."""
+    return np.array([getattr(params, name) for name, _ in GAS_MODEL_FIELDS], dtype=np.float64)
+
+
 def absorber_row(params: AbsorberParams) -> np.ndarray:
     """The absorber part of a kernel parameter row (scenario columns left at zero)."""
     row = np.zeros(N_PARAMS)
-    row[P_AREA] = params.piston_area_m2
-    row[P_VOL1_0] = params.top_volume0_m3
-    row[P_VOL2_0] = params.bottom_volume0_m3
+    row[[column for _, column in GAS_MODEL_FIELDS]] = gas_model_constants(params)
     row[P_STROKE] = params.stroke_m
     row[P_END] = params.end_margin_m
-    row[P_KAPPA] = params.kappa
-    row[P_R] = params.gas_constant_j_kgk
-    row[P_CD] = params.discharge_coefficient
-    row[P_RLAM] = params.laminar_pressure_ratio
     row[P_STOP_K] = params.stop_stiffness_n_m
     row[P_STOP_C] = params.stop_damping_n_s_m2
     return row
