@@ -51,7 +51,7 @@ from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
 from impact_gym.observation import N_OBS, OBS_SCALES, observation_to_si
 from impact_gym.physics.params import AbsorberParams
 
-from .features import absorber_features, eppc_opening, hold_area
+from .features import absorber_features, chamber_volumes_at, eppc_opening, hold_area
 
 VALVE_CHANNEL = 7
 VALVE_ACTIONS = ("absolute", "hold", "rate", "eppc-residual", "eppc-robust-residual")
@@ -93,8 +93,7 @@ def rate_action(b: np.ndarray, raw_obs: np.ndarray, absorber: AbsorberParams) ->
     f_p, target = feats[:, 9] * 1e3, feats[:, 12] * 1e3  # [N], columns of the basic set (module table there)
     u, v, p1, p2 = si[:, 0], si[:, 1], si[:, 3], si[:, 4]
     area = absorber.piston_area_m2
-    vol1 = np.maximum(absorber.top_volume0_m3 + area * u, 1e-12)
-    vol2 = np.maximum(absorber.bottom_volume0_m3 - area * u, 1e-12)
+    vol1, vol2 = chamber_volumes_at(u, absorber)
     r_closed = absorber.kappa * area * area * v * (p2 / vol2 + p1 / vol1)  # [N/s]
     scale = np.maximum(np.maximum(f_p, target), RATE_FORCE_FLOOR_N) / RATE_TIME_S
     rate = np.where(b >= 0.0, (1.0 - 2.0 * b) * scale, scale - b * np.maximum(r_closed - scale, 0.0))

@@ -57,6 +57,7 @@ from impact_gym.action import fraction_to_action
 from impact_gym.config import DEFAULT_CONTROL_PERIOD_S
 from impact_gym.observation import N_OBS, observation_to_si
 from impact_gym.physics.flow import mass_flow
+from impact_gym.physics.gas import VOLUME_FLOOR_M3, chamber_volumes
 from impact_gym.physics.params import (
     G_AREA,
     G_CD,
@@ -97,8 +98,7 @@ def _hold_area(u: np.ndarray, v: np.ndarray, p1: np.ndarray, p2: np.ndarray, t1:
     for i in range(u.shape[0]):
         if not (v[i] > 0.0 and p2[i] >= p1[i] and p1[i] > 0.0 and t1[i] > 0.0 and t2[i] > 0.0):
             continue
-        vol1 = max(v1_0 + area * u[i], 1e-12)
-        vol2 = max(v2_0 - area * u[i], 1e-12)
+        vol1, vol2 = chamber_volumes(u[i], area, v1_0, v2_0, VOLUME_FLOOR_M3, VOLUME_FLOOR_M3)
         q = area * v[i] * (p2[i] / vol2 + p1[i] / vol1) / (gas_r * t2[i] * (1.0 / vol1 + 1.0 / vol2))
         q_unit, _ = mass_flow(1.0, p1[i], t1[i], p2[i], t2[i], kappa, gas_r, cd, r_lam)
         out[i] = limit if q >= limit * q_unit else q / q_unit
@@ -108,6 +108,20 @@ def _hold_area(u: np.ndarray, v: np.ndarray, p1: np.ndarray, p2: np.ndarray, t1:
 def _model_constants(absorber: AbsorberParams) -> np.ndarray:
     """The nominal gas model's constants (``params.gas_model_constants``, layout ``G_*``), then ``A_max`` [m^2]."""
     return np.append(gas_model_constants(absorber), absorber.valve_area_max_m2)
+
+
+@njit(cache=True)
+def _chamber_volumes(u: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    vol1, vol2 = np.empty(u.shape[0]), np.empty(u.shape[0])
+    for i in range(u.shape[0]):
+        vol1[i], vol2[i] = chamber_volumes(u[i], c[G_AREA], c[G_V1_0], c[G_V2_0], VOLUME_FLOOR_M3, VOLUME_FLOOR_M3)
+    return vol1, vol2
+
+
+def chamber_volumes_at(u: np.ndarray, absorber: AbsorberParams) -> tuple[np.ndarray, np.ndarray]:
+    """The chambers' volumes [m^3] ``(n,)`` at measured displacements ``u`` [m] ``(n,)`` (nominal absorber, the
+    kernel's ``gas.chamber_volumes``)."""
+    return _chamber_volumes(np.ascontiguousarray(u, dtype=np.float64), _model_constants(absorber))
 
 
 def hold_area(si: np.ndarray, absorber: AbsorberParams) -> np.ndarray:

@@ -45,6 +45,7 @@ import math
 from typing import Any
 
 from impact_gym.physics.flow import mass_flow
+from impact_gym.physics.gas import VOLUME_FLOOR_M3, chamber_volumes
 from impact_gym.physics.params import AbsorberParams
 
 from .base import Controller
@@ -130,8 +131,8 @@ class HPC(Controller):
         p1, p2 = max(m["pressure_top_pa"], PRESSURE_FLOOR_PA), max(m["pressure_bottom_pa"], PRESSURE_FLOOR_PA)
         t1 = max(m["temperature_top_k"], TEMPERATURE_FLOOR_K)
         t2 = max(m["temperature_bottom_k"], TEMPERATURE_FLOOR_K)
-        vol1 = max(ab.top_volume0_m3 + area * u, 1e-12)
-        vol2 = max(ab.bottom_volume0_m3 - area * u, area * ab.end_margin_m * 0.5)
+        vol1, vol2 = chamber_volumes(u, area, ab.top_volume0_m3, ab.bottom_volume0_m3, VOLUME_FLOOR_M3,
+                                     area * ab.end_margin_m * 0.5)
         q, t_up = mass_flow(area_m2, p1, t1, p2, t2, ab.kappa, ab.gas_constant_j_kgk, ab.discharge_coefficient,
                             ab.laminar_pressure_ratio)
         return p1, p2, vol1, vol2, q, t_up

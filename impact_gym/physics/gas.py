@@ -19,9 +19,18 @@ TEMPERATURE_FLOOR_K = 1.0
 
 
 @njit(cache=True, inline="always")
+def chamber_volumes(u1: float, area_m2: float, top_volume0_m3: float, bottom_volume0_m3: float, top_floor_m3: float,
+                    bottom_floor_m3: float) -> tuple[float, float]:
+    """Volumes [m^3] of the top and bottom chambers with the piston at ``u1`` [m] (Eq. 52), floored.
+
+    The one chamber-volume model: the kernel (``VOLUME_FLOOR_M3`` both), and the controllers' and agents' nominal
+    gas models on measured displacements (HPC floors the bottom chamber at half the end margin's volume)."""
+    return max(top_volume0_m3 + area_m2 * u1, top_floor_m3), max(bottom_volume0_m3 - area_m2 * u1, bottom_floor_m3)
+
+
+@njit(cache=True, inline="always")
 def _volumes(u1: float, prm: np.ndarray) -> tuple[float, float]:
-    a = prm[P_AREA]
-    return max(prm[P_VOL1_0] + a * u1, VOLUME_FLOOR_M3), max(prm[P_VOL2_0] - a * u1, VOLUME_FLOOR_M3)
+    return chamber_volumes(u1, prm[P_AREA], prm[P_VOL1_0], prm[P_VOL2_0], VOLUME_FLOOR_M3, VOLUME_FLOOR_M3)
 
 
 @njit(cache=True, inline="always")
