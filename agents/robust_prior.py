@@ -4,11 +4,13 @@
 faults compensated) is the prior: per sub-env it keeps an estimator, updated once per decision from the
 measured observation and restarted with the episode, tuned (``EstimatorParams.from_realism``) to the
 *documented* nominal values of the episode's realism profile, never to its draws: what ``eppc-robust`` is
-given when the harness builds it for a track's env. The policy's output ``b`` in [-1, 1] is added to the
+given when the harness builds it for a track's env, but without its fail-safe opening bound
+(``failsafe_until_s=0``: the shipped ``pretrained-robust`` checkpoint was trained on the prior before the
+bound existed, and the prior stays that one). The policy's output ``b`` in [-1, 1] is added to the
 prior's command in valve-area space, ``A = clip(A_prior + b A_max, 0, A_max)``: ``b = 0`` is ``eppc-robust``
-to the bit (``tests/test_robust_prior.py``), ``b = -1`` always closes and ``b = 1`` always opens. The command
-actually sent is written back into the estimator's command history (its valve replicas identify the lag and
-faults from the commands), so the prior's estimate stays right when the policy overrides it.
+(its bound off) to the bit (``tests/test_robust_prior.py``), ``b = -1`` always closes and ``b = 1`` always
+opens. The command actually sent is written back into the estimator's command history (its valve replicas
+identify the lag and faults from the commands), so the prior's estimate stays right when the policy overrides it.
 
 The policy sees the prior's command: ``RobustPriorVec`` appends it to the raw observation as a 10th column
 (the action of the commanded area, in [-1, 1]), which the ``eppc-robust`` feature set
@@ -55,8 +57,9 @@ class RobustPrior:
             from impact_gym.baselines.eppc_robust import EPPCRobust
             from impact_gym.baselines.estimation import EstimatorParams
 
+            # The prior the shipped checkpoint was trained on: the fail-safe opening bound (added after it) off.
             ctrl = EPPCRobust(self.valve_area_max_m2, self.control_period_s, self.absorber,
-                              estimator=EstimatorParams.from_realism(realism))
+                              estimator=EstimatorParams.from_realism(realism), failsafe_until_s=0.0)
             self._by_profile[realism] = ctrl
         return ctrl
 

@@ -31,6 +31,18 @@ Per decision:
    own ``stroke_margin_m`` instead opens the valve at ``d - m``, with the object still moving: that is why a
    fixed stroke margin did not help.
 
+5. *Fail-safe opening bound* (``baselines.failsafe``). A valve can stick at whatever opening it holds, and a
+   controller cannot know when. While the realism profile says a valve can still stick (``failsafe_until_s``:
+   ``from_env`` sets the profile's latest fault time where it draws stuck valves, 20 ms on ``harsh``; 0, off, on
+   ``ideal`` and ``lab``) and no fault is detected, the command is at most the largest opening at which, stuck
+   from now on, the nominal model from the estimate stops the object before the stop's face less
+   ``failsafe_margin_sigmas`` displacement standard deviations (30), or arrives there with at most
+   ``failsafe_arrival_energy`` (0) of the first object's impact energy. Rollouts (0.5 ms RK4 steps) find it to
+   ``A_max / 64``, refreshed every ``failsafe_every`` (5) decisions while the command comes within 10 % of
+   ``A_max`` of it, else 4 times as rarely. After a detected stuck valve nothing is left to plan (the valve
+   ignores every command); a weakened valve needs no bound (less opening only raises the force).
+   ``memory["failsafe_bound"]`` is the bound [m^2] (-1: no opening is safe, then none is imposed; -2: none yet).
+
 On ideal sensors the estimator's measurement noise is at its floor, so its estimate is the measurement and
 ``eppc-robust`` makes EPPC's decisions. ``memory`` holds EPPC's entries (on the estimated state) and
 ``"valve_fault"``; ``controller.estimate(index)`` gives sub-env ``index``'s last estimate by name (``EST_NAMES``).
@@ -40,7 +52,10 @@ documented by the env's realism profile, never its draws), ``compensate_valve`` 
 sent as it is, for the ablation), ``terminal_margin_m`` (fixed part of the margin, >= 0 m and below half the
 stroke; 0 by default), ``terminal_margin_sigmas`` (the margin in displacement standard deviations, in [0, 1000];
 30 by default, chosen on the seed-9000 and seed-9100 development suites, not on the tracks) and
-``terminal_share`` (in (0, 1]; 0.5). ``memory["planned_stroke_end"]`` is the stroke end planned for [m].
+``terminal_share`` (in (0, 1]; 0.5). ``memory["planned_stroke_end"]`` is the stroke end planned for [m]. The
+fail-safe bound's (step 5): ``failsafe_until_s`` (in [0, 10] s; 0 when built directly, the profile's stuck
+window from ``from_env``), ``failsafe_every`` (integer in [1, 1000] decisions), ``failsafe_margin_sigmas`` (in
+[0, 1000]) and ``failsafe_arrival_energy`` (in [0, 1)).
 """
 
 from __future__ import annotations
@@ -52,12 +67,15 @@ import numpy as np
 from numba import njit
 
 from impact_gym.observation import OBS_FIELDS
+from impact_gym.physics.kernel import stop_face
 from impact_gym.physics.params import AbsorberParams
+from impact_gym.realism import RealismParams
 
 from .eppc import EPPC
 from .eppc_model import C_AMAX, C_STROKE, eppc_step
 from .estimated import EstimatedMixin
 from .estimation.estimator import (  # noqa: I001 - the compiled decision reads these entries
+    E_N,
     EST_A,
     EST_AMAX,
     EST_FAULT,
@@ -75,32 +93,60 @@ from .estimation.estimator import (  # noqa: I001 - the compiled decision reads 
     record_command,
 )
 from .estimation.mechanics import X_U
-from .estimation.valve_observer import FAULT_NAMES, FAULT_REDUCED, invert_valve
+from .estimation.valve_observer import FAULT_NAMES, FAULT_NONE, FAULT_REDUCED, invert_valve
+from .failsafe import UNKNOWN, refresh_bound
+
+# The fail-safe bound's state per sub-env: bound [m^2], decisions to its refresh, rollouts played for it, the
+# velocity at first contact [m/s].
+FS_BOUND, FS_AGE, FS_ROLLOUTS, FS_V0 = 0, 1, 2, 3
+FAILSAFE_TOL = 1.0 / 64.0  # the bound's resolution [A_max]
+FAILSAFE_GUARD = 0.1  # a command this far below the last bound [A_max] refreshes it only ``FAILSAFE_SLACK`` times
+FAILSAFE_SLACK = 4.0  # as rarely
 
 
 @njit(cache=True)
 def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt: float,
                     compensate: bool, stroke_end: float, margin: float, sigmas: float,
-                    share: float) -> tuple[float, float, float, float, float, int, int, float]:
-    """One decision (module docstring, steps 1-4) in one compiled call; ``a`` is ``StateEstimator.arrays``.
+                    share: float, fs: np.ndarray, fs_every: int, fs_until: float, fs_sigmas: float,
+                    fs_energy: float) -> tuple[float, float, float, float, float, int, int, float]:
+    """One decision (module docstring, steps 1-5) in one compiled call; ``a`` is ``StateEstimator.arrays``.
 
     ``stroke_end``: EPPC's stroke end ``d`` [m]; ``margin`` [m], ``sigmas`` and ``share``: the terminal margin's
-    parameters. Returns ``(command [m^2], M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], EPPC phase,
-    fault, planned stroke end [m])``.
+    parameters; ``fs``: the fail-safe bound's state of this sub-env (``FS_*``), ``fs_every`` its refresh period
+    [decisions] (0: off), ``fs_sigmas`` its margin in displacement standard deviations. Returns ``(command [m^2],
+    M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], EPPC phase, fault, planned stroke end [m])``.
     """
     estimate(z, a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12], a[13], a[14],
              a[15], a[16], a[17], a[18], a[19], a[20], a[21], a[22], a[23])
     e = a[23]
     fault = int(e[EST_FAULT])
+    sigma_u = math.sqrt(max(a[2][X_U, X_U], 0.0))
     c[C_AMAX] = e[EST_AMAX] if fault == FAULT_REDUCED else area_max
-    c[C_STROKE] = planned_stroke_end(e[EST_U], stroke_end, margin + sigmas * math.sqrt(max(a[2][X_U, X_U], 0.0)),
-                                     share)
+    c[C_STROKE] = planned_stroke_end(e[EST_U], stroke_end, margin + sigmas * sigma_u, share)
     area, m_raw, mu, f_star, beta, phase = eppc_step(e[EST_U], e[EST_V], e[EST_A], e[EST_P1], e[EST_P2], e[EST_T1],
                                                      e[EST_T2], e[EST_VALVE], c)
     wanted = max(area - e[EST_LEAK], 0.0)
     command = area
     if compensate:
         command, _ = invert_valve(wanted, e[EST_VALVE], e[EST_TAU], e[EST_RATE], area_max, dt)
+    n = a[0][E_N]
+    if n == 0.0:  # the episode's first decision
+        fs[FS_BOUND], fs[FS_AGE], fs[FS_V0] = UNKNOWN, 0.0, e[EST_V]
+    # Step 5: the fail-safe bound, while the valve may still stick and no fault is detected yet (after a
+    # detected fault the valve no longer does what it is told).
+    if fs_every > 0 and n * dt < fs_until and fault == FAULT_NONE:
+        # Refreshed every ``fs_every`` decisions while the command comes near it, else every ``FAILSAFE_SLACK``
+        # times as rarely (the bound falls fast while the gas is compressed behind a closed valve).
+        near = fs[FS_BOUND] < 0.0 or command > fs[FS_BOUND] - FAILSAFE_GUARD * area_max
+        if fs[FS_AGE] <= 0.0 and (near or fs[FS_AGE] <= (1.0 - FAILSAFE_SLACK) * fs_every):
+            fs[FS_BOUND], rollouts = refresh_bound(a[13], a[14], stop_face(a[14]) - fs_sigmas * sigma_u,
+                                                   math.sqrt(fs_energy) * fs[FS_V0], area_max,
+                                                   FAILSAFE_TOL * area_max, fs[FS_BOUND])
+            fs[FS_AGE] = fs_every
+            fs[FS_ROLLOUTS] += rollouts
+        fs[FS_AGE] -= 1.0
+        if fs[FS_BOUND] >= 0.0:
+            command = min(command, fs[FS_BOUND])
     command = min(max(command, 0.0), area_max)
     record_command(a[0], a[5], command)
     return command, m_raw, mu, f_star, beta, phase, fault, c[C_STROKE]
@@ -121,22 +167,42 @@ class EPPCRobust(EstimatedMixin, EPPC):
 
     def __init__(self, valve_area_max_m2: float, control_period_s: float, absorber: AbsorberParams | None = None,
                  terminal_margin_m: float = 0.0, terminal_margin_sigmas: float = 30.0, terminal_share: float = 0.5,
-                 **kwargs: Any) -> None:
+                 failsafe_until_s: float = 0.0, failsafe_every: int = 5, failsafe_margin_sigmas: float = 30.0,
+                 failsafe_arrival_energy: float = 0.0, **kwargs: Any) -> None:
         ab = absorber if absorber is not None else AbsorberParams()
         checks = (
             ("terminal_margin_m", terminal_margin_m, lambda x: 0.0 <= x < 0.5 * ab.stroke_m, "in [0, stroke / 2) m"),
             ("terminal_margin_sigmas", terminal_margin_sigmas, lambda x: 0.0 <= x <= 1000.0, "in [0, 1000]"),
             ("terminal_share", terminal_share, lambda x: 0.0 < x <= 1.0, "in (0, 1]"),
+            ("failsafe_until_s", failsafe_until_s, lambda x: 0.0 <= x <= 10.0, "in [0, 10] s"),
+            ("failsafe_margin_sigmas", failsafe_margin_sigmas, lambda x: 0.0 <= x <= 1000.0, "in [0, 1000]"),
+            ("failsafe_arrival_energy", failsafe_arrival_energy, lambda x: 0.0 <= x < 1.0, "in [0, 1)"),
         )
         for label, value, ok, rule in checks:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or not ok(value):
                 raise ValueError(f"{label} must be {rule}, got {value!r}")
+        if isinstance(failsafe_every, bool) or not isinstance(failsafe_every, int) or not 1 <= failsafe_every <= 1000:
+            raise ValueError(f"failsafe_every must be an integer in [1, 1000] decisions, got {failsafe_every!r}")
+        self.failsafe_until_s = float(failsafe_until_s)
+        self.failsafe_every = failsafe_every
+        self.failsafe_margin_sigmas = float(failsafe_margin_sigmas)
+        self.failsafe_arrival_energy = float(failsafe_arrival_energy)
+        self._failsafe: dict[int, np.ndarray] = {}
         self.terminal_margin_m = float(terminal_margin_m)
         self.terminal_margin_sigmas = float(terminal_margin_sigmas)
         self.terminal_share = float(terminal_share)
         self._stroke_end = ab.stop_position_m - float(kwargs.get("stroke_margin_m", 0.0))  # EPPC's target end
         super().__init__(valve_area_max_m2, control_period_s, absorber, **kwargs)
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> EPPCRobust:
+        """Built for ``env``; the fail-safe bound (unless given) over the window in which the env's realism profile
+        documents that a valve can stick (``stuck_window_s``)."""
+        if "failsafe_until_s" not in kwargs:
+            base = env.unwrapped if hasattr(env, "unwrapped") else env
+            kwargs["failsafe_until_s"] = stuck_window_s(base.config.realism)
+        return super().from_env(env, **kwargs)
 
     def _warm_up(self) -> None:
         """Compile (or load from numba's cache) the whole decision now, on a throw-away estimator."""
@@ -145,6 +211,7 @@ class EPPCRobust(EstimatedMixin, EPPC):
         z[8] = self.control_period_s
         self._decide_si(z, {}, -1)
         self._estimators.pop(-1, None)
+        self._failsafe.pop(-1, None)
 
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Valve command [m^2] for sub-env 0 from a decoded observation (``predict`` is the fast path)."""
@@ -153,17 +220,30 @@ class EPPCRobust(EstimatedMixin, EPPC):
     def _decide_si(self, z: np.ndarray, memory: dict[str, Any], index: int) -> float:
         """Valve command [m^2]: estimate, EPPC on the estimate, the valve's constraints (one compiled call)."""
         est = self._estimator_for(index)
+        fs = self._failsafe.get(index)
+        if fs is None:
+            fs = self._failsafe[index] = np.array([UNKNOWN, 0.0, 0.0, 0.0])
         command, m_raw, mu, f_star, beta, phase, fault, planned_end = robust_decision(
             z, est.arrays, self._c, self.valve_area_max_m2, self.control_period_s, self.compensate_valve,
-            self._stroke_end, self.terminal_margin_m, self.terminal_margin_sigmas, self.terminal_share)
+            self._stroke_end, self.terminal_margin_m, self.terminal_margin_sigmas, self.terminal_share, fs,
+            self.failsafe_every, self.failsafe_until_s, self.failsafe_margin_sigmas, self.failsafe_arrival_energy)
         self._record(memory, m_raw, mu, f_star, phase)
         memory["beta"] = beta
         memory["valve_fault"] = FAULT_NAMES[fault]
         memory["planned_stroke_end"] = planned_end
+        if self.failsafe_until_s > 0.0:
+            memory["failsafe_bound"] = fs[FS_BOUND]
         return command
 
     def areas(self, si: np.ndarray) -> np.ndarray:
         raise NotImplementedError("eppc-robust keeps a state per episode: call predict step by step")
+
+
+def stuck_window_s(realism: Any) -> float:
+    """Until when [s after first contact] a valve can stick under a realism profile (name, dict or
+    ``RealismParams``): its latest documented fault time if it draws stuck valves, else 0 (never)."""
+    rp = RealismParams.from_any(realism)
+    return float(rp.fault_time_s[1]) if rp.p_valve_stuck > 0.0 else 0.0
 
 
 #: The first contact's sample of the nominal impact (the warm-up compiles the estimator and the tracking branch).

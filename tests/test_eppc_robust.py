@@ -132,7 +132,7 @@ def test_terminal_margin_keeps_the_end_stop_out_of_the_peak() -> None:
     entry = random_suite(7, seed=500)[6]
     peaks, stop_shares = [], []
     for sigmas in (0.0, 30.0):
-        ctrl = make_controller("eppc-robust", env, terminal_margin_sigmas=sigmas)
+        ctrl = make_controller("eppc-robust", env, terminal_margin_sigmas=sigmas, failsafe_until_s=0.0)
         obs, _ = env.reset(seed=entry.seed, options={"scenario": entry.scenario})
         forces = []
         while True:

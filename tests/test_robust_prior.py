@@ -18,6 +18,9 @@ from impact_gym.agents.vec_adapter import NativeVecEnv
 from impact_gym.agents.zoo_config import load_hyperparams
 
 META = {"valve_action": "eppc-robust-residual", "features": "eppc-robust", "frame_stack": 2}
+#: eppc-robust as the prior is built: without the fail-safe opening bound, which eppc-robust has on harsh since
+#: after the shipped checkpoint was trained (``agents/robust_prior.py``).
+PRIOR_KWARGS = {"failsafe_until_s": 0.0}
 
 
 class Const:
@@ -41,7 +44,7 @@ def test_at_zero_the_agent_is_eppc_robust_in_the_harness(realism: str) -> None:
     env = gym.make(impact_gym.ENV_ID, realism=realism)
     agent = AgentController(Const(), dict(META))
     agent.set_realism(env.unwrapped.config.realism)
-    robust = make_controller("eppc-robust", env)
+    robust = make_controller("eppc-robust", env, **PRIOR_KWARGS)
     for name, seed in (("single-nominal", 3), ("double-10.4ms", 4)):
         ours = run_episode(env, agent, name, seed=seed).record
         theirs = run_episode(env, robust, name, seed=seed).record
@@ -61,7 +64,7 @@ def test_at_zero_a_batched_track_is_eppc_robust_per_episode() -> None:
     suite = track.suite(3)
     records = evaluate_batched(AgentController(Const(), dict(META)), suite, realism=track.realism)
     env = gym.make(impact_gym.ENV_ID, realism=track.realism)
-    robust = make_controller("eppc-robust", env)
+    robust = make_controller("eppc-robust", env, **PRIOR_KWARGS)
     for rec, e in zip(records, suite, strict=True):
         theirs = run_episode(env, robust, e.scenario, seed=e.seed).record
         assert rec["peak_force"] == pytest.approx(theirs["peak_force"], rel=1e-12)
@@ -146,5 +149,5 @@ def test_a_short_run_restores_and_is_scored_by_the_harness(tmp_path: Path) -> No
     assert policies_of(run)[0] == (0, PRIOR)
     prior = load_policy(run, PRIOR)
     prior.set_realism("harsh")
-    theirs = run_episode(env, make_controller("eppc-robust", env), "single-nominal", seed=2).record
+    theirs = run_episode(env, make_controller("eppc-robust", env, **PRIOR_KWARGS), "single-nominal", seed=2).record
     assert run_episode(env, prior, "single-nominal", seed=2).record["peak_force"] == theirs["peak_force"]
