@@ -23,9 +23,13 @@ Backends (``make_backend``):
   process only, which stops the pool and keeps what has finished;
 - ``RayBackend(address)``: consecutive items in Ray tasks (``num_cpus=1``; ``chunk`` items a task, by default
   ``chunk_size``: about 16 tasks per worker over the run, at most 64 items). ``address="local"`` starts a Ray
-  instance on this machine (``num_cpus=workers`` when given) and shuts it down on ``close``; any other address
-  joins that cluster (``ray.init(address=...)``: ``HOST:6379``, ``ray://HOST:10001``, ``auto``); when Ray is
-  already initialised in this process it is used as it is. Ray is the optional ``[ray]`` extra, imported only here.
+  instance on this machine (``num_cpus=workers`` when given; it prestarts one worker process per CPU) and shuts
+  it down on ``close``; any other address joins that cluster (``ray.init(address=...)``: ``HOST:6379``,
+  ``ray://HOST:10001``, ``auto``); when Ray is already initialised in this process it is used as it is. Ray
+  starts or joins in a background thread (seconds): the constructor returns at once and the driver plays the
+  first items itself until Ray is up (``in_driver`` counts them), then sends the rest as tasks. A ``HOST:PORT``
+  nothing answers at is refused at once; a start that fails stops the map at the next item; both as a one-line
+  ``ValueError`` naming the address. Ray is the optional ``[ray]`` extra, imported only here.
 
 At most ``window`` items (Ray: tasks) are in flight at once (default 4 per worker), so a run of 100 000 episodes
 holds a few dozen pending results (Ray: a few hundred), not 100 000. A task that raises stops the map: the
@@ -36,10 +40,13 @@ stopped.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import logging
 import multiprocessing as mp
 import os
 import signal
+import sys
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, Protocol, TypeVar
 
@@ -175,45 +182,145 @@ def chunk_size(n_items: int, workers: int, per_worker: int = 16, largest: int = 
     return max(1, min(largest, n_items // (per_worker * max(workers, 1))))
 
 
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """A ``HOST:PORT`` or ``ray://HOST:PORT`` address that nothing answers at is a one-line ``ValueError`` now
+    (Ray itself retries such an address for minutes); other forms (``auto``) are Ray's to resolve."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not host or not port.isdigit():
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as exc:
+        raise ValueError(f"--ray {address}: no Ray cluster answers there ({_first_line(exc)})") from None
+
+
+class _QuietThreadedInit(logging.Filter):
+    """Drops ray.init's warning that a thread cannot set its SIGTERM handler (``RayBackend`` sets it)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return "SIGTERM handler is not set" not in record.getMessage()
+
+
+class _RayStart:
+    """A Ray instance run from a background thread, so the driver works while Ray starts (``RayBackend``):
+    ``ray.init`` there, then the thread waits for ``stop`` and shuts Ray down. It must live as long as Ray: Ray
+    starts its processes with ``PR_SET_PDEATHSIG``, which kills them when the thread that started them ends.
+    ``ready()`` says whether the start has finished and raises its error, one line naming the address."""
+
+    def __init__(self, ray: Any, address: str, kwargs: dict[str, Any]) -> None:
+        self.address = address
+        self.error: BaseException | None = None
+        self.seconds: float | None = None  # how long ray.init took
+        self._done = threading.Event()
+        self._stop = threading.Event()
+        if threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
+            # What ray.init does in the main thread: SIGTERM exits through the atexit hooks (Ray's shutdown).
+            signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(signum))
+        logging.getLogger("ray._private.worker").addFilter(_QuietThreadedInit())
+        self._thread = threading.Thread(target=self._run, args=(ray, kwargs), name="ray-start", daemon=True)
+        self._thread.start()
+
+    def _run(self, ray: Any, kwargs: dict[str, Any]) -> None:
+        t0 = time.perf_counter()
+        try:
+            ray.init(**kwargs)
+        except BaseException as exc:  # noqa: BLE001 - raised in the driver by ready()
+            self.error = exc
+        self.seconds = time.perf_counter() - t0
+        self._done.set()
+        if self.error is None:
+            self._stop.wait()
+            if ray.is_initialized():
+                if self.address == "local":
+                    _stop_autoscaler_monitor(ray)
+                ray.shutdown()
+
+    def ready(self, timeout_s: float | None = 0.0) -> bool:
+        """Whether Ray is up (after waiting up to ``timeout_s``; ``None``: until it is); ``ValueError`` if the
+        start failed."""
+        if not self._done.wait(timeout_s):
+            return False
+        if self.error is not None:
+            what = "Ray did not start" if self.address == "local" else "cannot connect to a Ray cluster there"
+            raise ValueError(f"--ray {self.address}: {what} ({_first_line(self.error)})") from None
+        return True
+
+    def stop(self) -> None:
+        """Shut Ray down (a start still under way finishes first) and wait for it."""
+        self._stop.set()
+        self._thread.join()
+
+
 class RayBackend:
-    """Every item a Ray task (module docstring)."""
+    """Consecutive items in Ray tasks (module docstring)."""
 
     def __init__(self, address: str = "local", workers: int | None = None, window: int | None = None,
                  chunk: int | None = None) -> None:
         ray = import_ray()
         self._ray = ray
-        self._owns = not ray.is_initialized()
-        if self._owns:
-            import logging
-
-            kwargs: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING,
-                                      "log_to_driver": False}
-            if address == "local":
-                # A fresh instance on this machine, never one that happens to be running.
-                ray.init(address="local", num_cpus=check_workers(workers) if workers is not None else None,
-                         **kwargs)
-            else:
-                ray.init(address=address, **kwargs)
-        self.workers = max(int(ray.cluster_resources().get("CPU", 1)), 1)
-        self.window = window or 4 * self.workers
         if chunk is not None and (not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1):
             raise ValueError(f"chunk must be an integer >= 1 or None, got {chunk!r}")
         self.chunk = chunk
+        self._window = window
+        self._workers = check_workers(workers) if workers is not None else None
+        self.in_driver = 0  # items the driver played itself while Ray was starting
+        self._start: _RayStart | None = None  # None: Ray was initialised already (used as it is, left running)
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING,
+                                      "log_to_driver": False}
+            if address == "local":
+                # A fresh instance on this machine, never one that happens to be running; it prestarts one
+                # worker process per CPU.
+                kwargs.update(address="local", num_cpus=self._workers)
+            else:
+                _check_reachable(address)
+                kwargs.update(address=address)
+            self._start = _RayStart(ray, address, kwargs)
         self._task = ray.remote(num_cpus=1, max_retries=0)(_call_chunk)
 
+    @property
+    def workers(self) -> int:
+        """The cluster's CPUs (known once Ray is up: this waits for it)."""
+        if self._start is not None:
+            self._start.ready(None)
+        return max(int(self._ray.cluster_resources().get("CPU", 1)), 1)
+
     def imap_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]:
-        # Consecutive items go out together (``chunk``, default ``chunk_size``): Ray's cost is per task (the
-        # scheduling and the raylet's work on 2 cores), an episode's is ~0.1 s, so one task an item wastes time.
+        # While Ray starts (seconds) the driver plays the first items itself, one at a time, checking between
+        # them; the rest go out as Ray tasks of consecutive items (``chunk``, default ``chunk_size``): Ray's cost
+        # is per task, an episode's is ~0.1 s, so one task an item wastes time.
+        first = 0
+        if self._start is not None:
+            while first < len(items) and not self._start.ready():
+                yield first, fn(items[first])
+                first += 1
+                self.in_driver += 1
+            if first == len(items):
+                return
+            self._start.ready(None)
+        yield from self._remote_map(fn, items, first)
+
+    def _remote_map(self, fn: Callable[[T], R], items: Sequence[T], first: int) -> Iterator[tuple[int, R]]:
         ray = self._ray
+        workers = self.workers
+        window = self._window or 4 * workers
         fn_ref = ray.put(fn)
-        size = self.chunk or chunk_size(len(items), self.workers)
+        size = self.chunk or chunk_size(len(items) - first, workers)
         pending: dict[Any, int] = {}
-        todo = iter(range(0, len(items), size))
+        todo = iter(range(first, len(items), size))
         try:
             while True:
                 for start in todo:
                     pending[self._task.remote(fn_ref, items[start:start + size])] = start
-                    if len(pending) >= self.window:
+                    if len(pending) >= window:
                         break
                 if not pending:
                     return
@@ -234,8 +341,21 @@ class RayBackend:
                 ray.cancel(ref, force=True)
 
     def close(self) -> None:
-        if self._owns and self._ray.is_initialized():
-            self._ray.shutdown()
+        if self._start is not None:
+            self._start.stop()
+
+
+def _stop_autoscaler_monitor(ray: Any) -> None:
+    """Kill the autoscaler monitor of a Ray instance this process started before ``ray.shutdown``: it ignores
+    the SIGTERM that shutdown sends and costs a 1 s timeout; on one machine it has nothing to do. (Ray's private
+    node API: if it has moved, shutdown just takes that second.)"""
+    try:
+        node = ray._private.worker._global_node
+        for info in node.all_processes.get("monitor", []) if node is not None else []:
+            info.process.kill()
+            info.process.wait(timeout=1.0)
+    except Exception:  # noqa: BLE001 - an optimisation only
+        pass
 
 
 def make_backend(workers: int | None = None, ray: str | None = None, preload: Sequence[str] = ()) -> Backend:

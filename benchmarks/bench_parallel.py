@@ -59,16 +59,68 @@ def run_file(path: Path) -> tuple[list[str], dict[str, bytes]]:
     return recs, arrays
 
 
+def process_age_s() -> float:
+    """Seconds since this process started (Linux ``/proc``; 0 elsewhere): the interpreter's own start-up."""
+    try:
+        with open(f"/proc/{os.getpid()}/stat") as f:
+            ticks = int(f.read().rsplit(")", 1)[1].split()[19])
+        with open("/proc/uptime") as f:
+            return float(f.read().split()[0]) - ticks / os.sysconf("SC_CLK_TCK")
+    except OSError:
+        return 0.0
+
+
+def startup_probe(kind: str, workers: int = 2) -> dict[str, float]:
+    """Where a backend's fixed seconds go, in a fresh process as the command starts it (``kind``: ``workers`` or
+    ``ray``): the driver's imports, the backend's start (Ray: ``ray.init``, in its background thread, waited
+    for here), the workers' warm-up (imports, numba cache loads: the first round of one episode of every
+    controller per worker minus the same round again), and the shut-down."""
+    out = {"python_start_s": process_age_s()}
+    t0 = time.perf_counter()
+    from impact_gym.baselines import cli  # noqa: F401 - the command's own imports
+    from impact_gym.baselines.episode_tasks import EpisodeSpec, play
+    from impact_gym.baselines.parallel import make_backend, ordered_map
+    from impact_gym.baselines.suites import random_suite
+
+    out["driver_imports_s"] = time.perf_counter() - t0
+    suite = random_suite(3 * workers, seed=0)  # every worker likely meets every controller in the first round
+    items = [EpisodeSpec(c, e.scenario.to_dict(), e.name, e.group, e.seed,
+                         env_kwargs={} if c == "oracle" else {"realism": "lab"})
+             for c in ("oracle", "oracle-realism", "eppc", "hpc", "passive") for e in suite]
+    t0 = time.perf_counter()
+    backend = make_backend(workers=workers) if kind == "workers" else make_backend(ray="local", workers=workers)
+    out["make_backend_s"] = time.perf_counter() - t0
+    try:
+        if kind == "ray":
+            backend._start.ready(None)  # noqa: SLF001 - the probe waits, so that every item below is a Ray task
+            out["ray_init_s"] = backend._start.seconds  # noqa: SLF001
+            out["ray_ready_s"] = time.perf_counter() - t0
+            backend.chunk = 1
+        rounds = []
+        for _ in range(2):
+            t1 = time.perf_counter()
+            ordered_map(play, items, backend)
+            rounds.append(time.perf_counter() - t1)
+        out["first_round_s"], out["steady_round_s"] = rounds
+        out["worker_warm_up_s"] = rounds[0] - rounds[1]
+    finally:
+        t1 = time.perf_counter()
+        backend.close()
+        out["close_s"] = time.perf_counter() - t1
+    return out
+
+
 def ray_overheads(n_tasks: int = 2000) -> dict[str, float]:
-    """Ray start-up [s] and per-task overhead [s] of no-op tasks on a local 2-CPU instance."""
+    """Ray start-up [s] (``ray.init`` in the backend's thread) and per-task overhead [s] of no-op tasks on a
+    local 2-CPU instance."""
     import ray
 
     from impact_gym.baselines.parallel import RayBackend, ordered_map
 
-    t0 = time.perf_counter()
     backend = RayBackend("local", workers=2)
-    start = time.perf_counter() - t0
     try:
+        assert backend.workers == 2  # waits for the start
+        start = backend._start.seconds  # noqa: SLF001
         ordered_map(abs, list(range(-50, 0)), backend)  # workers up
         t0 = time.perf_counter()
         ordered_map(abs, list(range(-n_tasks, 0)), backend)
@@ -80,6 +132,11 @@ def ray_overheads(n_tasks: int = 2000) -> dict[str, float]:
     assert not ray.is_initialized()
     return {"ray_start_s": start, "ray_shutdown_s": stop, "ray_task_overhead_s": per_task,
             "ray_overhead_tasks": n_tasks}
+
+
+def probe_in_fresh_process(kind: str) -> dict[str, float]:
+    out = subprocess.run([sys.executable, __file__, "--probe", kind], check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def driver_cost(n: int = 40) -> dict[str, float]:
@@ -114,7 +171,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--realism", default="lab")
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--out", type=Path, default=Path("results/bench_parallel.json"))
+    p.add_argument("--probe", choices=("workers", "ray"), help=argparse.SUPPRESS)  # startup_probe's own process
     args = p.parse_args(argv)
+    if args.probe:
+        print(json.dumps(startup_probe(args.probe)))
+        return 0
     n_ctrl = len(args.controllers.split(","))
     n_episodes = args.episodes * n_ctrl
     load_before = os.getloadavg()
@@ -131,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
                 same = run_file(files[name]) == serial
                 identical[name] = identical.get(name, True) and same
     overheads = {**ray_overheads(), **driver_cost()}
+    startup = {"workers-2": probe_in_fresh_process("workers"), "ray-local": probe_in_fresh_process("ray")}
     load_after = os.getloadavg()
     best = {k: min(v) for k, v in times.items()}
     result = {
@@ -145,6 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         "identical_records_and_traces": identical,
         "serial_episode_cost_s": best["workers-1"] / n_episodes,
         **overheads,
+        "startup_s": startup,
         "goals": {"speedup_workers2_min": 1.7, "ray_local_over_workers2_max": 1.25},
         "machine": machine_info(load_before, load_after, uptime=subprocess.run(
             ["uptime"], capture_output=True, text=True).stdout.strip()),
@@ -161,6 +224,8 @@ def main(argv: list[str] | None = None) -> int:
           "driver "
           f"per result: journal {overheads['journal_with_trace_s'] * 1e3:.2f} ms with trace, "
           f"{overheads['journal_without_trace_s'] * 1e3:.2f} ms without")
+    for name, st in startup.items():
+        print(f"start-up {name}: " + ", ".join(f"{k} {v:.2f}" for k, v in st.items()))
     print(f"load average before {load_before}, after {load_after}; wrote {args.out}")
     return 0
 

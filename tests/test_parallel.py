@@ -142,6 +142,97 @@ def test_ray_chunks_keep_the_order_and_every_item(ray_instance) -> None:
     assert [chunk_size(n, 2) for n in (1, 31, 32, 640, 10**6)] == [1, 1, 1, 20, 64]
 
 
+FRESH_START = """
+import json, sys
+from impact_gym.baselines.episode_tasks import EpisodeSpec, play
+from impact_gym.baselines.parallel import RayBackend, SerialBackend, ordered_map
+from impact_gym.baselines.suites import random_suite
+import ray
+
+suite = random_suite(24, seed=40)  # ~8 s of episodes in one process: Ray (~3 s to start) takes some
+items = [EpisodeSpec(c, e.scenario.to_dict(), e.name, e.group, e.seed, env_kwargs={"realism": "lab"})
+         for c in ("oracle-realism", "eppc", "hpc") for e in suite]
+backend = RayBackend("local", workers=2)
+try:
+    assert not backend._start.ready()  # __init__ did not wait for Ray
+    remote = ordered_map(play, items, backend)
+    in_driver = backend.in_driver
+    assert backend.workers == 2  # waits for Ray: from now on every item is a Ray task
+    assert ordered_map(abs, list(range(-8, 0)), backend) == list(range(8, 0, -1)) and backend.in_driver == in_driver
+finally:
+    backend.close()
+serial = ordered_map(play, items, SerialBackend())
+def text(r):
+    return json.dumps({k: v for k, v in r.record.items() if k != "decision_time_s"}, sort_keys=True)
+same = [text(a) for a in serial] == [text(b) for b in remote] and all(
+    a.trace.keys() == b.trace.keys() and all(a.trace[k].tobytes() == b.trace[k].tobytes() for k in a.trace)
+    for a, b in zip(serial, remote))
+print(json.dumps({"same": same, "items": len(items), "in_driver": in_driver,
+                  "ray_up_after_close": ray.is_initialized()}))
+"""
+
+
+def test_a_fresh_local_ray_starts_in_the_background_and_the_run_is_the_serial_run() -> None:
+    # A process without Ray: RayBackend("local") returns at once, the driver plays the first episodes while Ray
+    # starts, Ray tasks the rest; the records and traces are the serial run's, and close shuts Ray down.
+    import os
+    import subprocess
+
+    out = subprocess.run([sys.executable, "-c", FRESH_START], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert out.returncode == 0, out.stderr
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["same"] and not got["ray_up_after_close"]
+    assert 0 < got["in_driver"] < got["items"]  # both the driver and Ray played episodes
+    assert "SIGTERM handler is not set" not in out.stderr
+
+
+def free_port() -> int:
+    import socket
+
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def test_an_address_nothing_answers_at_is_a_one_line_error(tmp_path, capsys) -> None:
+    # Ray itself retries such an address for minutes; the backend refuses it at once, before any episode.
+    from impact_gym.baselines.cli import main
+
+    address = f"127.0.0.1:{free_port()}"
+    for bad in (address, f"ray://{address}"):
+        with pytest.raises(ValueError) as err:
+            RayBackend(bad)
+        assert str(err.value).startswith(f"--ray {bad}: no Ray cluster answers there (") and "\n" not in str(err.value)
+    out = tmp_path / "r.json"
+    assert main(compare_argv(out, "--ray", address)) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"impact-gym: error: --ray {address}: no Ray cluster answers there") and "\n" not in err
+    assert not out.exists() and not (tmp_path / "r.json.partial.jsonl").exists()
+
+
+def test_a_failed_background_start_is_the_same_one_line_error(monkeypatch, tmp_path, capsys) -> None:
+    # A start that fails in the background thread (here: ray.init raising as it does for `auto` without a
+    # cluster) stops the map with one line naming the address, in the API and on the command line (exit 2).
+    from impact_gym.baselines.cli import main
+
+    def no_cluster(**kwargs):
+        raise ConnectionError("Could not find any running Ray instance.\nPlease specify the one to connect to.")
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)
+    monkeypatch.setattr(ray, "init", no_cluster)
+    backend = RayBackend("auto")
+    try:
+        with pytest.raises(ValueError) as err:
+            ordered_map(abs, list(range(-50, 0)), backend)
+    finally:
+        backend.close()
+    assert str(err.value) == "--ray auto: cannot connect to a Ray cluster there (Could not find any running Ray " \
+                             "instance.)"
+    assert main(compare_argv(tmp_path / "r.json", "--ray", "auto")) == 2
+    assert capsys.readouterr().err.strip() == f"impact-gym: error: {err.value}"
+
+
 def test_missing_ray_is_a_one_line_error(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError, as without the extra
     with pytest.raises(ValueError) as err:
