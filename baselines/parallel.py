@@ -150,8 +150,18 @@ class ProcessBackend:
         """Stop the pool; ``kill``: without waiting for the episodes in progress (an interruption)."""
         if kill:
             # The executor has no public way to stop running tasks; their results are not wanted any more.
-            for proc in list(getattr(self._pool, "_processes", {}).values()):
+            procs = list(getattr(self._pool, "_processes", {}).values())
+            for proc in procs:
                 proc.terminate()
+            for proc in procs:
+                proc.join(timeout=10.0)
+            # A worker stopped while it wrote a result (an episode's trace: long) leaves half a message in the
+            # result pipe, and the executor's thread, which shutdown joins, waits for the rest forever. With the
+            # workers gone, closing this process' copy of the pipe's writing end turns that wait into an
+            # end-of-file, which the executor takes for a broken pool and stops.
+            writer = getattr(getattr(self._pool, "_result_queue", None), "_writer", None)
+            if writer is not None:
+                writer.close()
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 

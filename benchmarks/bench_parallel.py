@@ -13,7 +13,9 @@ byte for byte.
 
 Also measured, for the projection in docs/scale.md: the serial cost of one episode (wall time of the serial
 run over its episodes), Ray's start-up on this machine and its per-task overhead (no-op tasks on the local
-instance, submitted and gathered as the harness does).
+instance, submitted and gathered as the harness does); and where each backend's fixed seconds go
+(``startup_s``: ``--workers 2`` and ``--ray local``, each in a fresh process: the driver's imports, the
+backend's start, the workers' warm-up, the shut-down; ``startup_probe``).
 
 Goals (issue 16): ``--workers 2`` at least 1.7 x faster than ``--workers 1`` on the 2-core machine;
 ``--ray local`` within 25 % of ``--workers 2``. The machine is shared: the JSON records the load average

@@ -195,9 +195,11 @@ def free_port() -> int:
         return sock.getsockname()[1]
 
 
-def test_an_address_nothing_answers_at_is_a_one_line_error(tmp_path, capsys) -> None:
+def test_an_address_nothing_answers_at_is_a_one_line_error(tmp_path, capsys, monkeypatch) -> None:
     # Ray itself retries such an address for minutes; the backend refuses it at once, before any episode.
     from impact_gym.baselines.cli import main
+
+    monkeypatch.setattr(ray, "is_initialized", lambda: False)  # as in a fresh process (not the module's instance)
 
     address = f"127.0.0.1:{free_port()}"
     for bad in (address, f"ray://{address}"):
