@@ -11,7 +11,8 @@ mean and max ratio to the ideal oracle (``peak_force_ratio``), bottom-outs, bott
 reference does not bottom out, and the mean decision time (the harness's per-episode mean, averaged; the
 machine is shared, ``bench_controllers.py`` times decisions beside ``env.step``). Then the goals of issue 11:
 ``ideal``: eppc-robust's mean within 0.5 % of EPPC's; ``lab``: mean <= 1.05, max <= 1.20, no bottom-out;
-``harsh``: mean <= 1.20 and no bottom-out where the reference does not.
+``harsh``: mean <= 1.20 and no bottom-out where the reference does not. ``eppc-robust/no-bound`` is
+``eppc-robust`` without its fail-safe opening bound, listed only on tracks where the bound is on (``harsh``).
 """
 
 from __future__ import annotations
@@ -31,7 +32,16 @@ from impact_gym.baselines.oracle_reference import oracle_peak_force  # noqa: E40
 from impact_gym.baselines.tracks import get_track  # noqa: E402
 
 REFERENCE = "oracle-realism"
-CONTROLLERS = ("eppc", "hpc-analog", "eppc-robust", "hpc-robust")
+CONTROLLERS = ("eppc", "hpc-analog", "eppc-robust", "hpc-robust", "eppc-robust/no-bound")
+#: Ablations by label: (registry name, parameters). ``eppc-robust/no-bound``: without its fail-safe opening bound
+#: (``baselines/failsafe.py``), run on the tracks where the bound is on (the profile draws stuck valves).
+VARIANTS = {"eppc-robust/no-bound": ("eppc-robust", {"failsafe_until_s": 0.0})}
+
+
+def build(label: str, env):
+    """The controller of a label: a registry name, or a ``VARIANTS`` ablation."""
+    name, kwargs = VARIANTS.get(label, (label, {}))
+    return make_controller(name, env, **kwargs)
 
 
 def run_track(track_name: str, names: list[str], episodes: int) -> dict:
@@ -43,7 +53,9 @@ def run_track(track_name: str, names: list[str], episodes: int) -> dict:
     ref = [run_episode(env, reference, e.scenario, seed=e.seed).record for e in suite]
     rows: dict[str, list[dict]] = {}
     for name in names:
-        ctrl = make_controller(name, env)
+        if name in VARIANTS and make_controller(VARIANTS[name][0], env).failsafe_until_s == 0.0:
+            continue  # the bound is off on this track (no stuck valves): the ablation is the controller itself
+        ctrl = build(name, env)
         rows[name] = []
         for e, r in zip(suite, ref, strict=True):
             rec = run_episode(env, ctrl, e.scenario, seed=e.seed,
