@@ -5,9 +5,10 @@
 
 For each track (``impact_gym.baselines.tracks``: realism profile and its 100 held-out scenarios with their seeds)
 the realism-aware reference (``oracle-realism``: the oracle through the episode's own valve and leak) plays every
-scenario once, then every controller does, in the harness's single-env loop (``run_episode``). Per controller:
-the mean and max **track ratio** (peak force over the reference's on the same scenario and realism draw), the
-mean and max ratio to the ideal oracle (``peak_force_ratio``), bottom-outs, bottom-outs in episodes where the
+scenario once, then every controller does, in the harness's single-env loop (``run_episode``; the controllers
+take turns episode by episode, so their decision times come from the same stretch of the machine's load). Per
+controller: the mean and max **track ratio** (peak force over the reference's on the same scenario and realism
+draw), the mean and max ratio to the ideal oracle (``peak_force_ratio``), bottom-outs, bottom-outs in episodes where the
 reference does not bottom out, and the mean decision time (the harness's per-episode mean, averaged; the
 machine is shared, ``bench_controllers.py`` times decisions beside ``env.step``). Then the goals of issue 11:
 ``ideal``: eppc-robust's mean within 0.5 % of EPPC's; ``lab``: mean <= 1.05, max <= 1.20, no bottom-out;
@@ -51,15 +52,14 @@ def run_track(track_name: str, names: list[str], episodes: int) -> dict:
     env = make_env(realism=track.realism)
     reference = make_controller(REFERENCE, env)
     ref = [run_episode(env, reference, e.scenario, seed=e.seed).record for e in suite]
-    rows: dict[str, list[dict]] = {}
-    for name in names:
-        if name in VARIANTS and make_controller(VARIANTS[name][0], env).failsafe_until_s == 0.0:
-            continue  # the bound is off on this track (no stuck valves): the ablation is the controller itself
-        ctrl = build(name, env)
-        rows[name] = []
-        for e, r in zip(suite, ref, strict=True):
-            rec = run_episode(env, ctrl, e.scenario, seed=e.seed,
-                              oracle_peak_force=oracle_peak_force(e.scenario, env=env)).record
+    # The bound is off on a track without stuck valves: the ablation is then the controller itself.
+    ctrls = {name: build(name, env) for name in names
+             if name not in VARIANTS or make_controller(VARIANTS[name][0], env).failsafe_until_s > 0.0}
+    rows: dict[str, list[dict]] = {name: [] for name in ctrls}
+    for e, r in zip(suite, ref, strict=True):  # the controllers interleaved per episode: they share the load
+        ideal_peak = oracle_peak_force(e.scenario, env=env)
+        for name, ctrl in ctrls.items():
+            rec = run_episode(env, ctrl, e.scenario, seed=e.seed, oracle_peak_force=ideal_peak).record
             rows[name].append({"scenario": e.name, "track_ratio": rec["peak_force"] / r["peak_force"],
                                "ideal_ratio": rec["peak_force_ratio"], "bottomed_out": rec["bottomed_out"],
                                "reference_bottomed_out": r["bottomed_out"],
