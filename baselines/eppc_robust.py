@@ -38,8 +38,9 @@ Per decision:
    from now on, the nominal model from the estimate stops the object before the stop's face less
    ``failsafe_margin_sigmas`` displacement standard deviations (30), or arrives there with at most
    ``failsafe_arrival_energy`` (0) of the first object's impact energy. Rollouts (0.5 ms RK4 steps) find it to
-   ``A_max / 64``, refreshed every ``failsafe_every`` (5) decisions while the command comes within 10 % of
-   ``A_max`` of it, else 4 times as rarely. After a detected stuck valve nothing is left to plan (the valve
+   ``A_max / 64``, refreshed every ``failsafe_every`` (10) decisions while the command comes within 10 % of
+   ``A_max`` of it, else 4 times as rarely, and not while the valve is commanded closed (1 ms: the bound moves
+   by about its resolution in that time). After a detected stuck valve nothing is left to plan (the valve
    ignores every command); a weakened valve needs no bound (less opening only raises the force).
    ``memory["failsafe_bound"]`` is the bound [m^2] (-1: no opening is safe, then none is imposed; -2: none yet).
 
@@ -136,9 +137,10 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
     # detected fault the valve no longer does what it is told).
     if fs_every > 0 and n * dt < fs_until and fault == FAULT_NONE:
         # Refreshed every ``fs_every`` decisions while the command comes near it, else every ``FAILSAFE_SLACK``
-        # times as rarely (the bound falls fast while the gas is compressed behind a closed valve).
+        # times as rarely (the bound falls fast while the gas is compressed behind a closed valve); never for a
+        # closed valve, which no bound can lower.
         near = fs[FS_BOUND] < 0.0 or command > fs[FS_BOUND] - FAILSAFE_GUARD * area_max
-        if fs[FS_AGE] <= 0.0 and (near or fs[FS_AGE] <= (1.0 - FAILSAFE_SLACK) * fs_every):
+        if command > 0.0 and fs[FS_AGE] <= 0.0 and (near or fs[FS_AGE] <= (1.0 - FAILSAFE_SLACK) * fs_every):
             fs[FS_BOUND], rollouts = refresh_bound(a[13], a[14], stop_face(a[14]) - fs_sigmas * sigma_u,
                                                    math.sqrt(fs_energy) * fs[FS_V0], area_max,
                                                    FAILSAFE_TOL * area_max, fs[FS_BOUND])
@@ -167,7 +169,7 @@ class EPPCRobust(EstimatedMixin, EPPC):
 
     def __init__(self, valve_area_max_m2: float, control_period_s: float, absorber: AbsorberParams | None = None,
                  terminal_margin_m: float = 0.0, terminal_margin_sigmas: float = 30.0, terminal_share: float = 0.5,
-                 failsafe_until_s: float = 0.0, failsafe_every: int = 5, failsafe_margin_sigmas: float = 30.0,
+                 failsafe_until_s: float = 0.0, failsafe_every: int = 10, failsafe_margin_sigmas: float = 30.0,
                  failsafe_arrival_energy: float = 0.0, **kwargs: Any) -> None:
         ab = absorber if absorber is not None else AbsorberParams()
         checks = (
