@@ -14,6 +14,7 @@ import numpy as np
 from numba import njit
 
 from impact_gym.physics.flow import mass_flow
+from impact_gym.physics.gas import chamber_volumes
 from impact_gym.physics.kernel import N_OUT, O_FORCE_PNEU, step_one
 from impact_gym.physics.params import (
     G_AREA,
@@ -53,6 +54,7 @@ _BISECT_ITERS = 48
 #: and the prediction divides by both (gas masses ``p V / (R T)``, pressure ratios).
 PRESSURE_FLOOR_PA = 1.0
 TEMPERATURE_FLOOR_K = 1.0
+NO_FLOOR_M3 = -math.inf  # ``max(V, -inf)`` is ``V``: the chamber volumes without a floor
 
 
 @njit(cache=True, inline="always")
@@ -60,6 +62,13 @@ def _floored(p1: float, p2: float, t1: float, t2: float) -> tuple[float, float, 
     """The measured pressures and temperatures, floored at ``PRESSURE_FLOOR_PA`` and ``TEMPERATURE_FLOOR_K``."""
     return (max(p1, PRESSURE_FLOOR_PA), max(p2, PRESSURE_FLOOR_PA), max(t1, TEMPERATURE_FLOOR_K),
             max(t2, TEMPERATURE_FLOOR_K))
+
+
+@njit(cache=True, inline="always")
+def _start_volumes(u: float, c: np.ndarray) -> tuple[float, float]:
+    """The chambers' volumes [m^3] at the measured displacement ``u`` [m] (``gas.chamber_volumes``), not floored:
+    a floor would change EPPC's decisions where a noisy displacement reads beyond the cylinder's end."""
+    return chamber_volumes(u, c[C_AREA], c[C_V1_0], c[C_V2_0], NO_FLOOR_M3, NO_FLOOR_M3)
 
 
 @njit(cache=True)
@@ -82,8 +91,7 @@ def _required_area(beta: float, tau: float, start: tuple[float, ...], c: np.ndar
     du = v0 * tau - mu * (0.5 * f0 * tau2 + beta * tau2 * tau / 6.0)
     work = f0 * v0 * tau + 0.5 * (beta * v0 - mu * f0 * f0) * tau2 - 0.5 * mu * f0 * beta * tau2 * tau
     work -= 0.125 * mu * beta * beta * tau2 * tau2
-    vol1i = c[C_V1_0] + area * u0
-    vol2i = c[C_V2_0] - area * u0
+    vol1i, vol2i = _start_volumes(u0, c)
     vol_t = vol1i + vol2i
     vol1 = vol1i + area * du
     vol2 = max(vol2i - area * du, 1e-12)
@@ -228,8 +236,7 @@ def eppc_step(
     # tau = 0: A_v(beta, 0) is linear in beta; solve A_v = 0 and A_v = A_max exactly.
     area = c[C_AREA]
     kappa = c[C_KAPPA]
-    vol1i = c[C_V1_0] + area * u
-    vol2i = c[C_V2_0] - area * u
+    vol1i, vol2i = _start_volumes(u, c)
     vol_t = vol1i + vol2i
     m2i = p2 * vol2i / (c[C_R] * t2)
     q_unit0, _ = mass_flow(1.0, p1, t1, p2, t2, kappa, c[C_R], c[C_CD], c[C_RLAM])
@@ -362,12 +369,12 @@ def _prediction_start(
     state0 = np.zeros(N_STATE)
     if phase == PH_TRACK:
         prm[P_MASS1] = 1.0 / mu
-        area = c[C_AREA]
         state0[S_U1] = u
         state0[S_V1] = v
         state0[S_U2] = u
-        state0[S_M1] = p1 * (c[C_V1_0] + area * u) / (c[C_R] * t1)
-        state0[S_M2] = p2 * (c[C_V2_0] - area * u) / (c[C_R] * t2)
+        vol1, vol2 = _start_volumes(u, c)
+        state0[S_M1] = p1 * vol1 / (c[C_R] * t1)
+        state0[S_M2] = p2 * vol2 / (c[C_R] * t2)
         state0[S_T1] = t1
         state0[S_T2] = t2
     return f0, mu, m_raw, f_star, phase, state0

@@ -1,4 +1,5 @@
-"""Pure physics of the double-chamber pneumatic absorber: parameters, orifice flow, the compiled kernel."""
+"""Pure physics of the double-chamber pneumatic absorber: parameters and row layouts, gas, flow, forces, sub-steps,
+the physical guard and the compiled kernel (one module each; docs/physics.md has the map)."""
 
 from .params import AbsorberParams
 

@@ -24,7 +24,8 @@ def chamber_volumes(u1: float, area_m2: float, top_volume0_m3: float, bottom_vol
     """Volumes [m^3] of the top and bottom chambers with the piston at ``u1`` [m] (Eq. 52), floored.
 
     The one chamber-volume model: the kernel (``VOLUME_FLOOR_M3`` both), and the controllers' and agents' nominal
-    gas models on measured displacements (HPC floors the bottom chamber at half the end margin's volume)."""
+    gas models on measured displacements (HPC floors the bottom chamber at half the end margin's volume, EPPC
+    not at all: ``-inf``)."""
     return max(top_volume0_m3 + area_m2 * u1, top_floor_m3), max(bottom_volume0_m3 - area_m2 * u1, bottom_floor_m3)
 
 
