@@ -86,6 +86,39 @@ def test_a_failing_task_raises_its_own_error() -> None:
         backend.close()
 
 
+# Run in a pool worker (by ``exec``, a builtin: picklable by name in any start method): write the header and the
+# first bytes of a 1 MiB result into the executor's result pipe, say so in a file, and hang, as a worker stopped
+# while it sends an episode's trace would leave it.
+HALF_A_RESULT = """
+import os, struct, sys, time
+frame = sys._getframe()
+while "result_queue" not in frame.f_locals:
+    frame = frame.f_back
+os.write(frame.f_locals["result_queue"]._writer.fileno(), struct.pack("!i", 1 << 20) + b"x" * 16)
+open({marker!r}, "w").close()
+time.sleep(300)
+"""
+
+
+def test_an_interrupted_pool_stops_even_with_half_a_result_in_its_pipe(tmp_path) -> None:
+    # The executor's thread waits for the rest of that message; close(kill=True) (Ctrl-C, a failing episode)
+    # must still return, not hang in the executor's shutdown.
+    import threading
+    import time
+
+    marker = tmp_path / "written"
+    backend = ProcessBackend(1)
+    backend._pool.submit(exec, HALF_A_RESULT.format(marker=str(marker)))
+    deadline = time.monotonic() + 60
+    while not marker.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert marker.exists()
+    closer = threading.Thread(target=backend.close, kwargs={"kill": True}, daemon=True)
+    closer.start()
+    closer.join(60)
+    assert not closer.is_alive(), "ProcessBackend.close(kill=True) hung"
+
+
 def test_episodes_are_identical_in_process_and_on_a_pool() -> None:
     items = specs()
     serial = ordered_map(play, items, SerialBackend())
