@@ -288,8 +288,10 @@ class RayBackend:
                                       "log_to_driver": False}
             if address == "local":
                 # A fresh instance on this machine, never one that happens to be running; it prestarts one
-                # worker process per CPU.
-                kwargs.update(address="local", num_cpus=self._workers)
+                # worker process per CPU. Its workers run at this process' priority, as the local pool's do
+                # (Ray's default adds 15 to their niceness: on a shared machine they would get a fraction of
+                # the CPU the pool's workers get).
+                kwargs.update(address="local", num_cpus=self._workers, _system_config={"worker_niceness": 0})
             else:
                 _check_reachable(address)
                 kwargs.update(address=address)

@@ -176,7 +176,7 @@ def test_ray_chunks_keep_the_order_and_every_item(ray_instance) -> None:
 
 
 FRESH_START = """
-import json, sys
+import json, os, sys
 from impact_gym.baselines.episode_tasks import EpisodeSpec, play
 from impact_gym.baselines.parallel import RayBackend, SerialBackend, ordered_map
 from impact_gym.baselines.suites import random_suite
@@ -192,6 +192,7 @@ try:
     in_driver = backend.in_driver
     assert backend.workers == 2  # waits for Ray: from now on every item is a Ray task
     assert ordered_map(abs, list(range(-8, 0)), backend) == list(range(8, 0, -1)) and backend.in_driver == in_driver
+    nice = ray.get(ray.remote(lambda: os.nice(0)).remote())  # a Ray worker's priority
 finally:
     backend.close()
 serial = ordered_map(play, items, SerialBackend())
@@ -200,7 +201,7 @@ def text(r):
 same = [text(a) for a in serial] == [text(b) for b in remote] and all(
     a.trace.keys() == b.trace.keys() and all(a.trace[k].tobytes() == b.trace[k].tobytes() for k in a.trace)
     for a, b in zip(serial, remote))
-print(json.dumps({"same": same, "items": len(items), "in_driver": in_driver,
+print(json.dumps({"same": same, "items": len(items), "in_driver": in_driver, "nice": [os.nice(0), nice],
                   "ray_up_after_close": ray.is_initialized()}))
 """
 
@@ -217,6 +218,7 @@ def test_a_fresh_local_ray_starts_in_the_background_and_the_run_is_the_serial_ru
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["same"] and not got["ray_up_after_close"]
     assert 0 < got["in_driver"] < got["items"]  # both the driver and Ray played episodes
+    assert got["nice"][0] == got["nice"][1]  # Ray's workers at the driver's priority, as the pool's
     assert "SIGTERM handler is not set" not in out.stderr
 
 
