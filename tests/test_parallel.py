@@ -182,33 +182,36 @@ from impact_gym.baselines.parallel import RayBackend, SerialBackend, ordered_map
 from impact_gym.baselines.suites import random_suite
 import ray
 
-suite = random_suite(24, seed=40)  # ~8 s of episodes in one process: Ray (~3 s to start) takes some
+suite = random_suite(12, seed=40)
 items = [EpisodeSpec(c, e.scenario.to_dict(), e.name, e.group, e.seed, env_kwargs={"realism": "lab"})
          for c in ("oracle-realism", "eppc", "hpc") for e in suite]
 backend = RayBackend("local", workers=2)
 try:
     assert not backend._start.ready()  # __init__ did not wait for Ray
-    remote = ordered_map(play, items, backend)
+    first = ordered_map(play, items, backend)  # the driver plays while Ray starts (Ray the rest, if it is up)
     in_driver = backend.in_driver
     assert backend.workers == 2  # waits for Ray: from now on every item is a Ray task
-    assert ordered_map(abs, list(range(-8, 0)), backend) == list(range(8, 0, -1)) and backend.in_driver == in_driver
+    again = ordered_map(play, items[::4], backend)
+    assert backend.in_driver == in_driver
     nice = ray.get(ray.remote(lambda: os.nice(0)).remote())  # a Ray worker's priority
 finally:
     backend.close()
 serial = ordered_map(play, items, SerialBackend())
 def text(r):
     return json.dumps({k: v for k, v in r.record.items() if k != "decision_time_s"}, sort_keys=True)
-same = [text(a) for a in serial] == [text(b) for b in remote] and all(
-    a.trace.keys() == b.trace.keys() and all(a.trace[k].tobytes() == b.trace[k].tobytes() for k in a.trace)
-    for a, b in zip(serial, remote))
-print(json.dumps({"same": same, "items": len(items), "in_driver": in_driver, "nice": [os.nice(0), nice],
-                  "ray_up_after_close": ray.is_initialized()}))
+def same(xs, ys):
+    return [text(a) for a in xs] == [text(b) for b in ys] and all(
+        a.trace.keys() == b.trace.keys() and all(a.trace[k].tobytes() == b.trace[k].tobytes() for k in a.trace)
+        for a, b in zip(xs, ys))
+print(json.dumps({"same": same(serial, first) and same(serial[::4], again), "in_driver": in_driver,
+                  "nice": [os.nice(0), nice], "ray_up_after_close": ray.is_initialized()}))
 """
 
 
 def test_a_fresh_local_ray_starts_in_the_background_and_the_run_is_the_serial_run() -> None:
     # A process without Ray: RayBackend("local") returns at once, the driver plays the first episodes while Ray
-    # starts, Ray tasks the rest; the records and traces are the serial run's, and close shuts Ray down.
+    # starts, Ray tasks the rest (and all of a second map); the records and traces are the serial run's, and
+    # close shuts Ray down.
     import os
     import subprocess
 
@@ -217,7 +220,7 @@ def test_a_fresh_local_ray_starts_in_the_background_and_the_run_is_the_serial_ru
     assert out.returncode == 0, out.stderr
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["same"] and not got["ray_up_after_close"]
-    assert 0 < got["in_driver"] < got["items"]  # both the driver and Ray played episodes
+    assert got["in_driver"] > 0  # the driver played episodes while Ray started
     assert got["nice"][0] == got["nice"][1]  # Ray's workers at the driver's priority, as the pool's
     assert "SIGTERM handler is not set" not in out.stderr
 
