@@ -408,6 +408,36 @@ def test_compare_on_ray_writes_the_serial_run(tmp_path, serial_run, ray_instance
     assert ray_instance.is_initialized()
 
 
+RAY_OWNER = """
+import logging, sys, time, ray
+ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING, log_to_driver=False)
+print(ray.get_runtime_context().gcs_address, flush=True)
+time.sleep(600)
+"""
+
+
+def test_compare_joining_a_running_ray_cluster_writes_the_serial_run(tmp_path, serial_run) -> None:
+    # --ray ADDRESS: another process owns a Ray instance (a one-machine cluster); the command joins it (in its
+    # background thread), plays there and writes the serial run; the cluster is left running.
+    import os
+    import subprocess
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    owner = subprocess.Popen([sys.executable, "-c", RAY_OWNER], stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        address = owner.stdout.readline().strip()
+        assert address, "the Ray owner did not start"
+        out = tmp_path / "run.json"
+        cmd = [sys.executable, "-m", "impact_gym.baselines", *compare_argv(out, "--ray", address)]
+        run = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
+        assert run.returncode == 0, run.stderr
+        assert run_file(out) == serial_run
+        assert owner.poll() is None  # joining did not stop the cluster
+    finally:
+        owner.kill()
+        owner.wait(timeout=60)
+
+
 def test_bad_workers_and_missing_ray_on_the_command_line(tmp_path, capsys, monkeypatch) -> None:
     from impact_gym.baselines.cli import main
 
