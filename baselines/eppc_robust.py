@@ -43,6 +43,10 @@ Per decision:
    by about its resolution in that time). After a detected stuck valve nothing is left to plan (the valve
    ignores every command); a weakened valve needs no bound (less opening only raises the force).
    ``memory["failsafe_bound"]`` is the bound [m^2] (-1: no opening is safe, then none is imposed; -2: none yet).
+   Two planned forms, for the ablation (measured worse than the clip on ``harsh``, ``docs/robust_control.md``):
+   ``failsafe_plan`` (once the bound binds, EPPC plans for the stroke end at which Eq. 37's target is the force
+   reached, ratcheted while it binds) and ``failsafe_shrink_m`` (while the valve may stick, EPPC plans for a
+   stroke that much shorter: a flat, higher force, a looser bound later). The bound still clips either.
 
 On ideal sensors the estimator's measurement noise is at its floor, so its estimate is the measurement and
 ``eppc-robust`` makes EPPC's decisions. ``memory`` holds EPPC's entries (on the estimated state) and
@@ -56,7 +60,8 @@ stroke; 0 by default), ``terminal_margin_sigmas`` (the margin in displacement st
 ``terminal_share`` (in (0, 1]; 0.5). ``memory["planned_stroke_end"]`` is the stroke end planned for [m]. The
 fail-safe bound's (step 5): ``failsafe_until_s`` (in [0, 10] s; 0 when built directly, the profile's stuck
 window from ``from_env``), ``failsafe_every`` (integer in [1, 1000] decisions), ``failsafe_margin_sigmas`` (in
-[0, 1000]) and ``failsafe_arrival_energy`` (in [0, 1)).
+[0, 1000]), ``failsafe_arrival_energy`` (in [0, 1)), ``failsafe_plan`` (True or False; False) and
+``failsafe_shrink_m`` (in [0, stroke / 2) m; 0).
 """
 
 from __future__ import annotations
@@ -73,7 +78,7 @@ from impact_gym.physics.params import AbsorberParams
 from impact_gym.realism import RealismParams
 
 from .eppc import EPPC
-from .eppc_model import C_AMAX, C_STROKE, eppc_step
+from .eppc_model import C_AMAX, C_AREA, C_F_MIN, C_MU_MIN, C_STROKE, eppc_step
 from .estimated import EstimatedMixin
 from .estimation.estimator import (  # noqa: I001 - the compiled decision reads these entries
     E_N,
@@ -98,8 +103,8 @@ from .estimation.valve_observer import FAULT_NAMES, FAULT_NONE, FAULT_REDUCED, i
 from .failsafe import UNKNOWN, refresh_bound
 
 # The fail-safe bound's state per sub-env: bound [m^2], decisions to its refresh, rollouts played for it, the
-# velocity at first contact [m/s].
-FS_BOUND, FS_AGE, FS_ROLLOUTS, FS_V0 = 0, 1, 2, 3
+# velocity at first contact [m/s], the force held under the bound [N] (0: none; ``failsafe_plan``).
+FS_BOUND, FS_AGE, FS_ROLLOUTS, FS_V0, FS_HOLD = 0, 1, 2, 3, 4
 FAILSAFE_TOL = 1.0 / 64.0  # the bound's resolution [A_max]
 FAILSAFE_GUARD = 0.1  # a command this far below the last bound [A_max] refreshes it only ``FAILSAFE_SLACK`` times
 FAILSAFE_SLACK = 4.0  # as rarely
@@ -109,7 +114,8 @@ FAILSAFE_SLACK = 4.0  # as rarely
 def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt: float,
                     compensate: bool, stroke_end: float, margin: float, sigmas: float,
                     share: float, fs: np.ndarray, fs_every: int, fs_until: float, fs_sigmas: float,
-                    fs_energy: float) -> tuple[float, float, float, float, float, int, int, float]:
+                    fs_energy: float, fs_plan: bool,
+                    fs_shrink: float) -> tuple[float, float, float, float, float, int, int, float]:
     """One decision (module docstring, steps 1-5) in one compiled call; ``a`` is ``StateEstimator.arrays``.
 
     ``stroke_end``: EPPC's stroke end ``d`` [m]; ``margin`` [m], ``sigmas`` and ``share``: the terminal margin's
@@ -124,18 +130,25 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
     sigma_u = math.sqrt(max(a[2][X_U, X_U], 0.0))
     c[C_AMAX] = e[EST_AMAX] if fault == FAULT_REDUCED else area_max
     c[C_STROKE] = planned_stroke_end(e[EST_U], stroke_end, margin + sigmas * sigma_u, share)
+    n = a[0][E_N]
+    if n == 0.0:  # the episode's first decision
+        fs[FS_BOUND], fs[FS_AGE], fs[FS_V0], fs[FS_HOLD] = UNKNOWN, 0.0, e[EST_V], 0.0
+    hedging = fs_every > 0 and n * dt < fs_until and fault == FAULT_NONE
+    f_now = c[C_AREA] * (e[EST_P2] - e[EST_P1])
+    if hedging and fs_shrink > 0.0:  # a flatter, higher force while the valve may stick: a looser bound later
+        c[C_STROKE] = min(c[C_STROKE], planned_stroke_end(e[EST_U], stroke_end - fs_shrink,
+                                                          margin + sigmas * sigma_u, share))
+    if fs_plan and hedging and fs[FS_HOLD] > 0.0:
+        c[C_STROKE] = min(c[C_STROKE], hold_stroke_end(e[EST_U], e[EST_V], e[EST_A], f_now, fs[FS_HOLD], c))
     area, m_raw, mu, f_star, beta, phase = eppc_step(e[EST_U], e[EST_V], e[EST_A], e[EST_P1], e[EST_P2], e[EST_T1],
                                                      e[EST_T2], e[EST_VALVE], c)
     wanted = max(area - e[EST_LEAK], 0.0)
     command = area
     if compensate:
         command, _ = invert_valve(wanted, e[EST_VALVE], e[EST_TAU], e[EST_RATE], area_max, dt)
-    n = a[0][E_N]
-    if n == 0.0:  # the episode's first decision
-        fs[FS_BOUND], fs[FS_AGE], fs[FS_V0] = UNKNOWN, 0.0, e[EST_V]
     # Step 5: the fail-safe bound, while the valve may still stick and no fault is detected yet (after a
     # detected fault the valve no longer does what it is told).
-    if fs_every > 0 and n * dt < fs_until and fault == FAULT_NONE:
+    if hedging:
         # Refreshed every ``fs_every`` decisions while the command comes near it, else every ``FAILSAFE_SLACK``
         # times as rarely (the bound falls fast while the gas is compressed behind a closed valve); never for a
         # closed valve, which no bound can lower.
@@ -148,10 +161,22 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
             fs[FS_ROLLOUTS] += rollouts
         fs[FS_AGE] -= 1.0
         if fs[FS_BOUND] >= 0.0:
+            if command > fs[FS_BOUND]:  # it binds: with ``fs_plan`` hold at least the force it has reached
+                fs[FS_HOLD] = max(fs[FS_HOLD], f_now)
             command = min(command, fs[FS_BOUND])
     command = min(max(command, 0.0), area_max)
     record_command(a[0], a[5], command)
     return command, m_raw, mu, f_star, beta, phase, fault, c[C_STROKE]
+
+
+@njit(cache=True, inline="always")
+def hold_stroke_end(u: float, v: float, acc: float, force: float, hold: float, c: np.ndarray) -> float:
+    """The stroke end [m] at which Eq. (37)'s target, with the mass EPPC identifies now (``mu = -a / F_p``, Eq. 36),
+    is the held force ``hold`` [N]; infinite (no hold) before the force is built or once the object stops."""
+    if force <= c[C_F_MIN] or v <= 0.0:
+        return math.inf
+    mu = max(-acc / force, c[C_MU_MIN])
+    return u + v * v / (2.0 * mu * hold)
 
 
 @njit(cache=True, inline="always")
@@ -170,7 +195,8 @@ class EPPCRobust(EstimatedMixin, EPPC):
     def __init__(self, valve_area_max_m2: float, control_period_s: float, absorber: AbsorberParams | None = None,
                  terminal_margin_m: float = 0.0, terminal_margin_sigmas: float = 30.0, terminal_share: float = 0.5,
                  failsafe_until_s: float = 0.0, failsafe_every: int = 10, failsafe_margin_sigmas: float = 30.0,
-                 failsafe_arrival_energy: float = 0.0, **kwargs: Any) -> None:
+                 failsafe_arrival_energy: float = 0.0, failsafe_plan: bool = False, failsafe_shrink_m: float = 0.0,
+                 **kwargs: Any) -> None:
         ab = absorber if absorber is not None else AbsorberParams()
         checks = (
             ("terminal_margin_m", terminal_margin_m, lambda x: 0.0 <= x < 0.5 * ab.stroke_m, "in [0, stroke / 2) m"),
@@ -179,6 +205,7 @@ class EPPCRobust(EstimatedMixin, EPPC):
             ("failsafe_until_s", failsafe_until_s, lambda x: 0.0 <= x <= 10.0, "in [0, 10] s"),
             ("failsafe_margin_sigmas", failsafe_margin_sigmas, lambda x: 0.0 <= x <= 1000.0, "in [0, 1000]"),
             ("failsafe_arrival_energy", failsafe_arrival_energy, lambda x: 0.0 <= x < 1.0, "in [0, 1)"),
+            ("failsafe_shrink_m", failsafe_shrink_m, lambda x: 0.0 <= x < 0.5 * ab.stroke_m, "in [0, stroke / 2) m"),
         )
         for label, value, ok, rule in checks:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
@@ -186,6 +213,10 @@ class EPPCRobust(EstimatedMixin, EPPC):
                 raise ValueError(f"{label} must be {rule}, got {value!r}")
         if isinstance(failsafe_every, bool) or not isinstance(failsafe_every, int) or not 1 <= failsafe_every <= 1000:
             raise ValueError(f"failsafe_every must be an integer in [1, 1000] decisions, got {failsafe_every!r}")
+        if not isinstance(failsafe_plan, bool):
+            raise ValueError(f"failsafe_plan must be True or False, got {failsafe_plan!r}")
+        self.failsafe_plan = failsafe_plan
+        self.failsafe_shrink_m = float(failsafe_shrink_m)
         self.failsafe_until_s = float(failsafe_until_s)
         self.failsafe_every = failsafe_every
         self.failsafe_margin_sigmas = float(failsafe_margin_sigmas)
@@ -224,11 +255,12 @@ class EPPCRobust(EstimatedMixin, EPPC):
         est = self._estimator_for(index)
         fs = self._failsafe.get(index)
         if fs is None:
-            fs = self._failsafe[index] = np.array([UNKNOWN, 0.0, 0.0, 0.0])
+            fs = self._failsafe[index] = np.array([UNKNOWN, 0.0, 0.0, 0.0, 0.0])
         command, m_raw, mu, f_star, beta, phase, fault, planned_end = robust_decision(
             z, est.arrays, self._c, self.valve_area_max_m2, self.control_period_s, self.compensate_valve,
             self._stroke_end, self.terminal_margin_m, self.terminal_margin_sigmas, self.terminal_share, fs,
-            self.failsafe_every, self.failsafe_until_s, self.failsafe_margin_sigmas, self.failsafe_arrival_energy)
+            self.failsafe_every, self.failsafe_until_s, self.failsafe_margin_sigmas, self.failsafe_arrival_energy,
+            self.failsafe_plan, self.failsafe_shrink_m)
         self._record(memory, m_raw, mu, f_star, phase)
         memory["beta"] = beta
         memory["valve_fault"] = FAULT_NAMES[fault]

@@ -13,7 +13,8 @@ reference does not bottom out, and the mean decision time (the harness's per-epi
 machine is shared, ``bench_controllers.py`` times decisions beside ``env.step``). Then the goals of issue 11:
 ``ideal``: eppc-robust's mean within 0.5 % of EPPC's; ``lab``: mean <= 1.05, max <= 1.20, no bottom-out;
 ``harsh``: mean <= 1.20 and no bottom-out where the reference does not. ``eppc-robust/no-bound`` is
-``eppc-robust`` without its fail-safe opening bound, listed only on tracks where the bound is on (``harsh``).
+``eppc-robust`` without its fail-safe opening bound, listed only on tracks where the bound is on (``harsh``);
+``eppc-robust/hold`` and ``eppc-robust/shrink5mm`` its planned forms of the bound (on request, ``--controllers``).
 """
 
 from __future__ import annotations
@@ -36,7 +37,11 @@ REFERENCE = "oracle-realism"
 CONTROLLERS = ("eppc", "hpc-analog", "eppc-robust", "hpc-robust", "eppc-robust/no-bound")
 #: Ablations by label: (registry name, parameters). ``eppc-robust/no-bound``: without its fail-safe opening bound
 #: (``baselines/failsafe.py``), run on the tracks where the bound is on (the profile draws stuck valves).
-VARIANTS = {"eppc-robust/no-bound": ("eppc-robust", {"failsafe_until_s": 0.0})}
+#: ``eppc-robust/hold``: the bound with ``failsafe_plan`` (once it binds, EPPC plans for the force reached).
+VARIANTS = {"eppc-robust/no-bound": ("eppc-robust", {"failsafe_until_s": 0.0}),
+            "eppc-robust/hold": ("eppc-robust", {"failsafe_plan": True}),
+            "eppc-robust/shrink5mm": ("eppc-robust", {"failsafe_shrink_m": 0.005}),
+            "eppc-robust/shrink10mm": ("eppc-robust", {"failsafe_shrink_m": 0.010})}
 
 
 def build(label: str, env):

@@ -38,6 +38,18 @@ def test_a_stuck_valve_bottoms_out_without_the_bound_and_not_with_it(t_f: float)
     assert on["peak_force"] < 0.3 * off["peak_force"]
 
 
+@pytest.mark.parametrize("t_f", [0.012, 0.016])
+@pytest.mark.parametrize("variant", [{"failsafe_plan": True}, {"failsafe_shrink_m": 0.005}])
+def test_the_planned_variants_keep_the_guarantee(t_f: float, variant: dict) -> None:
+    """The two planned forms of the hedge (hold the force reached when the bound binds; a shorter planned stroke
+    while the valve may stick) only lower EPPC's wanted opening under the same bound: the stuck valve still stops
+    the object short of the end stop."""
+    env = gym.make(impact_gym.ENV_ID, realism=stuck_at(t_f))
+    rec = run_episode(env, make_controller("eppc-robust", env, **variant), "single-nominal", seed=1).record
+    assert not rec["bottomed_out"]
+    assert rec["peak_force"] < 6e3  # about 30 kN when it bottoms out
+
+
 def test_on_only_where_the_profile_draws_stuck_valves() -> None:
     """Its window is the profile's latest fault time where valves stick (harsh: 20 ms), else none: on ideal and lab
     eppc-robust is the controller without the bound, decision for decision."""
@@ -100,7 +112,8 @@ def test_rollout_agrees_with_the_kernel_and_is_monotone_in_the_opening() -> None
     [("failsafe_until_s", -1e-3, "in [0, 10] s"), ("failsafe_until_s", "20 ms", "in [0, 10] s"),
      ("failsafe_every", 0, "an integer in [1, 1000] decisions"), ("failsafe_every", 2.0, "an integer in [1, 1000]"),
      ("failsafe_every", True, "an integer in [1, 1000]"), ("failsafe_margin_sigmas", float("nan"), "in [0, 1000]"),
-     ("failsafe_arrival_energy", 1.0, "in [0, 1)")],
+     ("failsafe_arrival_energy", 1.0, "in [0, 1)"), ("failsafe_plan", 1, "True or False"),
+     ("failsafe_shrink_m", -1e-3, "in [0, stroke / 2) m"), ("failsafe_shrink_m", 0.05, "in [0, stroke / 2) m")],
 )
 def test_bad_failsafe_parameters_name_the_field(field: str, value, words: str) -> None:
     env = gym.make(impact_gym.ENV_ID)
