@@ -27,9 +27,12 @@ Backends (``make_backend``):
   it down on ``close``; any other address joins that cluster (``ray.init(address=...)``: ``HOST:6379``,
   ``ray://HOST:10001``, ``auto``); when Ray is already initialised in this process it is used as it is. Ray
   starts or joins in a background thread (seconds): the constructor returns at once and the driver plays the
-  first items itself until Ray is up (``in_driver`` counts them), then sends the rest as tasks. A ``HOST:PORT``
-  nothing answers at is refused at once; a start that fails stops the map at the next item; both as a one-line
-  ``ValueError`` naming the address. Ray is the optional ``[ray]`` extra, imported only here.
+  first items itself until Ray is up (``in_driver`` counts them), then sends the rest as tasks; a map whose items
+  the driver played all waits for the start before it returns. A ``HOST:PORT`` nothing answers at is refused at
+  once; a start that fails stops the map at the next item (or before it returns); both as a one-line
+  ``ValueError`` naming the address. A process starts Ray once: backends built while that start is open (same
+  address and workers) share it, the last to close shuts it down; one for another address or worker count is a
+  ``ValueError``. Ray is the optional ``[ray]`` extra, imported only here.
 
 At most ``window`` items (Ray: tasks) are in flight at once (default 4 per worker), so a run of 100 000 episodes
 holds a few dozen pending results (Ray: a few hundred), not 100 000. A task that raises stops the map: the
@@ -71,6 +74,13 @@ def check_workers(workers: Any) -> int:
     return workers
 
 
+def check_optional_count(name: str, value: Any) -> int | None:
+    """``value`` (``window``, ``chunk``) as ``None`` or an integer >= 1; ``ValueError`` naming ``name``."""
+    if value is not None and (not isinstance(value, int) or isinstance(value, bool) or value < 1):
+        raise ValueError(f"{name} must be an integer >= 1 or None, got {value!r}")
+    return value
+
+
 class Backend(Protocol):
     """Runs ``fn`` on every item; yields ``(index, result)`` in completion order."""
 
@@ -97,6 +107,9 @@ class SerialBackend:
 def _worker_init() -> None:
     # Ctrl-C goes to the whole process group: only the parent handles it (it stops the pool, keeps the results).
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # A SIGTERM handler inherited from the parent (Ray's: sys.exit) would turn close(kill=True)'s terminate into
+    # a SystemExit that the executor catches inside the task, and the worker would play on: SIGTERM kills.
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
@@ -120,7 +133,7 @@ class ProcessBackend:
 
     def __init__(self, workers: int, window: int | None = None, preload: Sequence[str] = ()) -> None:
         self.workers = check_workers(workers)
-        self.window = window or 4 * self.workers
+        self.window = check_optional_count("window", window) or 4 * self.workers
         self._pool = cf.ProcessPoolExecutor(max_workers=self.workers, mp_context=_context(preload),
                                             initializer=_worker_init)
         # Start the workers now (a forked pool starts them all at its first task), before the caller starts
@@ -218,6 +231,13 @@ class _QuietThreadedInit(logging.Filter):
         return "SIGTERM handler is not set" not in record.getMessage()
 
 
+_QUIET_THREADED_INIT = _QuietThreadedInit()  # one instance: ``addFilter`` adds it once however many backends
+
+
+def _exit_on_sigterm(signum: int, frame: Any) -> None:
+    sys.exit(signum)
+
+
 class _RayStart:
     """A Ray instance run from a background thread, so the driver works while Ray starts (``RayBackend``):
     ``ray.init`` there, then the thread waits for ``stop`` and shuts Ray down. It must live as long as Ray: Ray
@@ -230,11 +250,13 @@ class _RayStart:
         self.seconds: float | None = None  # how long ray.init took
         self._done = threading.Event()
         self._stop = threading.Event()
+        self._sigterm_set = False  # whether this start installed the SIGTERM handler (``stop`` restores it)
         if threading.current_thread() is threading.main_thread() and \
                 signal.getsignal(signal.SIGTERM) is signal.SIG_DFL:
             # What ray.init does in the main thread: SIGTERM exits through the atexit hooks (Ray's shutdown).
-            signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(signum))
-        logging.getLogger("ray._private.worker").addFilter(_QuietThreadedInit())
+            signal.signal(signal.SIGTERM, _exit_on_sigterm)
+            self._sigterm_set = True
+        logging.getLogger("ray._private.worker").addFilter(_QUIET_THREADED_INIT)
         self._thread = threading.Thread(target=self._run, args=(ray, kwargs), name="ray-start", daemon=True)
         self._thread.start()
 
@@ -264,9 +286,60 @@ class _RayStart:
         return True
 
     def stop(self) -> None:
-        """Shut Ray down (a start still under way finishes first) and wait for it."""
+        """Shut Ray down (a start still under way finishes first) and wait for it; the SIGTERM handler this
+        start installed back to the default (only from the main thread, and only if it is still this one's)."""
         self._stop.set()
         self._thread.join()
+        if self._sigterm_set and threading.current_thread() is threading.main_thread() and \
+                signal.getsignal(signal.SIGTERM) is _exit_on_sigterm:
+            signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        self._sigterm_set = False
+
+
+_START_LOCK = threading.Lock()
+_shared_start: _RayStart | None = None  # the one Ray start of this process (at most one: ``RayBackend``)
+_shared_key: tuple[str, int | None] | None = None  # its (address, workers)
+_shared_users = 0  # the open backends using it; the last one to close stops it
+
+
+def _acquire_start(ray: Any, address: str, workers: int | None) -> _RayStart | None:
+    """The process' Ray start for ``address`` and ``workers``, shared (reference-counted) with any other open
+    backend of the same ones; ``None`` when Ray was initialised by someone else (used as it is). A second start
+    for another address or worker count while one is open is a ``ValueError``: one Ray per process."""
+    global _shared_start, _shared_key, _shared_users
+    with _START_LOCK:
+        if _shared_start is not None:
+            if _shared_key != (address, workers):
+                raise ValueError(f"--ray {address}: this process already runs Ray for --ray {_shared_key[0]} "
+                                 f"(workers={_shared_key[1]}); close that backend first")
+            _shared_users += 1
+            return _shared_start
+        if ray.is_initialized():
+            return None
+        kwargs: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING,
+                                  "log_to_driver": False}
+        if address == "local":
+            # A fresh instance on this machine, never one that happens to be running; it prestarts one worker
+            # process per CPU. Its workers run at this process' priority, as the local pool's do (Ray's default
+            # adds 15 to their niceness: on a shared machine they would get a fraction of the CPU the pool's
+            # workers get).
+            kwargs.update(address="local", num_cpus=workers, _system_config={"worker_niceness": 0})
+        else:
+            _check_reachable(address)
+            kwargs.update(address=address)
+        _shared_start, _shared_key, _shared_users = _RayStart(ray, address, kwargs), (address, workers), 1
+        return _shared_start
+
+
+def _release_start() -> None:
+    """One backend fewer on the shared start; the last one stops Ray (``_RayStart.stop``)."""
+    global _shared_start, _shared_key, _shared_users
+    with _START_LOCK:
+        _shared_users -= 1
+        if _shared_users > 0 or _shared_start is None:
+            return
+        start, _shared_start, _shared_key = _shared_start, None, None
+        start.stop()
 
 
 class RayBackend:
@@ -276,27 +349,13 @@ class RayBackend:
                  chunk: int | None = None) -> None:
         ray = import_ray()
         self._ray = ray
-        if chunk is not None and (not isinstance(chunk, int) or isinstance(chunk, bool) or chunk < 1):
-            raise ValueError(f"chunk must be an integer >= 1 or None, got {chunk!r}")
-        self.chunk = chunk
-        self._window = window
+        self.chunk = check_optional_count("chunk", chunk)
+        self._window = check_optional_count("window", window)
         self._workers = check_workers(workers) if workers is not None else None
         self.in_driver = 0  # items the driver played itself while Ray was starting
-        self._start: _RayStart | None = None  # None: Ray was initialised already (used as it is, left running)
-        if not ray.is_initialized():
-            kwargs: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.WARNING,
-                                      "log_to_driver": False}
-            if address == "local":
-                # A fresh instance on this machine, never one that happens to be running; it prestarts one
-                # worker process per CPU. Its workers run at this process' priority, as the local pool's do
-                # (Ray's default adds 15 to their niceness: on a shared machine they would get a fraction of
-                # the CPU the pool's workers get).
-                kwargs.update(address="local", num_cpus=self._workers, _system_config={"worker_niceness": 0})
-            else:
-                _check_reachable(address)
-                kwargs.update(address=address)
-            self._start = _RayStart(ray, address, kwargs)
         self._task = ray.remote(num_cpus=1, max_retries=0)(_call_chunk)
+        # None: Ray was initialised already by someone else (used as it is, left running).
+        self._start: _RayStart | None = _acquire_start(ray, address, self._workers)
 
     @property
     def workers(self) -> int:
@@ -315,9 +374,11 @@ class RayBackend:
                 yield first, fn(items[first])
                 first += 1
                 self.in_driver += 1
+            # Every item played here, or Ray is up: either way the start is waited for (``close`` would wait
+            # for it too) and a failed one raised, so a run never ends quietly on a failed start.
+            self._start.ready(None)
             if first == len(items):
                 return
-            self._start.ready(None)
         yield from self._remote_map(fn, items, first)
 
     def _remote_map(self, fn: Callable[[T], R], items: Sequence[T], first: int) -> Iterator[tuple[int, R]]:
@@ -353,8 +414,10 @@ class RayBackend:
                 ray.cancel(ref, force=True)
 
     def close(self) -> None:
+        """Let go of Ray: the last open backend of the process' start shuts it down. Idempotent."""
         if self._start is not None:
-            self._start.stop()
+            self._start = None
+            _release_start()
 
 
 def _stop_autoscaler_monitor(ray: Any) -> None:

@@ -204,6 +204,7 @@ def same(xs, ys):
         a.trace.keys() == b.trace.keys() and all(a.trace[k].tobytes() == b.trace[k].tobytes() for k in a.trace)
         for a, b in zip(xs, ys))
 print(json.dumps({"same": same(serial, first) and same(serial[::4], again), "in_driver": in_driver,
+                  "items": len(items),
                   "nice": [os.nice(0), nice], "ray_up_after_close": ray.is_initialized()}))
 """
 
@@ -220,7 +221,10 @@ def test_a_fresh_local_ray_starts_in_the_background_and_the_run_is_the_serial_ru
     assert out.returncode == 0, out.stderr
     got = json.loads(out.stdout.strip().splitlines()[-1])
     assert got["same"] and not got["ray_up_after_close"]
-    assert got["in_driver"] > 0  # the driver played episodes while Ray started
+    # The driver played at least the first episode (ray.init takes seconds; the first check is at once) and at
+    # most all of them (a loaded machine); that each item was played once and in its place is ``same``. The
+    # driver's share against a start of known length: tests/test_ray_start.py (a stand-in ray).
+    assert 0 < got["in_driver"] <= got["items"]
     assert got["nice"][0] == got["nice"][1]  # Ray's workers at the driver's priority, as the pool's
     assert "SIGTERM handler is not set" not in out.stderr
 
