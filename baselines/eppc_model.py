@@ -41,8 +41,8 @@ from impact_gym.physics.params import (
 # Layout of the constant model vector ``c`` (nominal absorber and controller settings), built once: the nominal
 # gas model's constants first (``params.gas_model_constants``, layout ``G_*``), then the controller's.
 C_AREA, C_V1_0, C_V2_0, C_KAPPA, C_R, C_CD, C_RLAM = G_AREA, G_V1_0, G_V2_0, G_KAPPA, G_R, G_CD, G_RLAM
-C_AMAX, C_STROKE, C_DT, C_MU_MIN, C_F_MIN, C_V_STOP, C_RATE, C_HORIZON = 7, 8, 9, 10, 11, 12, 13, 14
-N_C = 15
+C_AMAX, C_STROKE, C_DT, C_MU_MIN, C_F_MIN, C_V_STOP, C_RATE, C_HORIZON = range(N_GAS, N_GAS + 8)
+N_C = C_HORIZON + 1
 
 # Phase codes returned by the compiled step (``PHASES`` names them).
 PH_BUILD, PH_TRACK, PH_OPEN, PH_END = 0, 1, 2, 3

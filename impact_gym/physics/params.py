@@ -195,8 +195,8 @@ N_OUT = 17
 #: The nominal gas model's constants: the ``AbsorberParams`` fields every gas model reads (the kernel, EPPC's
 #: prediction, the agents' hold opening), each with its column of the kernel's parameter row. Their order is the
 #: layout ``G_*`` of ``gas_model_constants``, which EPPC's constant vector ``c`` and the agents' hold-area model
-#: start with; the kernel's row takes them from the same list (``absorber_row``). Values are copied, never
-#: computed, so every layout holds the same float64 numbers.
+#: start with (their own slots from ``N_GAS`` on); the kernel's row takes them from the same list
+#: (``absorber_row``). Values are copied, never computed, so every layout holds the same float64 numbers.
 GAS_MODEL_FIELDS: tuple[tuple[str, int], ...] = (
     ("piston_area_m2", P_AREA),
     ("top_volume0_m3", P_VOL1_0),
@@ -206,8 +206,17 @@ GAS_MODEL_FIELDS: tuple[tuple[str, int], ...] = (
     ("discharge_coefficient", P_CD),
     ("laminar_pressure_ratio", P_RLAM),
 )
-G_AREA, G_V1_0, G_V2_0, G_KAPPA, G_R, G_CD, G_RLAM = range(7)
 N_GAS = len(GAS_MODEL_FIELDS)
+
+
+def _gas_index(field: str) -> int:
+    """``field``'s index in the layout ``G_*`` (its place in ``GAS_MODEL_FIELDS``)."""
+    return [name for name, _ in GAS_MODEL_FIELDS].index(field)
+
+
+G_AREA, G_V1_0, G_V2_0 = _gas_index("piston_area_m2"), _gas_index("top_volume0_m3"), _gas_index("bottom_volume0_m3")
+G_KAPPA, G_R = _gas_index("kappa"), _gas_index("gas_constant_j_kgk")
+G_CD, G_RLAM = _gas_index("discharge_coefficient"), _gas_index("laminar_pressure_ratio")
 
 
 def gas_model_constants(params: AbsorberParams) -> np.ndarray:
