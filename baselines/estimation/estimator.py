@@ -47,8 +47,17 @@ import numpy as np
 from numba import njit
 
 from impact_gym.physics.flow import mass_flow
+from impact_gym.physics.gas import VOLUME_FLOOR_M3, chamber_volumes
 from impact_gym.physics.kernel import N_OUT, step_one, stop_force
 from impact_gym.physics.params import (
+    G_AREA,
+    G_CD,
+    G_KAPPA,
+    G_R,
+    G_RLAM,
+    G_V1_0,
+    G_V2_0,
+    N_GAS,
     N_PARAMS,
     N_STATE,
     P_ERR_CAP,
@@ -68,6 +77,7 @@ from impact_gym.physics.params import (
     S_V1,
     AbsorberParams,
     absorber_row,
+    gas_model_constants,
 )
 
 from .gas import channel_update, leak_update
@@ -86,12 +96,12 @@ from .valve_observer import (
     refined_tau,
 )
 
-# Constants ``cfg`` (built once).
-K_DT, K_AREA, K_V1, K_V2, K_R, K_KAPPA, K_P0, K_T0, K_AMAX, K_MU0 = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
-K_MU0_VAR, K_D0_VAR, K_V0_VAR, K_ALPHA, K_MU_WALK, K_D_WALK, K_GAS_REL, K_GATE = 10, 11, 12, 13, 14, 15, 16, 17
-K_FAULT_THR = 18
-K_FAULT_STEPS, K_MU_MIN, K_CD, K_RLAM, K_LEAK_PRIOR_VAR, K_V_WALK = 19, 20, 21, 22, 23, 24
-N_K = 25
+# Constants ``cfg`` (built once): the nominal gas model's constants first (``params.gas_model_constants``, layout
+# ``G_*``), then the estimator's.
+K_AREA, K_V1, K_V2, K_KAPPA, K_R, K_CD, K_RLAM = G_AREA, G_V1_0, G_V2_0, G_KAPPA, G_R, G_CD, G_RLAM
+(K_DT, K_P0, K_T0, K_AMAX, K_MU0, K_MU0_VAR, K_D0_VAR, K_V0_VAR, K_ALPHA, K_MU_WALK, K_D_WALK, K_GAS_REL, K_GATE,
+ K_FAULT_THR, K_FAULT_STEPS, K_MU_MIN, K_LEAK_PRIOR_VAR, K_V_WALK) = range(N_GAS, N_GAS + 18)
+N_K = K_V_WALK + 1
 # Scalars ``s`` of the running estimate.
 E_J, E_N, E_FAULT, E_FAULT_COUNT, E_STUCK, E_AMAX_EFF, E_XF, E_BEST, E_F_PREV = 0, 1, 2, 3, 4, 5, 6, 7, 8
 E_LEAK, E_LEAK_STD, E_Q1_PREV, E_I1, E_IV, E_NIS, E_CHANGED, E_AV_BIAS, E_NIS_GAS, E_N_SAMPLES = (
@@ -135,15 +145,19 @@ def _absorber_force(p1: float, p2: float, u: float, v: float, prm: np.ndarray, c
     return cfg[K_AREA] * (p2 - p1) + stop_force(u, v, prm)
 
 
+@njit(cache=True, inline="always")
+def _volumes(u: float, cfg: np.ndarray) -> tuple[float, float]:
+    """The chambers' volumes [m^3] at the displacement ``u`` [m] (``gas.chamber_volumes``, the kernel's floors)."""
+    return chamber_volumes(u, cfg[K_AREA], cfg[K_V1], cfg[K_V2], VOLUME_FLOOR_M3, VOLUME_FLOOR_M3)
+
+
 @njit(cache=True)
 def _set_state(state: np.ndarray, u: float, v: float, g: np.ndarray, t: float, cfg: np.ndarray) -> None:
     """Kernel state from the estimates (gas masses from ``p V = m R T``)."""
-    a = cfg[K_AREA]
     state[S_U1] = u
     state[S_V1] = v
     state[S_U2] = u
-    vol1 = max(cfg[K_V1] + a * u, 1e-12)
-    vol2 = max(cfg[K_V2] - a * u, 1e-12)
+    vol1, vol2 = _volumes(u, cfg)
     state[S_T1] = max(g[2, 0], 1.0)
     state[S_T2] = max(g[3, 0], 1.0)
     state[S_M1] = max(g[0, 0], 1.0) * vol1 / (cfg[K_R] * state[S_T1])
@@ -256,8 +270,7 @@ def _sample(j: int, z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, 
     # Gas: the nominal model over step j from the previous estimate, then the sensors.
     _set_prm(prm, x, s[E_F_PREV], s[E_LEAK], cfg[K_MU_MIN])
     step_one(state, prm, area_j, dt, out)
-    vol1 = max(cfg[K_V1] + cfg[K_AREA] * state[S_U1], 1e-12)
-    vol2 = max(cfg[K_V2] - cfg[K_AREA] * state[S_U1], 1e-12)
+    vol1, vol2 = _volumes(state[S_U1], cfg)
     p1 = state[S_M1] * cfg[K_R] * state[S_T1] / vol1
     p2 = state[S_M2] * cfg[K_R] * state[S_T2] / vol2
     rel = cfg[K_GAS_REL]
@@ -349,8 +362,7 @@ def estimate(z: np.ndarray, s: np.ndarray, x: np.ndarray, p: np.ndarray, g: np.n
                 target = min(target, s[E_AMAX_EFF])
             xv, mean = advance_opening(xv, target, tau, rate, dt)
         step_one(work, prm, mean, dt, out)
-    vol1 = max(cfg[K_V1] + cfg[K_AREA] * work[S_U1], 1e-12)
-    vol2 = max(cfg[K_V2] - cfg[K_AREA] * work[S_U1], 1e-12)
+    vol1, vol2 = _volumes(work[S_U1], cfg)
     p1 = work[S_M1] * cfg[K_R] * work[S_T1] / vol1
     p2 = work[S_M2] * cfg[K_R] * work[S_T2] / vol2
     f = _absorber_force(p1, p2, work[S_U1], work[S_V1], prm, cfg)
@@ -407,13 +419,7 @@ class StateEstimator:
         dt = float(control_period_s)
         cfg = np.zeros(N_K)
         cfg[K_DT] = dt
-        cfg[K_AREA] = ab.piston_area_m2
-        cfg[K_V1] = ab.top_volume0_m3
-        cfg[K_V2] = ab.bottom_volume0_m3
-        cfg[K_R] = ab.gas_constant_j_kgk
-        cfg[K_KAPPA] = ab.kappa
-        cfg[K_CD] = ab.discharge_coefficient
-        cfg[K_RLAM] = ab.laminar_pressure_ratio
+        cfg[:N_GAS] = gas_model_constants(ab)
         cfg[K_P0] = ab.pressure0_pa
         cfg[K_T0] = ab.temperature0_k
         cfg[K_AMAX] = valve_area_max_m2

@@ -193,10 +193,11 @@ N_OUT = 17
 
 
 #: The nominal gas model's constants: the ``AbsorberParams`` fields every gas model reads (the kernel, EPPC's
-#: prediction, the agents' hold opening), each with its column of the kernel's parameter row. Their order is the
-#: layout ``G_*`` of ``gas_model_constants``, which EPPC's constant vector ``c`` and the agents' hold-area model
-#: start with (their own slots from ``N_GAS`` on); the kernel's row takes them from the same list
-#: (``absorber_row``). Values are copied, never computed, so every layout holds the same float64 numbers.
+#: prediction, the state estimator, the agents' hold opening), each with its column of the kernel's parameter row.
+#: Their order is the layout ``G_*`` of ``gas_model_constants``, which EPPC's constant vector ``c``, the
+#: estimator's ``cfg`` and the agents' hold-area model start with (their own slots from ``N_GAS`` on); the kernel's
+#: row takes them from the same list (``absorber_row``). Values are copied, never computed, so every layout holds
+#: the same float64 numbers.
 GAS_MODEL_FIELDS: tuple[tuple[str, int], ...] = (
     ("piston_area_m2", P_AREA),
     ("top_volume0_m3", P_VOL1_0),
