@@ -39,10 +39,14 @@ Per decision:
    ``failsafe_margin_sigmas`` displacement standard deviations (30), or arrives there with at most
    ``failsafe_arrival_energy`` (0) of the first object's impact energy. Rollouts (0.5 ms RK4 steps) find it to
    ``A_max / 64``, refreshed every ``failsafe_every`` (10) decisions while the command comes within 10 % of
-   ``A_max`` of it, else 4 times as rarely, and not while the valve is commanded closed (1 ms: the bound moves
-   by about its resolution in that time). After a detected stuck valve nothing is left to plan (the valve
-   ignores every command); a weakened valve needs no bound (less opening only raises the force).
-   ``memory["failsafe_bound"]`` is the bound [m^2] (-1: no opening is safe, then none is imposed; -2: none yet).
+   ``A_max`` of it, else 4 times as rarely, and not while the valve is commanded closed (10 decisions are 1 ms
+   at the default 0.1 ms control period: the bound moves by about its resolution in that time). After a
+   detected stuck valve nothing is left to plan (the valve ignores every command); a weakened valve needs no
+   bound (less opening only raises the force).
+   ``memory["failsafe_bound"]`` is the bound [m^2] (-1: no opening is safe, then none is imposed; -2: none yet;
+   absent while the bound is off), ``memory["failsafe_rollouts"]`` the rollouts played for it this episode.
+   The bound caps the *command* after ``invert_valve``; with a lagging valve the actual opening can stay above a
+   falling bound for a few steps (a known limitation, ``docs/robust_control.md``).
    Two planned forms, for the ablation (measured worse than the clip on ``harsh``, ``docs/robust_control.md``):
    ``failsafe_plan`` (once the bound binds, EPPC plans for the stroke end at which Eq. 37's target is the force
    reached, ratcheted while it binds) and ``failsafe_shrink_m`` (while the valve may stick, EPPC plans for a
@@ -59,7 +63,8 @@ stroke; 0 by default), ``terminal_margin_sigmas`` (the margin in displacement st
 30 by default, chosen on the seed-9000 and seed-9100 development suites, not on the tracks) and
 ``terminal_share`` (in (0, 1]; 0.5). ``memory["planned_stroke_end"]`` is the stroke end planned for [m]. The
 fail-safe bound's (step 5): ``failsafe_until_s`` (in [0, 10] s; 0 when built directly, the profile's stuck
-window from ``from_env``), ``failsafe_every`` (integer in [1, 1000] decisions), ``failsafe_margin_sigmas`` (in
+window from ``from_env``), ``failsafe_every`` (an integer, Python or numpy, in [1, 1000] decisions: counted in
+control periods, so the default 10 is 1 ms only at the default 0.1 ms period), ``failsafe_margin_sigmas`` (in
 [0, 1000]), ``failsafe_arrival_energy`` (in [0, 1)), ``failsafe_plan`` (True or False; False) and
 ``failsafe_shrink_m`` (in [0, stroke / 2) m; 0).
 """
@@ -73,7 +78,7 @@ import numpy as np
 from numba import njit
 
 from impact_gym.observation import OBS_FIELDS
-from impact_gym.physics.kernel import stop_face
+from impact_gym.physics.forces import stop_face
 from impact_gym.physics.params import AbsorberParams
 from impact_gym.realism import RealismParams
 
@@ -120,8 +125,9 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
 
     ``stroke_end``: EPPC's stroke end ``d`` [m]; ``margin`` [m], ``sigmas`` and ``share``: the terminal margin's
     parameters; ``fs``: the fail-safe bound's state of this sub-env (``FS_*``), ``fs_every`` its refresh period
-    [decisions] (0: off), ``fs_sigmas`` its margin in displacement standard deviations. Returns ``(command [m^2],
-    M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], EPPC phase, fault, planned stroke end [m])``.
+    [decisions] (>= 1; ``fs_until`` 0 turns the bound off), ``fs_sigmas`` its margin in displacement standard
+    deviations. Returns ``(command [m^2], M_eq identified [kg], mu used [1/kg], F* [N], beta [N/s], EPPC phase,
+    fault, planned stroke end [m])``.
     """
     estimate(z, a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9], a[10], a[11], a[12], a[13], a[14],
              a[15], a[16], a[17], a[18], a[19], a[20], a[21], a[22], a[23])
@@ -132,8 +138,8 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
     c[C_STROKE] = planned_stroke_end(e[EST_U], stroke_end, margin + sigmas * sigma_u, share)
     n = a[0][E_N]
     if n == 0.0:  # the episode's first decision
-        fs[FS_BOUND], fs[FS_AGE], fs[FS_V0], fs[FS_HOLD] = UNKNOWN, 0.0, e[EST_V], 0.0
-    hedging = fs_every > 0 and n * dt < fs_until and fault == FAULT_NONE
+        fs[FS_BOUND], fs[FS_AGE], fs[FS_ROLLOUTS], fs[FS_V0], fs[FS_HOLD] = UNKNOWN, 0.0, 0.0, e[EST_V], 0.0
+    hedging = n * dt < fs_until and fault == FAULT_NONE
     f_now = c[C_AREA] * (e[EST_P2] - e[EST_P1])
     if hedging and fs_shrink > 0.0:  # a flatter, higher force while the valve may stick: a looser bound later
         c[C_STROKE] = min(c[C_STROKE], planned_stroke_end(e[EST_U], stroke_end - fs_shrink,
@@ -211,14 +217,15 @@ class EPPCRobust(EstimatedMixin, EPPC):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                     or not ok(value):
                 raise ValueError(f"{label} must be {rule}, got {value!r}")
-        if isinstance(failsafe_every, bool) or not isinstance(failsafe_every, int) or not 1 <= failsafe_every <= 1000:
+        if isinstance(failsafe_every, (bool, np.bool_)) or not isinstance(failsafe_every, (int, np.integer)) \
+                or not 1 <= failsafe_every <= 1000:
             raise ValueError(f"failsafe_every must be an integer in [1, 1000] decisions, got {failsafe_every!r}")
         if not isinstance(failsafe_plan, bool):
             raise ValueError(f"failsafe_plan must be True or False, got {failsafe_plan!r}")
         self.failsafe_plan = failsafe_plan
         self.failsafe_shrink_m = float(failsafe_shrink_m)
         self.failsafe_until_s = float(failsafe_until_s)
-        self.failsafe_every = failsafe_every
+        self.failsafe_every = int(failsafe_every)
         self.failsafe_margin_sigmas = float(failsafe_margin_sigmas)
         self.failsafe_arrival_energy = float(failsafe_arrival_energy)
         self._failsafe: dict[int, np.ndarray] = {}
@@ -265,6 +272,7 @@ class EPPCRobust(EstimatedMixin, EPPC):
         memory["beta"] = beta
         memory["valve_fault"] = FAULT_NAMES[fault]
         memory["planned_stroke_end"] = planned_end
+        memory["failsafe_rollouts"] = int(fs[FS_ROLLOUTS])
         if self.failsafe_until_s > 0.0:
             memory["failsafe_bound"] = fs[FS_BOUND]
         return command

@@ -30,6 +30,7 @@ import numpy as np  # noqa: E402
 
 from impact_gym.baselines.controllers import make_controller  # noqa: E402
 from impact_gym.baselines.episode import make_env, run_episode  # noqa: E402
+from impact_gym.baselines.eppc_robust import stuck_window_s  # noqa: E402
 from impact_gym.baselines.oracle_reference import oracle_peak_force  # noqa: E402
 from impact_gym.baselines.tracks import get_track  # noqa: E402
 
@@ -57,9 +58,9 @@ def run_track(track_name: str, names: list[str], episodes: int) -> dict:
     env = make_env(realism=track.realism)
     reference = make_controller(REFERENCE, env)
     ref = [run_episode(env, reference, e.scenario, seed=e.seed).record for e in suite]
-    # The bound is off on a track without stuck valves: the ablation is then the controller itself.
-    ctrls = {name: build(name, env) for name in names
-             if name not in VARIANTS or make_controller(VARIANTS[name][0], env).failsafe_until_s > 0.0}
+    # The bound is off on a track without stuck valves: the (eppc-robust) ablations are then the controller itself.
+    stuck = stuck_window_s(track.realism) > 0.0
+    ctrls = {name: build(name, env) for name in names if name not in VARIANTS or stuck}
     rows: dict[str, list[dict]] = {name: [] for name in ctrls}
     for e, r in zip(suite, ref, strict=True):  # the controllers interleaved per episode: they share the load
         ideal_peak = oracle_peak_force(e.scenario, env=env)

@@ -15,7 +15,8 @@ from impact_gym.baselines.controllers import make_controller
 from impact_gym.baselines.episode import run_episode
 from impact_gym.baselines.eppc_robust import EPPCRobust, stuck_window_s
 from impact_gym.baselines.failsafe import NO_SAFE, refresh_bound, stuck_stops
-from impact_gym.physics.kernel import N_OUT, step_one, stop_face
+from impact_gym.physics.forces import stop_face
+from impact_gym.physics.kernel import N_OUT, step_one
 from impact_gym.physics.params import N_ODE, S_U1, S_V1
 
 
@@ -52,15 +53,25 @@ def test_the_planned_variants_keep_the_guarantee(t_f: float, variant: dict) -> N
 
 def test_on_only_where_the_profile_draws_stuck_valves() -> None:
     """Its window is the profile's latest fault time where valves stick (harsh: 20 ms), else none: on ideal and lab
-    eppc-robust is the controller without the bound, decision for decision."""
+    no bound is kept and no rollout is played in a whole episode; on harsh both, and the rollout count restarts
+    with each episode (the same episode twice counts the same)."""
     assert stuck_window_s("ideal") == stuck_window_s("lab") == 0.0
     assert stuck_window_s("harsh") == pytest.approx(0.02)
-    env = gym.make(impact_gym.ENV_ID, realism="lab")
-    default = make_controller("eppc-robust", env)
-    assert default.failsafe_until_s == 0.0
-    recs = [run_episode(env, c, "double-10.4ms", seed=4).record
-            for c in (default, make_controller("eppc-robust", env, failsafe_until_s=0.0))]
-    assert recs[0]["peak_force"] == recs[1]["peak_force"] and recs[0]["valve_travel"] == recs[1]["valve_travel"]
+    for profile in ("ideal", "lab", "harsh"):
+        env = gym.make(impact_gym.ENV_ID, realism=profile)
+        ctrl = make_controller("eppc-robust", env)
+        counts = []
+        for _ in range(2):
+            run_episode(env, ctrl, "single-nominal", seed=4)
+            counts.append(ctrl.memory(0)["failsafe_rollouts"])
+        if profile == "harsh":
+            assert ctrl.failsafe_until_s == pytest.approx(0.02)
+            assert "failsafe_bound" in ctrl.memory(0)
+            assert counts[0] > 0 and counts[1] == counts[0]
+        else:
+            assert ctrl.failsafe_until_s == 0.0
+            assert "failsafe_bound" not in ctrl.memory(0)
+            assert counts == [0, 0]
 
 
 def _estimate_mid_stroke(steps: int = 100):
@@ -111,7 +122,9 @@ def test_rollout_agrees_with_the_kernel_and_is_monotone_in_the_opening() -> None
     ("field", "value", "words"),
     [("failsafe_until_s", -1e-3, "in [0, 10] s"), ("failsafe_until_s", "20 ms", "in [0, 10] s"),
      ("failsafe_every", 0, "an integer in [1, 1000] decisions"), ("failsafe_every", 2.0, "an integer in [1, 1000]"),
-     ("failsafe_every", True, "an integer in [1, 1000]"), ("failsafe_margin_sigmas", float("nan"), "in [0, 1000]"),
+     ("failsafe_every", True, "an integer in [1, 1000]"), ("failsafe_every", np.bool_(True), "an integer in [1, 1000]"),
+     ("failsafe_every", np.int64(0), "an integer in [1, 1000]"), ("failsafe_every", np.float64(10.0), "an integer in"),
+     ("failsafe_margin_sigmas", float("nan"), "in [0, 1000]"),
      ("failsafe_arrival_energy", 1.0, "in [0, 1)"), ("failsafe_plan", 1, "True or False"),
      ("failsafe_shrink_m", -1e-3, "in [0, stroke / 2) m"), ("failsafe_shrink_m", 0.05, "in [0, stroke / 2) m")],
 )
@@ -119,6 +132,18 @@ def test_bad_failsafe_parameters_name_the_field(field: str, value, words: str) -
     env = gym.make(impact_gym.ENV_ID)
     with pytest.raises(ValueError, match=rf"{field} must be {re.escape(words)}"):
         EPPCRobust.from_env(env, **{field: value})
+
+
+@pytest.mark.parametrize("every", [np.int64(10), np.int32(5)])
+def test_numpy_integer_refresh_periods_are_accepted(every) -> None:
+    """A numpy integer (a value read from an array or a sweep) is an integer: accepted and stored as a Python int
+    making the same decisions as the Python int."""
+    env = gym.make(impact_gym.ENV_ID, realism="harsh")
+    ctrl = EPPCRobust.from_env(env, failsafe_every=every)
+    assert type(ctrl.failsafe_every) is int and ctrl.failsafe_every == int(every)
+    rec = run_episode(env, ctrl, "single-nominal", seed=2).record
+    ref = run_episode(env, EPPCRobust.from_env(env, failsafe_every=int(every)), "single-nominal", seed=2).record
+    assert rec["peak_force"] == ref["peak_force"] and rec["valve_travel"] == ref["valve_travel"]
 
 
 def test_the_pretrained_robust_prior_keeps_the_bound_off() -> None:

@@ -47,8 +47,9 @@ import numpy as np
 from numba import njit
 
 from impact_gym.physics.flow import mass_flow
+from impact_gym.physics.forces import stop_force
 from impact_gym.physics.gas import VOLUME_FLOOR_M3, chamber_volumes
-from impact_gym.physics.kernel import N_OUT, step_one, stop_force
+from impact_gym.physics.kernel import N_OUT, step_one
 from impact_gym.physics.params import (
     G_AREA,
     G_CD,
