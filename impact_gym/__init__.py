@@ -11,6 +11,7 @@ from importlib.metadata import version as _dist_version
 from gymnasium.envs.registration import register, registry
 
 from . import jit_cache  # noqa: F401  (first: keys numba's cache on the source before anything compiles)
+from .guard_errors import PhysicsGuardError
 from .observation import OBS_FIELDS, decode_observation, encode_observation
 from .physics.params import AbsorberParams
 from .realism import REALISM_PROFILES, RealismParams
@@ -40,6 +41,7 @@ __all__ = [
     "REALISM_PROFILES",
     "SCENARIO_KEYS",
     "AbsorberParams",
+    "PhysicsGuardError",
     "RandomizationSpec",
     "RealismParams",
     "RewardParams",

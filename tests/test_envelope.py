@@ -21,9 +21,9 @@ import pytest
 from envelope_fuzz import ABSORBER, GAS_ENERGY0_J, MASS_MIN_KG, OUTSIDE, case, draw_outside, run_checked
 
 import impact_gym
+from impact_gym import PhysicsGuardError  # the public name catches the kernel's refusals
 from impact_gym import envelope as E
 from impact_gym.config import EnvConfig
-from impact_gym.guard_errors import PhysicsGuardError
 from impact_gym.physics import guard, substeps
 from impact_gym.physics import kernel as K
 from impact_gym.physics.params import ABSORBER_RANGES, P_DAMP, P_E0, P_ETOL, P_MASS1, P_STIFF
