@@ -39,6 +39,8 @@ in
 - ``valve_action = "eppc-robust-residual"``: the same on ``eppc-robust`` (EPPC on the state estimator), in
   valve-area space: ``clip(A_prior / A_max + b, 0, 1)``. The prior keeps a state per episode, so this map
   lives in ``impact_gym.agents.robust_prior`` (``RobustPriorVec``) with the ``eppc-robust`` feature set.
+- ``valve_action = "eppc-robust-bounded-residual"``: the same on ``eppc-robust`` with its fail-safe opening bound,
+  the corrected command kept under the bound too (``impact_gym.agents.robust_prior``).
 """
 
 from __future__ import annotations
@@ -54,7 +56,7 @@ from impact_gym.physics.params import AbsorberParams
 from .features import absorber_features, chamber_volumes_at, eppc_opening, hold_area
 
 VALVE_CHANNEL = 7
-VALVE_ACTIONS = ("absolute", "hold", "rate", "eppc-residual", "eppc-robust-residual")
+VALVE_ACTIONS = ("absolute", "hold", "rate", "eppc-residual", "eppc-robust-residual", "eppc-robust-bounded-residual")
 #: Time scale of the "rate" map [s]: b = 0 changes the force by its own size in this time. 5 ms puts b = 0 near
 #: the closed valve's rate in mid-stroke of the nominal case (R_c = 1.4e5 N/s at 809 N, 12 ms).
 RATE_TIME_S = 5e-3

@@ -25,6 +25,7 @@ from .actions import VALVE_MAPS, absolute_action, check_valve_action
 from .algos import ALGOS, algo_class
 from .features import absorber_features, check_feature_set, feature_width
 from .normalization import load_stats
+from .robust_prior import ROBUST_MAPS
 from .sb3_zip import load_model, read_data
 from .trust import UntrustedFileError
 
@@ -146,7 +147,7 @@ class AgentController:
         from .robust_prior import RobustPrior, with_prior_column
 
         if self._prior is None or self._prior.control_period_s != self.control_period_s:
-            self._prior = RobustPrior(self.absorber, self.control_period_s)
+            self._prior = RobustPrior(self.absorber, self.control_period_s, ROBUST_MAPS[self.valve_action])
         starts = np.zeros(len(obs), dtype=bool) if episode_start is None else \
             np.broadcast_to(np.asarray(episode_start, dtype=bool).reshape(-1), (len(obs),))
         if self._prior.n != len(obs):
@@ -182,7 +183,7 @@ class AgentController:
         obs = np.asarray(observation, dtype=np.float32)
         single = obs.ndim == 1
         rows = obs[None] if single else obs
-        robust = self.valve_action == "eppc-robust-residual"
+        robust = self.valve_action in ROBUST_MAPS
         x = self.preprocess(self._with_prior(rows, episode_start) if robust else rows, episode_start)
         action, _ = self.model.predict(x, deterministic=deterministic)
         action = np.clip(np.asarray(action, dtype=np.float32).reshape(len(x), 1), -1.0, 1.0)

@@ -4,13 +4,21 @@
 faults compensated) is the prior: per sub-env it keeps an estimator, updated once per decision from the
 measured observation and restarted with the episode, tuned (``EstimatorParams.from_realism``) to the
 *documented* nominal values of the episode's realism profile, never to its draws: what ``eppc-robust`` is
-given when the harness builds it for a track's env, but without its fail-safe opening bound
-(``failsafe_until_s=0``: the shipped ``pretrained-robust`` checkpoint was trained on the prior before the
-bound existed, and the prior stays that one). The policy's output ``b`` in [-1, 1] is added to the
-prior's command in valve-area space, ``A = clip(A_prior + b A_max, 0, A_max)``: ``b = 0`` is ``eppc-robust``
-(its bound off) to the bit (``tests/test_robust_prior.py``), ``b = -1`` always closes and ``b = 1`` always
-opens. The command actually sent is written back into the estimator's command history (its valve replicas
-identify the lag and faults from the commands), so the prior's estimate stays right when the policy overrides it.
+given when the harness builds it for a track's env. Two maps:
+
+- ``eppc-robust-residual``: the prior without ``eppc-robust``'s fail-safe opening bound (``failsafe_until_s=0``;
+  the checkpoints trained before the bound existed keep the prior they were trained on). The policy's output
+  ``b`` in [-1, 1] is added to the prior's command in valve-area space, ``A = clip(A_prior + b A_max, 0,
+  A_max)``: ``b = 0`` is ``eppc-robust`` (its bound off) to the bit, ``b = -1`` always closes, ``b = 1`` opens.
+- ``eppc-robust-bounded-residual``: the prior with the bound, as ``EPPCRobust.from_env`` builds it (on the
+  profile's documented stuck-valve window, ``stuck_window_s``), and the corrected command kept under the bound
+  in force at that decision too (``EPPCRobust.cap_correction``, refreshed for the corrected command when due):
+  the correction cannot open where a valve sticking now would no longer stop the object. ``b = 0`` is
+  ``eppc-robust`` as the harness builds it, to the bit.
+
+Both are tested in ``tests/test_robust_prior.py``. The command actually sent is written back into the
+estimator's command history (its valve replicas identify the lag and faults from the commands), so the prior's
+estimate stays right when the policy overrides it.
 
 The policy sees the prior's command: ``RobustPriorVec`` appends it to the raw observation as a 10th column
 (the action of the commanded area, in [-1, 1]), which the ``eppc-robust`` feature set
@@ -37,14 +45,18 @@ from impact_gym.physics.params import AbsorberParams
 from impact_gym.realism import RealismParams
 
 VALVE_ACTION = "eppc-robust-residual"
+BOUNDED_VALVE_ACTION = "eppc-robust-bounded-residual"
+#: The robust residual maps, and whether each keeps ``eppc-robust``'s fail-safe opening bound (module docstring).
+ROBUST_MAPS = {VALVE_ACTION: False, BOUNDED_VALVE_ACTION: True}
 FEATURE_SET = "eppc-robust"
 
 
 class RobustPrior:
     """``eppc-robust`` for ``n`` sub-envs, each on the estimator of its episode's realism profile."""
 
-    def __init__(self, absorber: AbsorberParams, control_period_s: float) -> None:
+    def __init__(self, absorber: AbsorberParams, control_period_s: float, bounded: bool = False) -> None:
         self.absorber = absorber
+        self.bounded = bool(bounded)
         self.valve_area_max_m2 = float(absorber.valve_area_max_m2)
         self.control_period_s = float(control_period_s)
         self._by_profile: dict[RealismParams, Any] = {}  # one controller (its compiled constants) per profile
@@ -54,12 +66,13 @@ class RobustPrior:
     def _controller(self, realism: RealismParams) -> Any:
         ctrl = self._by_profile.get(realism)
         if ctrl is None:
-            from impact_gym.baselines.eppc_robust import EPPCRobust
+            from impact_gym.baselines.eppc_robust import EPPCRobust, stuck_window_s
             from impact_gym.baselines.estimation import EstimatorParams
 
-            # The prior the shipped checkpoint was trained on: the fail-safe opening bound (added after it) off.
+            # Unbounded: the prior the shipped checkpoint was trained on (the bound was added after it).
+            until_s = stuck_window_s(realism) if self.bounded else 0.0
             ctrl = EPPCRobust(self.valve_area_max_m2, self.control_period_s, self.absorber,
-                              estimator=EstimatorParams.from_realism(realism), failsafe_until_s=0.0)
+                              estimator=EstimatorParams.from_realism(realism), failsafe_until_s=until_s)
             self._by_profile[realism] = ctrl
         return ctrl
 
@@ -95,6 +108,8 @@ class RobustPrior:
         b = np.clip(np.asarray(b, dtype=np.float64).reshape(self.n), -1.0, 1.0)
         area = np.clip(self.command_m2 + b * self.valve_area_max_m2, 0.0, self.valve_area_max_m2)
         for i, ctrl in enumerate(self._rows):
+            if self.bounded:
+                area[i] = ctrl.cap_correction(i, area[i], self.command_m2[i])
             est = ctrl._estimator_for(i)  # noqa: SLF001
             # decide() recorded the prior's command as this decision's; replace it by the one sent.
             est.cmd[(int(est.s[E_N]) - 1) % est.cmd.shape[0]] = area[i]  # s[E_N]: decisions so far
@@ -113,12 +128,12 @@ class RobustPriorVec(VecEnvWrapper):
     ``realism_of(i)`` names row ``i``'s current episode profile (read after every reset of that row)."""
 
     def __init__(self, venv, absorber: AbsorberParams, control_period_s: float,
-                 realism_of: Callable[[int], Any]) -> None:
+                 realism_of: Callable[[int], Any], bounded: bool = False) -> None:
         from gymnasium import spaces
 
         space = spaces.Box(-np.inf, np.inf, shape=(N_OBS + 1,), dtype=np.float32)
         super().__init__(venv, observation_space=space)
-        self.prior = RobustPrior(absorber, control_period_s)
+        self.prior = RobustPrior(absorber, control_period_s, bounded)
         self.realism_of = realism_of
 
     def _observe(self, obs: np.ndarray, starting: np.ndarray) -> np.ndarray:

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from .policy import AgentController
+from .robust_prior import ROBUST_MAPS
 from .track_eval import evaluate_batched
 
 TRACK_NAMES = ("ideal", "lab", "harsh")
@@ -44,7 +45,7 @@ def policies_of(run: Path) -> list[tuple[int, Path | str]]:
         from .warm_start import resolve_init_from
 
         out.setdefault(0, resolve_init_from(parent))
-    elif meta.get("valve_action") == "eppc-robust-residual":
+    elif meta.get("valve_action") in ROBUST_MAPS:
         out.setdefault(0, PRIOR)
     return sorted(out.items())
 

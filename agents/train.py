@@ -29,6 +29,7 @@ from .algos import ALGOS, algo_class
 from .checkpoints import save_checkpoint
 from .literal_kwargs import parse_kwargs
 from .policy import AgentController
+from .robust_prior import ROBUST_MAPS
 from .train_checks import check_algo_kwargs, check_counts, check_run_dirs
 from .training_env import make_vec_env
 from .zoo_config import algo_kwargs_from, feature_set_of, load_hyperparams, normalize_kwargs
@@ -96,8 +97,8 @@ def train(
         raise ValueError(f"valve_action {valve_action!r} needs the native vector env (--vec native) and no "
                          "valve_increment")
     feature_set = feature_set_of(hp)
-    if (valve_action == "eppc-robust-residual") != (feature_set == "eppc-robust"):
-        raise ValueError(f"valve_action 'eppc-robust-residual' and feature_set 'eppc-robust' go together (the map "
+    if (valve_action in ROBUST_MAPS) != (feature_set == "eppc-robust"):
+        raise ValueError(f"valve_action {sorted(ROBUST_MAPS)} and feature_set 'eppc-robust' go together (the map "
                          f"hands the prior's command to the features), got {valve_action!r} with {feature_set!r}")
     from .realism_mix import run_realism_mix
 

@@ -10,6 +10,8 @@ from typing import Any
 
 from impact_gym import ENV_ID
 
+from .robust_prior import ROBUST_MAPS
+
 
 def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", valve_increment: float = 0.0,
                  feature_set: str = "basic", valve_action: str = "absolute", realism_mix: Any = None,
@@ -37,11 +39,11 @@ def make_vec_env(n_envs: int, seed: int, frame_stack: int, vec: str = "native", 
             from .actions import VecIncrementalValve
 
             venv = VecIncrementalValve(venv, base.valve_area_max, float(valve_increment))
-        if valve_action == "eppc-robust-residual":  # the stateful robust prior (agents/robust_prior.py)
+        if valve_action in ROBUST_MAPS:  # the stateful robust prior (agents/robust_prior.py)
             from .robust_prior import RobustPriorVec
 
             venv = RobustPriorVec(venv, base.absorber, base.config.control_period_s,
-                                  _profile_of(mixed, base.config.realism))
+                                  _profile_of(mixed, base.config.realism), bounded=ROBUST_MAPS[valve_action])
         elif valve_action != "absolute":
             from .actions import VecValveMap
 

@@ -155,16 +155,7 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
     # Step 5: the fail-safe bound, while the valve may still stick and no fault is detected yet (after a
     # detected fault the valve no longer does what it is told).
     if hedging:
-        # Refreshed every ``fs_every`` decisions while the command comes near it, else every ``FAILSAFE_SLACK``
-        # times as rarely (the bound falls fast while the gas is compressed behind a closed valve); never for a
-        # closed valve, which no bound can lower.
-        near = fs[FS_BOUND] < 0.0 or command > fs[FS_BOUND] - FAILSAFE_GUARD * area_max
-        if command > 0.0 and fs[FS_AGE] <= 0.0 and (near or fs[FS_AGE] <= (1.0 - FAILSAFE_SLACK) * fs_every):
-            fs[FS_BOUND], rollouts = refresh_bound(a[13], a[14], stop_face(a[14]) - fs_sigmas * sigma_u,
-                                                   math.sqrt(fs_energy) * fs[FS_V0], area_max,
-                                                   FAILSAFE_TOL * area_max, fs[FS_BOUND])
-            fs[FS_AGE] = fs_every
-            fs[FS_ROLLOUTS] += rollouts
+        refresh_if_due(a, fs, command, area_max, fs_every, fs_sigmas, fs_energy)
         fs[FS_AGE] -= 1.0
         if fs[FS_BOUND] >= 0.0:
             if command > fs[FS_BOUND]:  # it binds: with ``fs_plan`` hold at least the force it has reached
@@ -173,6 +164,37 @@ def robust_decision(z: np.ndarray, a: tuple, c: np.ndarray, area_max: float, dt:
     command = min(max(command, 0.0), area_max)
     record_command(a[0], a[5], command)
     return command, m_raw, mu, f_star, beta, phase, fault, c[C_STROKE]
+
+
+@njit(cache=True, inline="always")
+def refresh_if_due(a: tuple, fs: np.ndarray, command: float, area_max: float, fs_every: int, fs_sigmas: float,
+                   fs_energy: float) -> None:
+    """Step 5's refresh of the bound ``fs[FS_BOUND]`` for a ``command`` [m^2] about to be sent, if it is due.
+
+    Refreshed every ``fs_every`` decisions while the command comes near it, else every ``FAILSAFE_SLACK`` times
+    as rarely (the bound falls fast while the gas is compressed behind a closed valve); never for a closed
+    valve, which no bound can lower."""
+    near = fs[FS_BOUND] < 0.0 or command > fs[FS_BOUND] - FAILSAFE_GUARD * area_max
+    if command > 0.0 and fs[FS_AGE] <= 0.0 and (near or fs[FS_AGE] <= (1.0 - FAILSAFE_SLACK) * fs_every):
+        sigma_u = math.sqrt(max(a[2][X_U, X_U], 0.0))
+        fs[FS_BOUND], rollouts = refresh_bound(a[13], a[14], stop_face(a[14]) - fs_sigmas * sigma_u,
+                                               math.sqrt(fs_energy) * fs[FS_V0], area_max,
+                                               FAILSAFE_TOL * area_max, fs[FS_BOUND])
+        fs[FS_AGE] = fs_every
+        fs[FS_ROLLOUTS] += rollouts
+
+
+@njit(cache=True)
+def capped_correction(a: tuple, fs: np.ndarray, command: float, own: float, area_max: float, fs_every: int,
+                      fs_sigmas: float, fs_energy: float) -> float:
+    """A correction ``command`` [m^2] of this decision, whose own command was ``own``, under step 5's bound. A
+    correction opening further is checked as the decision's own command was (the bound refreshed for it if due
+    at this decision: a closed own command never calls for a refresh); one that does not is under the bound."""
+    if command > own:
+        fs[FS_AGE] += 1.0  # the age this decision's own check saw
+        refresh_if_due(a, fs, command, area_max, fs_every, fs_sigmas, fs_energy)
+        fs[FS_AGE] -= 1.0
+    return min(command, fs[FS_BOUND]) if fs[FS_BOUND] >= 0.0 else command
 
 
 @njit(cache=True, inline="always")
@@ -229,6 +251,7 @@ class EPPCRobust(EstimatedMixin, EPPC):
         self.failsafe_margin_sigmas = float(failsafe_margin_sigmas)
         self.failsafe_arrival_energy = float(failsafe_arrival_energy)
         self._failsafe: dict[int, np.ndarray] = {}
+        self._hedging: dict[int, bool] = {}
         self.terminal_margin_m = float(terminal_margin_m)
         self.terminal_margin_sigmas = float(terminal_margin_sigmas)
         self.terminal_share = float(terminal_share)
@@ -252,6 +275,7 @@ class EPPCRobust(EstimatedMixin, EPPC):
         self._decide_si(z, {}, -1)
         self._estimators.pop(-1, None)
         self._failsafe.pop(-1, None)
+        self._hedging.pop(-1, None)
 
     def decide(self, measurement: dict[str, float], memory: dict[str, Any]) -> float:
         """Valve command [m^2] for sub-env 0 from a decoded observation (``predict`` is the fast path)."""
@@ -268,6 +292,9 @@ class EPPCRobust(EstimatedMixin, EPPC):
             self._stroke_end, self.terminal_margin_m, self.terminal_margin_sigmas, self.terminal_share, fs,
             self.failsafe_every, self.failsafe_until_s, self.failsafe_margin_sigmas, self.failsafe_arrival_energy,
             self.failsafe_plan, self.failsafe_shrink_m)
+        # Whether step 5's bound was in force at this decision (its ``hedging``; record_command advanced E_N).
+        n = est.arrays[0][E_N] - 1.0
+        self._hedging[index] = n * self.control_period_s < self.failsafe_until_s and fault == FAULT_NONE
         self._record(memory, m_raw, mu, f_star, phase)
         memory["beta"] = beta
         memory["valve_fault"] = FAULT_NAMES[fault]
@@ -276,6 +303,17 @@ class EPPCRobust(EstimatedMixin, EPPC):
         if self.failsafe_until_s > 0.0:
             memory["failsafe_bound"] = fs[FS_BOUND]
         return command
+
+    def cap_correction(self, index: int, command_m2: float, own_m2: float) -> float:
+        """A correction ``command_m2`` [m^2] of sub-env ``index``'s last decision (whose own command was
+        ``own_m2``), under the fail-safe bound if it was in force then (refreshed for a command opening further,
+        if due, as for the controller's own); else unchanged. The caller records the command it sends
+        (``StateEstimator.cmd``)."""
+        if not self._hedging.get(index, False):
+            return float(command_m2)
+        return capped_correction(self._estimator_for(index).arrays, self._failsafe[index], float(command_m2),
+                                 float(own_m2), self.valve_area_max_m2, self.failsafe_every, self.failsafe_margin_sigmas,
+                                 self.failsafe_arrival_energy)
 
     def areas(self, si: np.ndarray) -> np.ndarray:
         raise NotImplementedError("eppc-robust keeps a state per episode: call predict step by step")

@@ -35,16 +35,22 @@ class Const:
         return np.full((len(x), 1), self.value, dtype=np.float32), None
 
 
+BOUNDED = {**META, "valve_action": "eppc-robust-bounded-residual"}
+
+
 @pytest.mark.parametrize("realism", ["lab", "harsh"])
-def test_at_zero_the_agent_is_eppc_robust_in_the_harness(realism: str) -> None:
-    """A policy that outputs 0 is scored by the harness exactly as ``eppc-robust`` built for the same env."""
+@pytest.mark.parametrize("bounded", [False, True])
+def test_at_zero_the_agent_is_eppc_robust_in_the_harness(realism: str, bounded: bool) -> None:
+    """A policy that outputs 0 is scored by the harness exactly as ``eppc-robust`` built for the same env: without
+    its fail-safe bound for the ``eppc-robust-residual`` map, as the harness builds it (the bound on harsh) for
+    the bounded map."""
     from impact_gym.baselines.controllers import make_controller
     from impact_gym.baselines.episode import run_episode
 
     env = gym.make(impact_gym.ENV_ID, realism=realism)
-    agent = AgentController(Const(), dict(META))
+    agent = AgentController(Const(), dict(BOUNDED if bounded else META))
     agent.set_realism(env.unwrapped.config.realism)
-    robust = make_controller("eppc-robust", env, **PRIOR_KWARGS)
+    robust = make_controller("eppc-robust", env, **({} if bounded else PRIOR_KWARGS))
     for name, seed in (("single-nominal", 3), ("double-10.4ms", 4)):
         ours = run_episode(env, agent, name, seed=seed).record
         theirs = run_episode(env, robust, name, seed=seed).record
@@ -69,6 +75,36 @@ def test_at_zero_a_batched_track_is_eppc_robust_per_episode() -> None:
         theirs = run_episode(env, robust, e.scenario, seed=e.seed).record
         assert rec["peak_force"] == pytest.approx(theirs["peak_force"], rel=1e-12)
         assert rec["bottomed_out"] == theirs["bottomed_out"]
+
+
+@pytest.mark.parametrize("bounded", [False, True])
+def test_the_bounded_map_keeps_the_correction_under_the_fail_safe_bound(bounded: bool) -> None:
+    """A policy always asking to open (``b = 1``) with the valve stuck at 12 ms: the bounded map holds it under
+    the fail-safe bound until then (refreshed for the corrected command: the prior's own, closed, would not call
+    for it), so the valve sticks where it still stops the object; without the bound the valve sticks fully open
+    and the object hits the end stop."""
+    from impact_gym.action import action_to_area
+
+    realism = {"profile": "ideal", "p_valve_stuck": 1.0, "fault_time_s": (0.012, 0.012)}
+    env = gym.make(impact_gym.ENV_ID, realism=realism)
+    a_max = env.unwrapped.absorber.valve_area_max_m2
+    agent = AgentController(Const(1.0), dict(BOUNDED if bounded else META))
+    agent.set_realism(env.unwrapped.config.realism)
+    obs, _ = env.reset(seed=3, options={"scenario": "single-nominal"})
+    sent, start = [], True
+    for _ in range(2000):
+        action, _ = agent.predict(obs, episode_start=np.array([start]))
+        start = False
+        sent.append(float(action_to_area(float(action[0]), a_max)))
+        obs, _, term, trunc, info = env.step(action)
+        if term or trunc:
+            break
+    sent = np.array(sent)
+    if bounded:
+        assert (sent[:100] < 0.5 * a_max).sum() >= 10 and not info["bottomed_out"]
+    else:
+        np.testing.assert_allclose(sent, a_max, rtol=1e-6)
+        assert info["bottomed_out"]
 
 
 def test_training_and_evaluation_send_the_same_actions_under_a_mix() -> None:
