@@ -312,8 +312,8 @@ class EPPCRobust(EstimatedMixin, EPPC):
         if not self._hedging.get(index, False):
             return float(command_m2)
         return capped_correction(self._estimator_for(index).arrays, self._failsafe[index], float(command_m2),
-                                 float(own_m2), self.valve_area_max_m2, self.failsafe_every, self.failsafe_margin_sigmas,
-                                 self.failsafe_arrival_energy)
+                                 float(own_m2), self.valve_area_max_m2, self.failsafe_every,
+                                 self.failsafe_margin_sigmas, self.failsafe_arrival_energy)
 
     def areas(self, si: np.ndarray) -> np.ndarray:
         raise NotImplementedError("eppc-robust keeps a state per episode: call predict step by step")
