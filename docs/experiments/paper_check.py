@@ -24,84 +24,25 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from paper_measures import (  # noqa: E402
+    DT,
+    PROFILE_DT,
+    closed_stretches,
+    early_oscillation,
+    episode,
+    hold_force,
+    jumps,
+    m_eq_stats,
+    oscillation,
+    stage_spread,
+    tracked,
+)
+from paper_sensitivity import lowered  # noqa: E402
+from paper_sensitivity import markdown as sensitivity_markdown  # noqa: E402
+from paper_sensitivity import measure as sensitivity_measure  # noqa: E402
 
 import impact_gym  # noqa: E402
-from impact_gym.baselines.controllers import make_controller  # noqa: E402
-from impact_gym.baselines.episode import make_env, run_episode  # noqa: E402
-from impact_gym.baselines.oracle_reference import oracle_peak_force  # noqa: E402
-from impact_gym.scenario import HC_STIFFNESS_N_M15, Scenario  # noqa: E402
-
-DT = 1e-4  # the project's control period [s] (the paper gives none: facts.md)
-PROFILE_DT = DT / 8  # the valve period of eppc-optimal-profile [s]
-JUMP = 0.05  # a valve "jump": a change of more than 5 % of A_max between consecutive valve periods
-
-
-def episode(scenario: str | Scenario, controller: str = "eppc", dt: float = DT, **kwargs: Any) -> dict[str, Any]:
-    """One episode: the harness's record and trace, plus the peak ratio against the oracle."""
-    env = make_env(dt)
-    try:
-        res = run_episode(env, make_controller(controller, env, **kwargs), scenario, controller_name=controller)
-    finally:
-        env.close()
-    rec, tr = res.record, res.trace
-    rec["ratio"] = rec["peak_force"] / oracle_peak_force(scenario, dt)
-    rec["amax"] = impact_gym.AbsorberParams().valve_area_max_m2
-    return {"rec": rec, "tr": tr}
-
-
-def tracked(ep: dict[str, Any]) -> np.ndarray:
-    """Rows before the final approach (1 mm before the stop face): where the force is tracked."""
-    stop = impact_gym.AbsorberParams().stop_position_m
-    return ep["tr"]["displacement"][1:] < stop - 1e-3
-
-
-def jumps(ep: dict[str, Any], rows: np.ndarray | None = None) -> np.ndarray:
-    """Times [ms] of the valve jumps (``JUMP``) within ``rows`` (default: the tracked rows)."""
-    area, t = ep["tr"]["valve_area"], ep["tr"]["t"]
-    d = np.abs(np.diff(area[1:]))  # row 0 is the closed start, not an applied opening
-    sel = (tracked(ep)[1:] if rows is None else rows[1:]) & (d > JUMP * ep["rec"]["amax"])
-    return t[2:][sel] * 1e3
-
-
-def oscillation(ep: dict[str, Any], t0_ms: float, t1_ms: float) -> float:
-    """The oscillating part of the opening between ``t0_ms`` and ``t1_ms`` (tracked rows): its total variation less
-    its net change, per ms, in units of A_max (0: monotone)."""
-    t, area = ep["tr"]["t"][1:] * 1e3, ep["tr"]["valve_area"][1:]
-    a = area[(t >= t0_ms) & (t < t1_ms) & tracked(ep)]
-    if a.size < 2:
-        return 0.0
-    return float((np.abs(np.diff(a)).sum() - abs(a[-1] - a[0])) / ep["rec"]["amax"] / max(t1_ms - t0_ms, 1e-9))
-
-
-def closed_stretches(ep: dict[str, Any]) -> list[tuple[float, float]]:
-    """``(start, end)`` [ms] of every run of closed-valve steps (opening below 1 % of A_max) while moving in."""
-    t, area, v = ep["tr"]["t"] * 1e3, ep["tr"]["valve_area"], ep["tr"]["velocity"]
-    closed = (area[1:] < 0.01 * ep["rec"]["amax"]) & (v[:-1] > 0.0)
-    out, start = [], None
-    for k, c in enumerate(closed):
-        if c and start is None:
-            start = t[k]
-        if not c and start is not None:
-            out.append((start, t[k]))
-            start = None
-    if start is not None:
-        out.append((start, t[len(closed)]))
-    return out
-
-
-def m_eq_stats(ep: dict[str, Any], t0_ms: float, t1_ms: float) -> float:
-    """Median identified ``M_eq`` [kg] between ``t0_ms`` and ``t1_ms`` (finite values)."""
-    t, m = ep["tr"]["t"] * 1e3, ep["tr"]["equivalent_mass"]
-    sel = (t >= t0_ms) & (t < t1_ms) & np.isfinite(m)
-    return float(np.median(m[sel])) if sel.any() else math.nan
-
-
-def hold_force(ep: dict[str, Any], t0_ms: float) -> float:
-    """Median total force [N] from ``t0_ms`` to the final approach: the force level of the last stage."""
-    t, f = ep["tr"]["t"][1:] * 1e3, ep["tr"]["force_abs"][1:]
-    sel = (t >= t0_ms) & tracked(ep)
-    return float(np.median(f[sel]))
-
+from impact_gym.scenario import HC_STIFFNESS_N_M15  # noqa: E402
 
 #: The low-damping Hunt-Crossley presets of Figs. 7 and 10 by the element inside the absorber.
 ELEMENT = {"double-10.4ms-contact-low": "no element", "double-elastic-contact-low": "spring",
@@ -111,24 +52,6 @@ ELEMENT = {"double-10.4ms-contact-low": "no element", "double-elastic-contact-lo
 def _partly(checks: list[bool]) -> bool | str:
     """``True`` when every check holds, ``"partly"`` when some do, ``False`` when none does."""
     return True if all(checks) else ("partly" if any(checks) else False)
-
-
-def stage_spread(ep: dict[str, Any], k: int) -> float:
-    """std / mean of the total force over the ``k``-th held stage: from the end of the ``k``-th closed build-up to
-    the next one (or to the final approach), skipping the first 0.5 ms after the build-up."""
-    t, f = ep["tr"]["t"][1:] * 1e3, ep["tr"]["force_abs"][1:]
-    cs = closed_stretches(ep)
-    start = cs[k][1] + 0.5
-    end = cs[k + 1][0] if k + 1 < len(cs) else math.inf
-    seg = f[(t >= start) & (t < end) & tracked(ep)]
-    return float(np.std(seg) / np.mean(seg)) if seg.size > 1 else math.nan
-
-
-def hc_double(alpha_s_m: float, **kw: float) -> Scenario:
-    """Table 3's pair at 10.4 ms with the Hunt-Crossley contact of the Fig. 7/10 presets at another ``alpha``."""
-    base = impact_gym.PRESETS["double-10.4ms-contact-low"].to_dict()
-    base.update(contact_damping=alpha_s_m * HC_STIFFNESS_N_M15, **kw)
-    return Scenario.from_dict(base)
 
 
 def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str, Any]]]:
@@ -226,18 +149,18 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
         all(0.85 <= a <= 1.0 for a in absorbed.values()))
     # The valve's oscillations: with the project's two-period prediction (EPPC's default) and the paper's one.
     one = {name: episode(name, horizon_steps=1.0) for name in (
-        "single-elastic", "single-viscous", "double-10.4ms", "double-elastic", "double-viscous",
+        "single-nominal", "single-elastic", "single-viscous", "double-10.4ms", "double-elastic", "double-viscous",
         "double-10.4ms-contact-high", "double-10.4ms-contact-intermediate", "double-10.4ms-contact-low",
         "double-elastic-contact-low", "double-viscous-contact-low")}
 
-    def early(e: dict[str, Any]) -> float:  # the first 4 ms of the first hold phase
-        hs = e["rec"]["hold_start_s"] * 1e3
-        return oscillation(e, hs, hs + 4.0)
-
+    early = early_oscillation  # the first 4 ms of the first hold phase
     two_ep = {"single-elastic": el, "single-viscous": vi, "double-10.4ms": dbl["10.4"]}
     row("Fig. 5 vs 3e-f", "larger valve oscillations at the start of the double impact (no disturbance) than in the "
-        "disturbed single impacts", "oscillation in the first 4 ms of holding [A_max/ms], one-period / two-period "
-        "prediction: " + ", ".join(f"{n} {early(one[n]):.4f} / {early(two_ep[n]):.4f}" for n in two_ep),
+        "disturbed single impacts, \"caused by the lack of additional elastic or viscous forces\"",
+        "oscillation in the first 4 ms of holding [A_max/ms], one-period / two-period prediction: " + ", ".join(
+            f"{n} {early(one[n]):.4f} / {early(two_ep[n]):.4f}" for n in two_ep) + "; the same single impact "
+        f"without a disturbance (single-nominal) {early(one['single-nominal']):.4f} / "
+        f"{early(single['nominal']):.4f}; by control period: the sensitivity section",
         early(one["double-10.4ms"]) > max(early(one["single-elastic"]), early(one["single-viscous"])))
     e68, e134 = dbl["6.8"], dbl["13.4"]
     m6 = (m_eq_stats(e68, 2.0, 6.8), m_eq_stats(e68, e68["rec"]["duration_s"] * 1e3 - 6.0,
@@ -312,21 +235,17 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
     r10 = {s: e["rec"]["ratio"] for s, e in low.items()}
     by_element = (("none", "double-10.4ms-contact-low"), ("elastic", "double-elastic-contact-low"),
                   ("viscous", "double-viscous-contact-low"))
-    row("Fig. 10b,d", "the elements stabilise the control: the force is kept about constant (issue 13: a peak "
-        "ratio below the low-damping Fig. 7 preset's)", "EPPC / oracle: " + ", ".join(
-            f"{ELEMENT[n]} {r10[s]:.3f}" for s, n in by_element) + "; one-period prediction: " + ", ".join(
-            f"{ELEMENT[n]} {one[n]['rec']['ratio']:.3f}" for n in c10),
+    spread10 = {s: stage_spread(e, -1) for s, e in low.items()}
+    row("Fig. 10b,d", "the elements stabilise the control: the force is kept about constant after both impacts (issue "
+        "13: a peak ratio below the low-damping Fig. 7 preset's)", "EPPC / oracle: " + ", ".join(
+            f"{ELEMENT[n]} {r10[s]:.3f} (peak {low[s]['rec']['peak_force']:.0f} N, oracle "
+            f"{low[s]['rec']['oracle_peak']:.0f} N)" for s, n in by_element) + "; one-period prediction: " + ", ".join(
+            f"{ELEMENT[n]} {one[n]['rec']['ratio']:.3f}" for n in c10) + "; force spread of the last held stage "
+        "(as Fig. 8): " + ", ".join(f"{ELEMENT[n]} {spread10[s]:.3f}" for s, n in by_element),
         r10["elastic"] < r10["none"] and r10["viscous"] < r10["none"])
 
-    # Sensitivity to the values the paper leaves open.
-    sens: dict[str, Any] = {"alpha": {}, "period": {}}
-    for alpha in (1.0, 1.5, 2.0, 3.0):
-        sens["alpha"][alpha] = {s: episode(hc_double(alpha, **kw))["rec"]["ratio"]
-                                for s, kw in (("none", {}), ("elastic", {"stiffness": 2000.0}),
-                                              ("viscous", {"damping": 40.0}))}
-    for dt in (5e-5, 1e-4, 2e-4):
-        sens["period"][dt] = {s: episode(s, "eppc", dt)["rec"]["ratio"]
-                              for s in ("single-elastic", "double-10.4ms", "double-10.4ms-contact-low")}
+    # Sensitivity to the values the paper leaves open (paper_sensitivity.py).
+    sens = sensitivity_measure()
     sens["one_period_double"] = one["double-10.4ms"]["rec"]["ratio"]
     eps = {"single": single, "profile": prof, "double": dbl, "hc": hc, "low": low, "one": one}
     return rows, sens, eps
@@ -392,59 +311,95 @@ def write(rows: list[dict[str, str]], sens: dict[str, Any], figs: list[str], pat
         "|---|---|---|---|",
     ]
     lines += [f"| {r['ref']} | {r['paper']} | {r['ours']} | {r['agree']} |" for r in rows]
-    lines += ["", "## Sensitivity to the values the paper leaves open", "",
-              "The contact damping of Figs. 7 and 10 (Hunt-Crossley `alpha = c_c / k_c`, `k_c` = 1e8 N/m^1.5; the "
-              "presets use 10 / 4 / 1.5 s/m), EPPC / oracle at 10.4 ms:", "",
-              "| alpha [s/m] | no element (Fig. 7) | spring 2000 N/m (Fig. 10a-b) | damper 40 N s/m (Fig. 10c-d) |",
-              "|---:|---:|---:|---:|"]
-    lines += [f"| {a:g} | {v['none']:.3f} | {v['elastic']:.3f} | {v['viscous']:.3f} |"
-              for a, v in sens["alpha"].items()]
-    lines += ["", "The control period (the paper gives none; ours is 0.1 ms), EPPC / oracle:", "",
-              "| control period [ms] | single-elastic | double-10.4ms | double-10.4ms-contact-low |",
-              "|---:|---:|---:|---:|"]
-    lines += [f"| {dt * 1e3:g} | " + " | ".join(f"{r:.3f}" for r in v.values()) + " |"
-              for dt, v in sens["period"].items()]
+    lines += [""] + sensitivity_markdown(sens)
     lines += ["", "## Where the project departs, and why", "",
-              EXPLANATIONS.format(fig10=fig10_sensitivity(sens["alpha"]), h1=f"{sens['one_period_double']:.3f}"),
+              explanations(rows, sens),
               "", "## Figures", ""]
     lines += [f"![{f}]({fig_rel}/{f})" for f in figs]
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-EXPLANATIONS = """\
+def explanations(rows: list[dict[str, str]], sens: dict[str, Any]) -> str:
+    """The notes below the table: what the rows that do not fully agree show, and why (numbers from this run)."""
+    mech = {r["element"]: r for r in sens["mechanism"]}
+    none, spring, damper = mech["none"], mech["spring 2000 N/m"], mech["damper 40 N s/m"]
+    big_s, big_d = mech["spring 10000 N/m"], mech["damper 200 N s/m"]
+    kc, alpha = HC_STIFFNESS_N_M15, 1.5  # the low preset's contact (``impact_gym.scenario``)
+    low = impact_gym.PRESETS["double-10.4ms-contact-low"]
+    mu = low.mass * low.second_mass / (low.mass + low.second_mass)
+    both2, n2, _, _ = lowered(sens["contact"][2.0])
+    early = sens["early"]
+    at_dt = early[DT]
+    double_more = [f"{dt * 1e3:g}" for dt, v in early.items()
+                   if v["double-10.4ms"] > max(v["single-elastic"], v["single-viscous"])]
+    verdict = {r["ref"]: r["agree"] for r in rows}
+    return NOTES.format(
+        h1=f"{sens['one_period_double']:.3f}", v7=verdict["Fig. 7a,c,e"], v5=verdict["Fig. 5 vs 3e-f"],
+        v10=verdict["Fig. 10b,d"], n_early=len(early), early_max=max(at_dt.values()),
+        elastic_more=sum(v["single-elastic"] > v["single-nominal"] for v in early.values()),
+        viscous_less=sum(v["single-viscous"] < v["single-nominal"] for v in early.values()),
+        double_more=", ".join(double_more) + " ms" if double_more else "none of them",
+        sep=none["separation"], rec=none["recontact"], rec_s=spring["recontact"], rec_d=damper["recontact"],
+        fc_mean=none["fc_mean"], c_loc=alpha * none["fc_mean"],
+        k_loc=f"{1.5 * kc ** (2 / 3) * none['fc_mean'] ** (1 / 3):.1e}".replace("e+0", "e"),
+        fc=none["fc_std"], fc_s=spring["fc_std"], fc_d=damper["fc_std"], peak=none["peak"], peak_s=spring["peak"],
+        peak_d=damper["peak"], orc=none["oracle"], orc_s=spring["oracle"], orc_d=damper["oracle"], both=both2,
+        cells=n2, big_s_spread=big_s["spread"], spread=none["spread"], big_s_ratio=big_s["ratio"],
+        big_d_ratio=big_d["ratio"], mu=mu, t_k=2e3 * math.pi * math.sqrt(mu / 2000.0), t_c=1e3 * mu / 40.0,
+        gap=none["recontact"] - none["separation"])
+
+
+NOTES = """\
 - **The valve's oscillations (Figs. 5, 7, 8, 10) depend on the prediction horizon.** EPPC here predicts over two
   control periods by default (`baselines/eppc.py`: with the paper's one period the valve chatters at half the
   control frequency once object II rides on object I: {h1} of the oracle on `double-10.4ms`). That valve is
   nearly monotone wherever the force is held, so the paper's statements about oscillations are checked with the
-  paper's one-period prediction (`horizon_steps=1`), with the default beside it. With one period the
-  oscillations the paper describes appear: declining, lasting and growing with the contact damping (Fig. 7), much
-  smaller with the elastic or viscous disturbance (Fig. 8), and stabilised by the elements on the low-damping
-  contact (Fig. 10: the elastic one removes them, the viscous one rises again at the end).
-- **Fig. 7a,c,e** (partly): with the one-period prediction the high-damping oscillations decline from their
-  largest stage and the low-damping ones grow and stay, as the paper says; the intermediate ones fall by more
-  than half in the last stage instead of staying similar, and the low-damping ones are smaller than the high
-  ones at every stage, where the paper's figure suggests the reverse. The contact values are ours (the paper gives
-  none), so the amplitudes between presets are the least comparable part.
-- **Fig. 5 vs Fig. 3e-f** (no): at the start of the hold phase EPPC's valve moves almost monotonically on every
-  case (an oscillating part of at most 0.013 A_max per ms), and the single elastic impact oscillates more than the
-  undisturbed double impact, not less. The paper's difference lies below what this valve and control period show.
-- **Fig. 10 in the peak force** (no on the presets): the elements stabilise the valve (above) but do not lower
-  EPPC's peak ratio on the preset's low-damping contact (alpha 1.5 s/m), with either horizon. {fig10} With the
-  paper's small disturbances (the spring carries at most about 184 N of a 1050 N force, the damper 120-180 N) the
-  element's force must itself be identified through `M_eq` (Eq. 73), and the contact upsets that
-  identification. The paper gives neither its contact values nor its valve; the presets were chosen for Fig. 7
-  (`docs/end_stop_and_contact.md`), not for Fig. 10."""
+  paper's one-period prediction (`horizon_steps=1`), with the default beside it. The oscillation of a window is per
+  ms of the rows it has: the last stage of Figs. 7 and 10 ends at the final approach (about 30 ms), not at 35 ms.
+- **Fig. 7a,c,e** ({v7}): with the one-period prediction the high-damping oscillations decline from their largest
+  stage, the intermediate ones stay within a factor of two from 15 ms to the end, and the low-damping ones grow
+  after the second impact and stay, as the paper says. The contact values are ours (the paper gives none), so the
+  amplitudes between presets are the least comparable part.
+- **Fig. 5 vs Fig. 3e-f** ({v5}): at the start of the first hold phase EPPC's valve rings for a few control periods
+  at the switch from the closed build-up and is then monotone, on every case (at most {early_max:.4f} A_max per ms
+  at 0.1 ms; none with the default prediction). The paper gives the cause, "the lack of additional elastic or
+  viscous forces". Isolated on one impact (`single-nominal` against `single-elastic` and `single-viscous`, the last
+  sensitivity table) the viscous force lowers the oscillation at {viscous_less} of the {n_early} control periods,
+  as the paper says, but the elastic one raises it at {elastic_more} of {n_early}; the double impact's start
+  oscillates more than both disturbed single impacts at {double_more}. The measure is the paper's: its one-period
+  prediction and "the beginning of the process for maintaining constant pneumatic force" (the first 4 ms of
+  holding); no control period tried gives the paper's order throughout.
+- **Fig. 10 in the peak force** ({v10}): the paper's elements are section 5.1's disturbances, "the same values"
+  (k = 2000 N/m, c = 40 N s/m), acting on object I along the stroke (`F_dist` of Eq. 7); the presets have exactly
+  these. On the low-damping contact EPPC's peak is set by object II: it separates at {sep:.1f} ms and hits object I
+  again at {rec:.1f} ms, while EPPC holds the force for object I alone (`M_eq` = M_I once object II has gone),
+  so the pair's energy is absorbed in less stroke, and it then vibrates on the contact (F_c {fc_mean:.0f} N on
+  average, std {fc:.0f} N). The
+  elements act on object I with a stiffness three orders and a damping more than ten times below the contact's
+  (about {k_loc} N/m and {c_loc:.0f} N s/m at that force), so separation, re-contact ({rec:.1f} / {rec_s:.1f} /
+  {rec_d:.1f} ms for none / spring / damper), vibration (std {fc:.0f} / {fc_s:.0f} / {fc_d:.0f} N) and EPPC's peak
+  ({peak:.0f} / {peak_s:.0f} / {peak_d:.0f} N) stay, while the oracle's peak falls ({orc:.0f} / {orc_s:.0f} /
+  {orc_d:.0f} N; the damper gives 180 N at the touch that the gas need not build): the ratio rises. Over the
+  contact grid both elements lower it in {both} of {cells} cells, by amounts of either sign that follow the
+  re-contact's timing, so no contact value the paper leaves open gives its outcome robustly, and the presets stay
+  as chosen for Fig. 7 (`docs/end_stop_and_contact.md`). The paper's own word for Fig. 10a,c, a stabilised valve,
+  is reproduced (row Fig. 10a,c). Attached between the objects instead (the paper puts them inside the
+  absorber), the same elements would be too slow to matter: the spring's period 2 pi sqrt(mu / k) = {t_k:.0f} ms
+  and the damper's time constant mu / c = {t_c:.0f} ms (mu = {mu:.2f} kg, the pair's reduced mass) are long against
+  the {gap:.1f} ms that object II is away. Beyond the paper's values, five times the spring lowers the last stage's
+  force spread ({big_s_spread:.3f} against {spread:.3f}) but not the ratio ({big_s_ratio:.3f}); five times the damper
+  gives 900 N at the touch, more than the first stage needs, so every controller's peak is the damper's
+  ({big_d_ratio:.3f})."""
 
 
-def fig10_sensitivity(alpha: dict[float, dict[str, float]]) -> str:
-    """Which contact dampings of the sensitivity table let the spring or the damper lower the peak ratio."""
-    parts = []
-    for element in ("elastic", "viscous"):
-        lower = [a for a, v in alpha.items() if v[element] < v["none"]]
-        label = "spring" if element == "elastic" else "damper"
-        parts.append(f"the {label} lowers it at alpha = {', '.join(f'{a:g}' for a in lower)} s/m" if lower
-                     else f"the {label} lowers it at no alpha of the table")
-    return "Over the sensitivity table " + " and ".join(parts) + "."
+def _jsonable(x: Any) -> Any:
+    """``x`` with every dict key a string and every tuple a list (for ``docs/paper.json``)."""
+    if isinstance(x, dict):
+        return {(",".join(f"{k:g}" for k in key) if isinstance(key, tuple) else str(key)): _jsonable(v)
+                for key, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    return x
 
 
 def main() -> None:
@@ -457,8 +412,7 @@ def main() -> None:
     figs = figures(eps, figdir)
     rel = Path("figures") if figdir.resolve() == (out.parent / "figures").resolve() else figdir.resolve()
     write(rows, sens, figs, out, str(rel))
-    data = {"rows": rows, "sensitivity": {k: {str(a): v for a, v in d.items()} if isinstance(d, dict) else d
-                                          for k, d in sens.items()}}
+    data = {"rows": rows, "sensitivity": _jsonable(sens)}
     out.with_suffix(".json").write_text(json.dumps(data, indent=1) + "\n", encoding="utf-8")
     for r in rows:
         print(f"{r['agree']:>8}  {r['ref']}: {r['ours']}")
