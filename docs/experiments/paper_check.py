@@ -338,6 +338,8 @@ def explanations(rows: list[dict[str, str]], sens: dict[str, Any]) -> str:
         v10=verdict["Fig. 10b,d"], n_early=len(early), early_max=max(at_dt.values()),
         elastic_more=sum(v["single-elastic"] > v["single-nominal"] for v in early.values()),
         viscous_less=sum(v["single-viscous"] < v["single-nominal"] for v in early.values()),
+        double_v_less=sum(v["double-viscous"] <= v["double-10.4ms"] for v in early.values()),
+        double_e_less=sum(v["double-elastic"] <= v["double-10.4ms"] for v in early.values()),
         double_more=", ".join(double_more) + " ms" if double_more else "none of them",
         sep=none["separation"], rec=none["recontact"], rec_s=spring["recontact"], rec_d=damper["recontact"],
         fc_mean=none["fc_mean"], c_loc=alpha * none["fc_mean"],
@@ -368,7 +370,9 @@ NOTES = """\
   as the paper says, but the elastic one raises it at {elastic_more} of {n_early}; the double impact's start
   oscillates more than both disturbed single impacts at {double_more}. The measure is the paper's: its one-period
   prediction and "the beginning of the process for maintaining constant pneumatic force" (the first 4 ms of
-  holding); no control period tried gives the paper's order throughout.
+  holding); no control period tried gives the paper's order throughout. The first-hold half of row Fig. 8a,c vs
+  5c rests on the same small numbers: on the double impact the viscous disturbance lowers the start's
+  oscillation at {double_v_less} of the {n_early} control periods, the elastic one at {double_e_less} of {n_early}.
 - **Fig. 10 in the peak force** ({v10}): the paper's elements are section 5.1's disturbances, "the same values"
   (k = 2000 N/m, c = 40 N s/m), acting on object I along the stroke (`F_dist` of Eq. 7); the presets have exactly
   these. On the low-damping contact EPPC's peak is set by object II: it separates at {sep:.1f} ms and hits object I

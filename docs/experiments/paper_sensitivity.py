@@ -31,7 +31,8 @@ ALPHAS = (1.0, 1.5, 2.0, 3.0, 5.0)
 ELEMENT_VALUES = (("none", {}), ("spring 2000 N/m", {"stiffness": 2000.0}), ("spring 10000 N/m", {"stiffness": 1e4}),
                   ("damper 40 N s/m", {"damping": 40.0}), ("damper 200 N s/m", {"damping": 200.0}))
 PERIODS_S = (2.5e-5, 5e-5, 1e-4, 2e-4, 5e-4)
-EARLY_CASES = ("single-nominal", "single-elastic", "single-viscous", "double-10.4ms")
+EARLY_CASES = ("single-nominal", "single-elastic", "single-viscous", "double-10.4ms", "double-elastic",
+               "double-viscous")
 
 
 def bounces(ep: dict[str, Any]) -> bool:
@@ -137,9 +138,10 @@ def markdown(sens: dict[str, Any]) -> list[str]:
               "|---:|---:|---:|---:|"]
     lines += [f"| {dt * 1e3:g} | " + " | ".join(f"{r:.3f}" for r in v.values()) + " |"
               for dt, v in sens["period"].items()]
-    lines += ["", "**The valve's oscillation at the start of the first hold phase** (Fig. 5 vs 3e-f) by control "
-              "period, the paper's one-period prediction, first 4 ms of holding [A_max/ms]; `single-nominal` is the "
-              "single impact without a disturbance (the paper's cause, the disturbance, alone):", "",
+    lines += ["", "**The valve's oscillation at the start of the first hold phase** (Figs. 5 vs 3e-f and 8a,c vs 5c) "
+              "by control period, the paper's one-period prediction, first 4 ms of holding [A_max/ms]; "
+              "`single-nominal` against `single-elastic` and `single-viscous`, and `double-10.4ms` against "
+              "`double-elastic` and `double-viscous`, isolate the paper's cause, the disturbance:", "",
               "| control period [ms] | " + " | ".join(EARLY_CASES) + " |", "|---:|" + "---:|" * len(EARLY_CASES)]
     lines += [f"| {dt * 1e3:g} | " + " | ".join(f"{v[s]:.4f}" for s in EARLY_CASES) + " |"
               for dt, v in sens["early"].items()]
