@@ -328,6 +328,7 @@ def explanations(rows: list[dict[str, str]], sens: dict[str, Any]) -> str:
     low = impact_gym.PRESETS["double-10.4ms-contact-low"]
     mu = low.mass * low.second_mass / (low.mass + low.second_mass)
     both2, n2, _, _ = lowered(sens["contact"][2.0])
+    bonded = list(sens["bonded"].values())
     early = sens["early"]
     at_dt = early[DT]
     double_more = [f"{dt * 1e3:g}" for dt, v in early.items()
@@ -348,7 +349,8 @@ def explanations(rows: list[dict[str, str]], sens: dict[str, Any]) -> str:
         peak_d=damper["peak"], orc=none["oracle"], orc_s=spring["oracle"], orc_d=damper["oracle"], both=both2,
         cells=n2, big_s_spread=big_s["spread"], spread=none["spread"], big_s_ratio=big_s["ratio"],
         big_d_ratio=big_d["ratio"], mu=mu, t_k=2e3 * math.pi * math.sqrt(mu / 2000.0), t_c=1e3 * mu / 40.0,
-        gap=none["recontact"] - none["separation"])
+        gap=none["recontact"] - none["separation"], builds=none["builds"], bonded_n=len(bonded),
+        bonded_s=sum(v["spring"] < v["none"] for v in bonded), bonded_d=sum(v["damper"] < v["none"] for v in bonded))
 
 
 NOTES = """\
@@ -375,24 +377,30 @@ NOTES = """\
   oscillation at {double_v_less} of the {n_early} control periods, the elastic one at {double_e_less} of {n_early}.
 - **Fig. 10 in the peak force** ({v10}): the paper's elements are section 5.1's disturbances, "the same values"
   (k = 2000 N/m, c = 40 N s/m), acting on object I along the stroke (`F_dist` of Eq. 7); the presets have exactly
-  these. On the low-damping contact EPPC's peak is set by object II: it separates at {sep:.1f} ms and hits object I
-  again at {rec:.1f} ms, while EPPC holds the force for object I alone (`M_eq` = M_I once object II has gone),
+  these. On the low-damping contact EPPC's peak is set by object II: it separates at {sep:.1f} ms and hits object
+  I again at {rec:.1f} ms, while EPPC holds the force for object I alone (`M_eq` = M_I once object II has gone),
   so the pair's energy is absorbed in less stroke, and it then vibrates on the contact (F_c {fc_mean:.0f} N on
-  average, std {fc:.0f} N). The
-  elements act on object I with a stiffness three orders and a damping more than ten times below the contact's
-  (about {k_loc} N/m and {c_loc:.0f} N s/m at that force), so separation, re-contact ({rec:.1f} / {rec_s:.1f} /
-  {rec_d:.1f} ms for none / spring / damper), vibration (std {fc:.0f} / {fc_s:.0f} / {fc_d:.0f} N) and EPPC's peak
-  ({peak:.0f} / {peak_s:.0f} / {peak_d:.0f} N) stay, while the oracle's peak falls ({orc:.0f} / {orc_s:.0f} /
-  {orc_d:.0f} N; the damper gives 180 N at the touch that the gas need not build): the ratio rises. Over the
-  contact grid both elements lower it in {both} of {cells} cells, by amounts of either sign that follow the
-  re-contact's timing, so no contact value the paper leaves open gives its outcome robustly, and the presets stay
-  as chosen for Fig. 7 (`docs/end_stop_and_contact.md`). The paper's own word for Fig. 10a,c, a stabilised valve,
-  is reproduced (row Fig. 10a,c). Attached between the objects instead (the paper puts them inside the
-  absorber), the same elements would be too slow to matter: the spring's period 2 pi sqrt(mu / k) = {t_k:.0f} ms
-  and the damper's time constant mu / c = {t_c:.0f} ms (mu = {mu:.2f} kg, the pair's reduced mass) are long against
-  the {gap:.1f} ms that object II is away. Beyond the paper's values, five times the spring lowers the last stage's
-  force spread ({big_s_spread:.3f} against {spread:.3f}) but not the ratio ({big_s_ratio:.3f}); five times the damper
-  gives 900 N at the touch, more than the first stage needs, so every controller's peak is the damper's
+  average, std {fc:.0f} N). The elements act on object I with a stiffness three orders and a damping more than
+  ten times below the contact's (about {k_loc} N/m and {c_loc:.0f} N s/m at that force), so separation,
+  re-contact ({rec:.1f} / {rec_s:.1f} / {rec_d:.1f} ms for none / spring / damper), vibration (std {fc:.0f} /
+  {fc_s:.0f} / {fc_d:.0f} N) and EPPC's peak ({peak:.0f} / {peak_s:.0f} / {peak_d:.0f} N) stay, while the oracle's
+  peak falls ({orc:.0f} / {orc_s:.0f} / {orc_d:.0f} N; the damper gives 180 N at the touch that the gas need not
+  build): the ratio rises. Attached between the objects instead (the paper puts them inside the absorber), the
+  same elements would be too slow to matter: the spring's period 2 pi sqrt(mu / k) = {t_k:.0f} ms and the
+  damper's time constant mu / c = {t_c:.0f} ms (mu = {mu:.2f} kg, the pair's reduced mass) are long against the
+  {gap:.1f} ms that object II is away. Over the contact grid both elements lower the ratio in {both} of {cells}
+  cells, by amounts of either sign that follow the re-contact's timing: no unilateral contact the paper leaves
+  open gives its outcome robustly. Another value it leaves open mostly does: whether object II can separate. With the
+  objects joined the spring lowers the ratio in {bonded_s} of {bonded_n} contacts and the damper in {bonded_d}
+  (sensitivity section); the paper describes one held stage after the second impact (Figs. 7, 10), where our
+  low-damping presets have a second closed build-up at the re-contact ({builds} in all). The presets stay: the
+  paper's objects collide ("partially inelastic collision"), and a colliding pair separates when the contact
+  unloads (the law here, Hunt-Crossley, cannot pull); joined objects are a coupling, a law beside the paper's,
+  and since the issue compares with the Fig. 7 low preset, joining would re-choose Fig. 7's law too
+  (`docs/end_stop_and_contact.md`). The paper's own word for Fig. 10a,c, a stabilised valve, is reproduced (row
+  Fig. 10a,c). Beyond the paper's values, five times the spring lowers the last stage's force spread
+  ({big_s_spread:.3f} against {spread:.3f}) but not the ratio ({big_s_ratio:.3f}); five times the damper gives
+  900 N at the touch, more than the first stage needs, so every controller's peak is the damper's
   ({big_d_ratio:.3f})."""
 
 

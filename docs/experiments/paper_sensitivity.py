@@ -6,6 +6,7 @@ k = 2000 N/m and c = 40 N s/m, "the same values" in 5.3) and the control period.
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -19,6 +20,9 @@ from paper_measures import (
     tracked,
 )
 
+import impact_gym
+from impact_gym.scenario import Scenario
+
 #: The elements of Fig. 10 (section 5.1's values, on object I along the stroke: ``F_dist`` of Eq. 7).
 ELEMENTS: tuple[tuple[str, dict[str, float]], ...] = (("none", {}), ("spring", {"stiffness": 2000.0}),
                                                       ("damper", {"damping": 40.0}))
@@ -30,6 +34,10 @@ ALPHAS = (1.0, 1.5, 2.0, 3.0, 5.0)
 #: The element values of the mechanism table: the paper's, then five times them (beyond the paper).
 ELEMENT_VALUES = (("none", {}), ("spring 2000 N/m", {"stiffness": 2000.0}), ("spring 10000 N/m", {"stiffness": 1e4}),
                   ("damper 40 N s/m", {"damping": 40.0}), ("damper 200 N s/m", {"damping": 200.0}))
+#: The joined objects (the linear contact with ``contact_bonded``, which pulls too): ``k_c`` [N/m] by damping ratio
+#: ``c_c / (2 sqrt(k_c mu))`` with mu the pair's reduced mass; 0.43 / 0.17 / 0.065 are the bouncing suite's.
+BONDED_KC = (1e6, 1e7)
+BONDED_ZETA = (0.065, 0.1, 0.17, 0.3, 0.43)
 PERIODS_S = (2.5e-5, 5e-5, 1e-4, 2e-4, 5e-4)
 EARLY_CASES = ("single-nominal", "single-elastic", "single-viscous", "double-10.4ms", "double-elastic",
                "double-viscous")
@@ -47,6 +55,19 @@ def contact_grid(horizon_steps: float) -> dict[tuple[float, float, float], dict[
         for alpha in ALPHAS:
             eps = {el: episode(hc_double(alpha, kc, n, **kw), horizon_steps=horizon_steps) for el, kw in ELEMENTS}
             out[(n, kc, alpha)] = {**{el: e["rec"]["ratio"] for el, e in eps.items()}, "bounce": bounces(eps["none"])}
+    return out
+
+
+def bonded_grid() -> dict[tuple[float, float], dict[str, float]]:
+    """EPPC / oracle with the objects joined once they touch, for every ``BONDED_KC`` x ``BONDED_ZETA`` and element."""
+    base = impact_gym.PRESETS["double-10.4ms"]
+    mu = base.mass * base.second_mass / (base.mass + base.second_mass)
+    out = {}
+    for kc in BONDED_KC:
+        for zeta in BONDED_ZETA:
+            sc = {**base.to_dict(), "contact_stiffness": kc, "contact_damping": 2.0 * zeta * math.sqrt(kc * mu),
+                  "contact_bonded": True}
+            out[(kc, zeta)] = {el: episode(Scenario.from_dict({**sc, **kw}))["rec"]["ratio"] for el, kw in ELEMENTS}
     return out
 
 
@@ -72,6 +93,7 @@ def measure() -> dict[str, Any]:
     """Every sensitivity study of ``docs/paper.md``."""
     return {
         "contact": {h: contact_grid(h) for h in (2.0, 1.0)},
+        "bonded": bonded_grid(),
         "mechanism": mechanism(),
         "period": {dt: {s: episode(s, "eppc", dt)["rec"]["ratio"]
                         for s in ("single-elastic", "double-10.4ms", "double-10.4ms-contact-low")}
@@ -106,12 +128,10 @@ def _num(x: float, digits: int) -> str:
     return "-" if np.isnan(x) else f"{x:.{digits}f}"
 
 
-def markdown(sens: dict[str, Any]) -> list[str]:
-    """The sensitivity section of ``docs/paper.md``."""
+def _contact_section(sens: dict[str, Any]) -> list[str]:
     both2, n2, bb2, nb2 = lowered(sens["contact"][2.0])
     both1, n1, bb1, nb1 = lowered(sens["contact"][1.0])
-    lines = ["## Sensitivity to the values the paper leaves open", "",
-             "**The contact of Figs. 7 and 10** (the paper gives neither its law's values nor says whether Fig. "
+    lines = ["**The contact of Figs. 7 and 10** (the paper gives neither its law's values nor says whether Fig. "
              "10's \"relatively small\" contact damping is Fig. 7e's): EPPC / oracle on Table 3's pair at 10.4 ms "
              "without an element, and in brackets the change made by the spring (2000 N/m) / the damper (40 N s/m) "
              "of Fig. 10 at the same contact; `b`: object II separates after the second impact and hits object I "
@@ -122,20 +142,45 @@ def markdown(sens: dict[str, Any]) -> list[str]:
               f"the paper's one-period prediction in {both1} of {n1} ({bb1} of {nb1}). Without a bounce the spring "
               "changes the ratio by a few 0.001 and the damper mostly raises it (its force must be identified "
               "through `M_eq`, Eq. 73, as on `single-viscous`: 1.014 against the nominal 1.000); with a bounce both "
-              "change it by up to tens of percent, of either sign, with the re-contact's timing.", "",
-              "**What the elements do at the presets' contact** (alpha 1.5 s/m): object II's separation and "
-              "re-contact, the contact force's standard deviation from 1 ms after the re-contact to the final "
-              "approach, the force spread of the last held stage (std / mean), the closed build-ups, the peaks. "
-              "The first three rows' element values are the paper's (section 5.1, \"the same values\" in 5.3); the "
-              "five-fold ones are beyond the paper.", "",
-              "| element | separation [ms] | re-contact [ms] | F_c std after [N] | last-stage spread | build-ups | "
-              "EPPC peak [N] | oracle peak [N] | EPPC / oracle |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+              "change it by up to tens of percent, of either sign, with the re-contact's timing.", ""]
+    return lines
+
+
+def _bonded_section(sens: dict[str, Any]) -> list[str]:
+    lines = ["**Objects joined** (the paper does not say whether its objects could separate; `contact_bonded`: the "
+             "linear spring-damper, pulling too), EPPC / oracle on Table 3's pair at 10.4 ms, in brackets the "
+             "change by the spring / the damper:", "",
+             "| k_c | " + " | ".join(f"damping ratio {z:g}" for z in BONDED_ZETA) + " |",
+             "|---|" + "---:|" * len(BONDED_ZETA)]
+    for kc in BONDED_KC:
+        cells = [sens["bonded"][(kc, z)] for z in BONDED_ZETA]
+        lines.append(f"| {kc:.0e} N/m | ".replace("e+0", "e") + " | ".join(
+            f"{v['none']:.3f} ({v['spring'] - v['none']:+.3f} / {v['damper'] - v['none']:+.3f})" for v in cells)
+            + " |")
+    bonded = sens["bonded"].values()
+    lines += ["", f"Joined, the spring lowers the ratio in {sum(v['spring'] < v['none'] for v in bonded)} of "
+              f"{len(bonded)} cells and the damper in {sum(v['damper'] < v['none'] for v in bonded)}.", ""]
+    return lines
+
+
+def _mechanism_section(sens: dict[str, Any]) -> list[str]:
+    lines = ["**What the elements do at the presets' contact** (alpha 1.5 s/m): object II's separation and "
+             "re-contact, the contact force's standard deviation from 1 ms after the re-contact to the final "
+             "approach, the force spread of the last held stage (std / mean; `-`: no stage held after the last "
+             "build-up), the closed build-ups, the peaks. The first three rows' element values are the paper's "
+             "(section 5.1, \"the same values\" in 5.3); the five-fold ones are beyond the paper.", "",
+             "| element | separation [ms] | re-contact [ms] | F_c std after [N] | last-stage spread | build-ups | "
+             "EPPC peak [N] | oracle peak [N] | EPPC / oracle |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     lines += [f"| {r['element']} | {r['separation']:.1f} | {r['recontact']:.1f} | {r['fc_std']:.0f} | "
               f"{_num(r['spread'], 3)} | {r['builds']} | {r['peak']:.0f} | {r['oracle']:.0f} | {r['ratio']:.3f} |"
               for r in sens["mechanism"]]
-    lines += ["", "**The control period** (the paper gives none; ours is 0.1 ms), EPPC / oracle:", "",
-              "| control period [ms] | single-elastic | double-10.4ms | double-10.4ms-contact-low |",
-              "|---:|---:|---:|---:|"]
+    return lines + [""]
+
+
+def _period_sections(sens: dict[str, Any]) -> list[str]:
+    lines = ["**The control period** (the paper gives none; ours is 0.1 ms), EPPC / oracle:", "",
+             "| control period [ms] | single-elastic | double-10.4ms | double-10.4ms-contact-low |",
+             "|---:|---:|---:|---:|"]
     lines += [f"| {dt * 1e3:g} | " + " | ".join(f"{r:.3f}" for r in v.values()) + " |"
               for dt, v in sens["period"].items()]
     lines += ["", "**The valve's oscillation at the start of the first hold phase** (Figs. 5 vs 3e-f and 8a,c vs 5c) "
@@ -146,3 +191,9 @@ def markdown(sens: dict[str, Any]) -> list[str]:
     lines += [f"| {dt * 1e3:g} | " + " | ".join(f"{v[s]:.4f}" for s in EARLY_CASES) + " |"
               for dt, v in sens["early"].items()]
     return lines
+
+
+def markdown(sens: dict[str, Any]) -> list[str]:
+    """The sensitivity section of ``docs/paper.md``."""
+    return (["## Sensitivity to the values the paper leaves open", ""] + _contact_section(sens)
+            + _bonded_section(sens) + _mechanism_section(sens) + _period_sections(sens))
