@@ -6,7 +6,8 @@ Inside: ``tests/envelope_fuzz.case(seed)`` for ``seed0 .. seed0 + inside - 1`` (
 period 10 us to 10 ms), one episode each with the kernel's guard on, checked independently
 (``run_checked``: finiteness, positive gas masses and temperatures, mass conservation, the energy balance from
 ``info``). Counted: guard trips (``PhysicsGuardError``), failed checks, and the energy residual against the
-energy in play (``E_imp + |F_ext| L``), the gas's internal energy and the guard's tolerance.
+energy in play (``E_imp + |F_ext| L``), the gas's internal energy and the guard's tolerance, and what the
+kernel's accuracy-driven refinement did (steps integrated again, sub-steps it cost).
 Outside: ``draw_outside`` (one field just or far outside its range): every one must be refused at the
 boundary, naming its field. Figures go to ``docs/envelope.md``.
 """
@@ -43,7 +44,8 @@ def inside(seeds: range) -> dict:
         except AssertionError as err:
             failed.append({"seed": seed, "error": str(err)[:300]})
             continue
-        rows.append((seed, ep.worst_in_play, ep.worst_gas, ep.worst_tolerance, ep.steps, ep.max_substeps))
+        rows.append((seed, ep.worst_in_play, ep.worst_gas, ep.worst_tolerance, ep.steps, ep.max_substeps,
+                     ep.refined_steps, ep.unrefined_substeps, ep.integrated_substeps))
     arr = np.array([r[1:] for r in rows])
     worst = max(rows, key=lambda r: r[3])
     return {
@@ -54,6 +56,11 @@ def inside(seeds: range) -> dict:
         "residual_gas": {"max": float(arr[:, 1].max())},
         "residual_over_tolerance": {"max": float(arr[:, 2].max()), "seed": worst[0], "scenario": case(worst[0])[0]},
         "above_1e-4_seeds": [r[0] for r in rows if r[1] > 1e-4],
+        # The accuracy-driven refinement (kernel.step_one): steps integrated again, and what it cost in sub-steps
+        # (discarded integrations included) against the count the steps started with.
+        "refinement": {"refined_steps": int(arr[:, 5].sum()), "episodes_refined": int((arr[:, 5] > 0).sum()),
+                       "substep_cost_ratio": float(arr[:, 7].sum() / arr[:, 6].sum()),
+                       "worst_episode_cost_ratio": float((arr[:, 7] / arr[:, 6]).max())},
     }
 
 
@@ -92,6 +99,10 @@ def main() -> None:
           f"{ins['residual_in_play']['median']:.2g}, p99 {ins['residual_in_play']['p99']:.2g}, max "
           f"{ins['residual_in_play']['max']:.2g} ({ins['residual_in_play']['above_1e-4']} above 1e-4); / gas energy: "
           f"max {ins['residual_gas']['max']:.2g}; / guard tolerance: max {ins['residual_over_tolerance']['max']:.2g}")
+    ref = ins["refinement"]
+    print(f"refinement: {ref['refined_steps']} steps of {ref['episodes_refined']} episodes integrated again; sub-steps "
+          f"integrated / unrefined: {ref['substep_cost_ratio']:.4f} overall, {ref['worst_episode_cost_ratio']:.2f} in "
+          "the worst episode")
     print(f"outside: {outs['draws']} draws, {len(outs['accepted'])} accepted, "
           f"{len(outs['refused_naming_another_field'])} refused naming another field; {report['seconds']} s")
 

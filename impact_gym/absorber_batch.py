@@ -14,7 +14,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .guard_errors import PhysicsGuardError, energy_tolerance_j, guard_reason
+from .guard_errors import PhysicsGuardError, energy_accuracy_target_j, energy_tolerance_j, guard_reason
 from .observation import N_OBS, encode_value
 from .physics import guard
 from .physics import kernel as K
@@ -25,6 +25,7 @@ from .physics.params import (
     P_CONTACT_EXP,
     P_DAMP,
     P_E0,
+    P_EACC,
     P_EIMP,
     P_ERR_CAP,
     P_ETOL,
@@ -192,6 +193,7 @@ class AbsorberBatch:
         self.state[i] = initial_state(self.absorber, scenario.velocity, row[P_VEL2_0])
         self.prm[i, P_E0] = guard.energy_total(self.state[i], row)
         self.prm[i, P_ETOL] = energy_tolerance_j(self.absorber, scenario)
+        self.prm[i, P_EACC] = energy_accuracy_target_j(self.absorber, scenario)
         self.area[i] = 0.0
         self.scenarios[i] = scenario
         self.peak_force[i] = 0.0
@@ -272,9 +274,8 @@ class AbsorberBatch:
         raise PhysicsGuardError(
             f"impact-gym kernel: physical guard refused the step of env(s) {bad.tolist()} at t = "
             f"{self.state[i, S_TIME]:.6g} s: {reason}; "
-            f"scenario {self.scenarios[i]}. The scenario is inside the validated envelope (docs/envelope.md), whose "
-            "fuzzing found this in 1 of 5000 episodes (stiff contacts): please report it with the scenario and the "
-            "valve signal."
+            f"scenario {self.scenarios[i]}. The scenario is inside the validated envelope (docs/envelope.md), where "
+            "this is a bug: please report it with the scenario and the valve signal."
         )
 
     def equivalent_mass(self) -> np.ndarray:

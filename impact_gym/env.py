@@ -142,7 +142,12 @@ class PneumaticAbsorberEnv(AbsorberEnvFacts, gym.Env[np.ndarray, np.ndarray]):
       stop with more than 2 % of the impact energy. Later in v1, with the same dynamics for every accepted input:
       a validated envelope (docs/envelope.md) refuses scenarios the integrator cannot resolve (one-line errors
       naming the field; some were accepted before and gave finite garbage), and the kernel's physical guard
-      refuses a step that breaks positivity or the energy balance (``PhysicsGuardError``).
+      refuses a step that breaks positivity or the energy balance (``PhysicsGuardError``). Later still, a numerical
+      fix for scenarios outside the benchmark suites, with the results of every suite, preset, track and the demo
+      unchanged to the bit: a control step that ends with the energy balance off by more than 5e-5 of the energy in
+      play is integrated again with 2, 4, 8 or 16 times the sub-steps (``kernel.step_one``; such steps were
+      integrated less accurately before, never in a suite), and an impact whose energy in play is below 3e-7 of the
+      gas's internal energy (28 uJ for Table 2's absorber) is refused, naming the velocity (docs/envelope.md).
     * v0: initial version.
     """
 

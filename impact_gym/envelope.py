@@ -17,6 +17,9 @@ range, before any physics runs. The reasons (``docs/envelope.md`` has the table 
   ``c / M <= 4000 1/s``; RK4's error there is 1e-8 of the mode's energy per sub-step), the linear contact
   between the objects (a collision of a few sub-steps) at ``CONTACT_ACCURACY_NUMBER`` = 0.25 (the default
   randomization reaches 0.17).
+- **Round-off** (``ROUNDOFF_ENERGY_FRACTION``): the energy in play at least 3e-7 of the gas's internal energy
+  (28 uJ for Table 2's absorber), else float64's round-off of the gas's energy over the sub-steps reaches 1e-4 of
+  it; the kernel's accuracy-driven refinement (``kernel.step_one``) cannot help there.
 - **The sub-step cap** (rates that are stiff only briefly: the smoothed Coulomb friction near rest, the
   Hunt-Crossley contact at its deepest overlap): the kernel resolves them at rate * h <= 1 with h down to
   ``MIN_SUBSTEP_S`` = 50 ns; they must need at most half the cap (rate <= 1e7 1/s), so the sub-step count never
@@ -50,6 +53,9 @@ CONTACT_DAMPING_ACCURACY_NUMBER = 0.25  # the same for the linear contact's damp
 CAP_RATE_1_S = 0.5 / MIN_SUBSTEP_S  # largest rate resolved within half the sub-step cap [1/s]
 DISTURBANCE_RATE_1_S = ACCURACY_NUMBER / MAX_SUBSTEP_S  # 4000 1/s
 CONTACT_DAMPING_RATE_1_S = CONTACT_DAMPING_ACCURACY_NUMBER / MAX_SUBSTEP_S  # 1e4 1/s
+# Least energy in play (E_imp + |F_ext| L) over the gas's internal energy: below it float64's round-off of the gas's
+# energy over the sub-steps (~1e-14 J a sub-step for Table 2's 94 J) reaches 1e-4 of the energy in play.
+ROUNDOFF_ENERGY_FRACTION = 3e-7
 
 
 def _within(name: str, value: float, low: float, high: float, unit: str, why: str = "") -> None:
@@ -105,6 +111,18 @@ def check_envelope(sc: Scenario) -> None:
         )
 
 
+def energy_in_play_j(sc: Scenario, absorber: AbsorberParams) -> float:
+    """The energy in play [J]: the impact energy plus the most work the external force can do along the cylinder
+    (``|F_ext| (V1_0 + V2_0) / A``): what the energy balance is measured against (``guard_errors``)."""
+    return sc.impact_energy_j + abs(sc.external_force) * absorber.cylinder_length_m
+
+
+def least_energy_in_play_j(absorber: AbsorberParams) -> float:
+    """The least energy in play [J] whose balance float64 resolves to 1e-4 (``ROUNDOFF_ENERGY_FRACTION`` of the gas's
+    internal energy: 28.2 uJ for Table 2's absorber)."""
+    return ROUNDOFF_ENERGY_FRACTION * absorber.gas_energy0_j
+
+
 def lightest_mass_kg(absorber: AbsorberParams) -> float:
     """The lightest object I [kg] for ``absorber``'s end stop: its stiffness and damping rates at the crush depth
     over the mass (``substeps.substeps_needed``'s stop rates) within half the sub-step cap (23.7 g for Table 2's)."""
@@ -116,9 +134,18 @@ def lightest_mass_kg(absorber: AbsorberParams) -> float:
 
 
 def check_with_absorber(sc: Scenario, absorber: AbsorberParams) -> None:
-    """``ValueError`` if object I is too light for ``absorber``'s end stop (``lightest_mass_kg``)."""
+    """``ValueError`` if object I is too light for ``absorber``'s end stop (``lightest_mass_kg``), or the energy in
+    play too small for its gas (``least_energy_in_play_j``; the error names object I's velocity)."""
     _within("mass", sc.mass, lightest_mass_kg(absorber), MASS_RANGE_KG[1], "kg",
             " for this absorber (its end stop's rates at the crush depth over the mass within the sub-step cap)")
+    least = least_energy_in_play_j(absorber)
+    if energy_in_play_j(sc, absorber) < least:
+        rest = energy_in_play_j(sc, absorber) - 0.5 * sc.mass * sc.velocity**2  # object II's, the external force's
+        v_min = math.sqrt(2.0 * (least - rest) / sc.mass)
+        _within("velocity", sc.velocity, v_min, VELOCITY_RANGE_M_S[1], "m/s",
+                f" for mass {sc.mass:g} kg and this absorber (the energy in play E_imp + |F_ext| L at least "
+                f"{ROUNDOFF_ENERGY_FRACTION:g} of the gas's internal energy, {least:.3g} J: below it float64's "
+                "round-off of the gas's energy exceeds 1e-4 of the energy in play)")
 
 
 class _Corner:

@@ -5,14 +5,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from .envelope import energy_in_play_j
 from .physics import guard
 from .physics.params import O_ENERGY_RESIDUAL, P_ETOL, S_M1, S_M2, S_T1, S_T2, AbsorberParams
-from .physics.substeps import MAX_SUBSTEP_S
+from .physics.substeps import ENERGY_ACCURACY_TARGET, MAX_SUBSTEP_S
 from .scenario import Scenario
 
 
 class PhysicsGuardError(FloatingPointError):
     """The kernel's physical guard refused a step (``physics.guard.GUARD_*``): a state it cannot integrate soundly."""
+
+
+def energy_accuracy_target_j(absorber: AbsorberParams, scenario: Scenario) -> float:
+    """The energy balance's accuracy target [J] (``P_EACC``): ``ENERGY_ACCURACY_TARGET`` of the energy in play; a
+    control step that ends further off is integrated again with more sub-steps (``kernel.step_one``)."""
+    return ENERGY_ACCURACY_TARGET * energy_in_play_j(scenario, absorber)
 
 
 def energy_tolerance_j(absorber: AbsorberParams, scenario: Scenario) -> float:
@@ -27,14 +34,12 @@ def energy_tolerance_j(absorber: AbsorberParams, scenario: Scenario) -> float:
       meet again inside a sub-step (no event there, unlike the first arrival), an error measured at up to
       0.03 z^2 of the energy in play (a light object thrown back into a heavy one).
     """
-    length_m = (absorber.top_volume0_m3 + absorber.bottom_volume0_m3) / absorber.piston_area_m2
-    gas_j = absorber.pressure0_pa * (absorber.top_volume0_m3 + absorber.bottom_volume0_m3) / (absorber.kappa - 1.0)
-    in_play_j = scenario.impact_energy_j + abs(scenario.external_force) * length_m
+    in_play_j = energy_in_play_j(scenario, absorber)
     rel = guard.ENERGY_TOLERANCE
     if scenario.has_second_impact and scenario.contact_law == "linear" and not scenario.contact_bonded:
         mu = scenario.mass * scenario.second_mass / (scenario.mass + scenario.second_mass)
         rel += guard.RECONTACT_TOLERANCE * (scenario.contact_damping * MAX_SUBSTEP_S / mu) ** 2
-    return rel * in_play_j + guard.GAS_ENERGY_TOLERANCE * gas_j
+    return rel * in_play_j + guard.GAS_ENERGY_TOLERANCE * absorber.gas_energy0_j
 
 
 def guard_reason(bits: int, out: np.ndarray, state: np.ndarray, prm: np.ndarray) -> str:

@@ -20,13 +20,15 @@ import numpy as np
 
 import impact_gym
 from impact_gym import envelope as E
+from impact_gym.physics import kernel as K
 from impact_gym.physics.params import S_M1, S_M2, S_T1, S_T2, S_U1, S_W_CONTACT, S_W_DIST
+from impact_gym.physics.substeps import REFINE_DOUBLINGS
 
 ABSORBER = impact_gym.AbsorberParams()
 #: The lightest object I of the default absorber (``envelope.check_with_absorber``), 23.7 g.
 MASS_MIN_KG = E.lightest_mass_kg(ABSORBER)
-GAS_ENERGY0_J = ABSORBER.pressure0_pa * (ABSORBER.top_volume0_m3 + ABSORBER.bottom_volume0_m3) / (ABSORBER.kappa - 1)
-CYLINDER_M = (ABSORBER.top_volume0_m3 + ABSORBER.bottom_volume0_m3) / ABSORBER.piston_area_m2
+GAS_ENERGY0_J = ABSORBER.gas_energy0_j
+CYLINDER_M = ABSORBER.cylinder_length_m
 CONTROL_PERIODS_S = (1e-5, 1e-4, 1e-4, 1e-4, 1e-3, 1e-2)
 SIGNALS = ("closed", "open", "half", "random", "bang-bang")
 
@@ -43,10 +45,16 @@ def _range(rng: np.random.Generator, lo: float, hi: float) -> float:
     return float(rng.choice([lo, hi])) if rng.random() < 0.1 else _log(rng, lo, hi)
 
 
+def slowest_velocity_m_s(mass_kg: float) -> float:
+    """Object I's slowest velocity [m/s] for ``mass_kg`` alone (no other energy in play) with the default absorber:
+    its impact energy at least ``envelope.least_energy_in_play_j``."""
+    return max(E.VELOCITY_RANGE_M_S[0], math.sqrt(2.0 * E.least_energy_in_play_j(ABSORBER) / mass_kg))
+
+
 def draw_inside(rng: np.random.Generator, max_time_s: float) -> dict:
     """A scenario dict inside the envelope of the default absorber, bounds included."""
     m = _range(rng, MASS_MIN_KG, E.MASS_RANGE_KG[1])
-    v = _range(rng, *E.VELOCITY_RANGE_M_S)
+    v = _range(rng, slowest_velocity_m_s(m), E.VELOCITY_RANGE_M_S[1])
     sc: dict = {"mass": m, "velocity": v}
     if rng.random() < 0.5:
         sc["stiffness"] = _up_to(rng, E.DISTURBANCE_RATE_1_S**2 * m)
@@ -79,7 +87,7 @@ def draw_inside(rng: np.random.Generator, max_time_s: float) -> dict:
 #: Fields of a single impact with their bound as a function of the other fields, and the factor that leaves it.
 OUTSIDE = {
     "mass": lambda sc: (MASS_MIN_KG, E.MASS_RANGE_KG[1]),
-    "velocity": lambda sc: E.VELOCITY_RANGE_M_S,
+    "velocity": lambda sc: (slowest_velocity_m_s(sc["mass"]), E.VELOCITY_RANGE_M_S[1]),
     "stiffness": lambda sc: (0.0, E.DISTURBANCE_RATE_1_S**2 * sc["mass"]),
     "damping": lambda sc: (0.0, E.DISTURBANCE_RATE_1_S * sc["mass"]),
     "friction": lambda sc: (0.0, E.CAP_RATE_1_S * E.FRICTION_VELOCITY_M_S * sc["mass"]),
@@ -90,7 +98,8 @@ OUTSIDE = {
 
 def draw_outside(rng: np.random.Generator) -> tuple[dict, str]:
     """A scenario with one field outside its range (far or just), and that field's name."""
-    sc = {"mass": _range(rng, MASS_MIN_KG, 1e3), "velocity": _range(rng, *E.VELOCITY_RANGE_M_S)}
+    m = _range(rng, MASS_MIN_KG, 1e3)
+    sc = {"mass": m, "velocity": _range(rng, slowest_velocity_m_s(m), E.VELOCITY_RANGE_M_S[1])}
     name = str(rng.choice(list(OUTSIDE)))
     lo, hi = OUTSIDE[name](sc)
     factor = 1.0 + 1e-6 if rng.random() < 0.3 else _log(rng, 2.0, 1e30)
@@ -112,6 +121,9 @@ class Episode:
     worst_gas: float  # largest |energy residual| / the gas's initial internal energy
     worst_tolerance: float  # largest |energy residual| / the guard's tolerance
     max_substeps: int
+    refined_steps: int = 0  # control steps the kernel integrated again with more sub-steps (accuracy-driven)
+    unrefined_substeps: int = 0  # sub-steps the episode's steps started with
+    integrated_substeps: int = 0  # sub-steps integrated, a refined step's discarded integrations included
 
 
 def valve(signal: str, rng: np.random.Generator) -> float:
@@ -136,10 +148,16 @@ def run_checked(scenario: dict, signal: str, control_period_s: float, max_time_s
     rng = np.random.default_rng(seed)
     area = ABSORBER.piston_area_m2
     worst = 0.0
-    steps = max_sub = 0
+    steps = max_sub = refined = total_unrefined = integrated = 0
     while True:
+        before = sim.state[0].copy()
         obs, reward, terminated, truncated, info = env.step(np.array([valve(signal, rng)], dtype=np.float32))
         steps += 1
+        unrefined = K.unrefined_substeps(before, sim.prm[0], sim.area[0], control_period_s)
+        assert info["substeps"] in [unrefined * 2**j for j in range(REFINE_DOUBLINGS + 1)], (info, unrefined)
+        refined += info["substeps"] > unrefined
+        total_unrefined += unrefined
+        integrated += 2 * info["substeps"] - unrefined  # n + 2n + ... + 2^j n
         assert np.isfinite(obs).all() and math.isfinite(reward)
         y = sim.state[0]
         assert np.isfinite(y).all()
@@ -153,7 +171,8 @@ def run_checked(scenario: dict, signal: str, control_period_s: float, max_time_s
         max_sub = max(max_sub, info["substeps"])
         if terminated or truncated:
             break
-    return Episode(steps, worst / in_play, worst / GAS_ENERGY0_J, worst / tol, max_sub)
+    return Episode(steps, worst / in_play, worst / GAS_ENERGY0_J, worst / tol, max_sub, refined, total_unrefined,
+                   integrated)
 
 
 def case(seed: int) -> tuple[dict, str, float, float]:

@@ -18,7 +18,7 @@ import math
 import gymnasium as gym
 import numpy as np
 import pytest
-from envelope_fuzz import ABSORBER, GAS_ENERGY0_J, MASS_MIN_KG, OUTSIDE, case, draw_outside, run_checked
+from envelope_fuzz import ABSORBER, GAS_ENERGY0_J, MASS_MIN_KG, OUTSIDE, case, draw_outside, run_checked, valve
 
 import impact_gym
 from impact_gym import PhysicsGuardError  # the public name catches the kernel's refusals
@@ -26,7 +26,7 @@ from impact_gym import envelope as E
 from impact_gym.config import EnvConfig
 from impact_gym.physics import guard, substeps
 from impact_gym.physics import kernel as K
-from impact_gym.physics.params import ABSORBER_RANGES, P_DAMP, P_E0, P_ETOL, P_MASS1, P_STIFF
+from impact_gym.physics.params import ABSORBER_RANGES, P_DAMP, P_E0, P_EACC, P_ETOL, P_MASS1, P_STIFF
 
 CONFIG = EnvConfig.build()
 
@@ -76,7 +76,7 @@ def _bounds():
     light = {"mass": MASS_MIN_KG, "velocity": 5.0}
     out = []
     for name, limits in OUTSIDE.items():
-        for sc in (base,) if name in ("mass", "velocity") else (base, light):
+        for sc in (base,) if name == "mass" else (base, light):  # light: the velocity's bound is the energy floor
             lo, hi = limits(sc)
             if name in ("mass", "velocity"):
                 out.append(({**sc, name: lo * (1 + 1e-9)}, {**sc, name: lo * (1 - 1e-6)}, name))
@@ -107,7 +107,7 @@ def test_just_inside_integrates_just_outside_is_refused(inside, outside, field) 
     assert "\n" not in str(err.value)
     for signal in ("closed", "open", "random"):
         ep = run_checked(inside, signal, 1e-4, 0.05, seed=3)
-        assert ep.worst_tolerance <= 1.0 and ep.worst_in_play <= 1e-3, (field, signal, ep)
+        assert ep.worst_tolerance <= 1.0 and ep.worst_in_play <= 1e-4, (field, signal, ep)  # issue 15's goal
 
 
 def test_hunt_crossley_contact_rate_is_bounded_by_the_cap() -> None:
@@ -188,7 +188,7 @@ def test_too_light_an_object_for_the_end_stop_is_refused() -> None:
 def test_fuzzed_scenarios_inside_the_envelope_are_sound(seed) -> None:
     scenario, signal, dt, max_time = case(seed)
     ep = run_checked(scenario, signal, dt, max_time, seed)
-    assert ep.worst_tolerance <= 1.0, (scenario, signal, dt, ep)
+    assert ep.worst_tolerance <= 1.0 and ep.worst_in_play <= 1e-4, (scenario, signal, dt, ep)
 
 
 def test_fuzzed_scenarios_outside_the_envelope_are_all_refused() -> None:
@@ -200,9 +200,10 @@ def test_fuzzed_scenarios_outside_the_envelope_are_all_refused() -> None:
 
 
 # ------------------------------------------------------------------------------------------------ the guard
-def _nominal_then(column: int, value: float, mass: float | None = None):
+def _nominal_then(column: int, value: float, mass: float | None = None, refine: bool = False):
     """An env reset on the nominal case whose kernel row is then pushed outside the envelope (as a bug in the
-    boundary would), with the guard's initial energy and tolerance made consistent with the new row."""
+    boundary would), with the guard's initial energy, tolerance and accuracy target made consistent with the new
+    row; ``refine=False``: no accuracy-driven refinement (target 0), the guard alone."""
     env = _env()
     env.reset(options={"scenario": "single-nominal"})
     sim = env.unwrapped.simulator
@@ -212,18 +213,19 @@ def _nominal_then(column: int, value: float, mass: float | None = None):
         prm[P_MASS1] = mass
     prm[P_E0] = guard.energy_total(sim.state[0], prm)
     prm[P_ETOL] = guard.ENERGY_TOLERANCE * 0.5 * prm[P_MASS1] * 5.0**2 + guard.GAS_ENERGY_TOLERANCE * GAS_ENERGY0_J
+    prm[P_EACC] = substeps.ENERGY_ACCURACY_TARGET * 0.5 * prm[P_MASS1] * 5.0**2 if refine else 0.0
     return env, sim
 
 
 @pytest.mark.parametrize(
-    "column, value, mass, reason",
+    "column, value, mass, reason, refined",
     [
-        (P_DAMP, 8e5, 0.01, "must stay positive"),  # past the cap: the -1.3e9 K of the issue
-        (P_DAMP, 1e6, None, "the energy balance is off"),  # 4 % of the impact energy, finite
-        (P_STIFF, 1e9, 0.01, "the energy balance is off"),  # 49 %, finite
+        (P_DAMP, 8e5, 0.01, "must stay positive", "refused"),  # past the cap: the -1.3e9 K of the issue
+        (P_DAMP, 1e6, None, "the energy balance is off", "accurate"),  # 4 % of the impact energy, finite
+        (P_STIFF, 1e9, 0.01, "the energy balance is off", "accurate"),  # 49 %, finite
     ],
 )
-def test_the_guard_refuses_finite_garbage_and_rolls_back(column, value, mass, reason) -> None:
+def test_the_guard_refuses_finite_garbage_and_rolls_back(column, value, mass, reason, refined) -> None:
     env, sim = _nominal_then(column, value, mass)
     before = sim.state.copy()
     with pytest.raises(PhysicsGuardError, match=reason) as err:
@@ -233,6 +235,19 @@ def test_the_guard_refuses_finite_garbage_and_rolls_back(column, value, mass, re
     assert "\n" not in str(err.value)
     assert sim.state.tobytes() == before.tobytes()  # the refused step changed nothing
     assert isinstance(err.value, FloatingPointError)  # callers of the non-finite guard catch it too
+    # With the refinement on: past the cap, 16x the sub-steps are still too few (refused, the cap named); below it,
+    # they resolve the stiff mode and the balance holds to the target all episode (never garbage either way).
+    env, sim = _nominal_then(column, value, mass, refine=True)
+    if refined == "refused":
+        with pytest.raises(PhysicsGuardError, match="more RK4 sub-steps than the cap"):
+            for _ in range(50):
+                env.step(np.array([1.0], dtype=np.float32))
+        return
+    worst, terminated, truncated = 0.0, False, False
+    while not (terminated or truncated):
+        *_, terminated, truncated, info = env.step(np.array([1.0], dtype=np.float32))
+        worst = max(worst, abs(sim.out[0, K.O_ENERGY_RESIDUAL]))
+    assert 0.0 < worst <= 1e-4 * 0.5 * sim.prm[0, P_MASS1] * 5.0**2
 
 
 def test_the_guard_flags_a_state_past_the_substep_cap() -> None:
@@ -309,3 +324,80 @@ def test_a_refused_default_says_it_is_the_default() -> None:
                                          r"\(4000 N s/m is the default"):
         impact_gym.Scenario.from_dict({"mass": 0.1, "velocity": 3.0, "second_mass": 5.0, "second_velocity": 3.0,
                                        "second_time": 5e-3})
+
+
+# ------------------------------------------------------------------ the accuracy-driven refinement and its floor
+# Issue 15's fuzz trip (seed 2268 before the refinement): a 0.68 kg object on a 5e6 N/m spring hit by 0.05 kg through
+# a very stiff Hunt-Crossley contact. At the rate-based sub-step count the collision's control step left the balance
+# 1.7e-4 J off (7.4e-3 of the 0.023 J in play, over the guard's 1.2e-4 J); 2x the sub-steps: 7.9e-6 J, 4x: 5.7e-7 J.
+TRIP = {"mass": 0.6844441176474708, "velocity": 0.05466107245805387, "stiffness": 4998324.835830225,
+        "second_mass": 0.05104635892433941, "second_velocity": 0.921994971703359,
+        "second_time": 0.0021928404711910703, "contact_law": "hunt-crossley", "contact_exponent": 1.1488482265423408,
+        "contact_stiffness": 10951751688.14584, "contact_damping": 190550006.78332675}
+
+
+def test_the_refinement_meets_the_energy_goal_where_the_rate_rule_did_not() -> None:
+    ep = run_checked(TRIP, "random", 1e-4, 0.05, seed=2268)
+    assert ep.worst_in_play <= 1e-4 and ep.refined_steps >= 1, ep  # 2.5e-5 measured, 2 steps refined
+    assert ep.integrated_substeps <= 2 * ep.unrefined_substeps  # the cost: the refined steps only
+    # The same episode without the refinement (accuracy target 0, as the controllers' prediction rows): the guard
+    # refuses the collision's step, as it did before.
+    env = _env()
+    env.reset(seed=2268, options={"scenario": TRIP})
+    sim = env.unwrapped.simulator
+    sim.prm[0, P_EACC] = 0.0
+    rng = np.random.default_rng(2268)
+    with pytest.raises(PhysicsGuardError, match="the energy balance is off"):
+        for _ in range(30):
+            env.step(np.array([valve("random", rng)], dtype=np.float32))
+
+
+def test_a_step_within_the_target_is_not_redone_and_one_beyond_it_is() -> None:
+    env = _env(scenario="double-10.4ms-contact-low")
+    env.reset()
+    sim = env.unwrapped.simulator
+    for _ in range(106):  # object II arrived at 10.4 ms: the contact's step has an energy error of 3.6e-9 J
+        env.step(np.array([0.3], dtype=np.float32))
+    y, prm = sim.state[0].copy(), sim.prm[0].copy()
+    results = {}
+    for name, target in (("env", prm[P_EACC]), ("none", 0.0), ("tight", 1e-30)):
+        row, state, out = prm.copy(), y.copy(), np.zeros(K.N_OUT)
+        row[P_EACC] = target
+        K.step_one(state, row, 7e-6, 1e-4, out)
+        results[name] = (state, out)
+    n0 = K.unrefined_substeps(y, prm, 7e-6, 1e-4)
+    assert prm[P_EACC] > 0.0 and results["env"][1][K.O_N_SUBSTEPS] == n0  # within the target: the step as before
+    assert results["env"][0].tobytes() == results["none"][0].tobytes()
+    assert results["env"][1].tobytes() == results["none"][1].tobytes()
+    # An unreachable target: redone at 2, 4, 8, 16 x while each doubling halves the step's own error, never more.
+    tight_state, tight_out = results["tight"]
+    assert tight_out[K.O_N_SUBSTEPS] in [n0 * 2**j for j in range(2, substeps.REFINE_DOUBLINGS + 1)]
+    r_start = guard.energy_total(y, prm)
+    own = abs(guard.energy_total(tight_state, prm) - r_start)
+    own0 = abs(guard.energy_total(results["none"][0], prm) - r_start)
+    assert own < 0.01 * own0  # RK4's h^4: 3.6e-9 J at 5 sub-steps, 1.7e-13 J at 80 (measured)
+
+
+def test_the_energy_floor_is_refused_naming_the_velocity_with_the_other_energy_counted() -> None:
+    least = E.least_energy_in_play_j(ABSORBER)
+    assert least == pytest.approx(3e-7 * GAS_ENERGY0_J) and least == pytest.approx(2.83e-5, rel=1e-3)
+    v_min = math.sqrt(2.0 * least / MASS_MIN_KG)  # 4.9 cm/s for the lightest object
+    with pytest.raises(ValueError, match=rf"scenario\.velocity must be in \[{v_min:.6g}, 30\] m/s for mass") as err:
+        CONFIG.check_scenario({"mass": MASS_MIN_KG, "velocity": v_min * (1 - 1e-6)})
+    assert "\n" not in str(err.value) and "internal energy" in str(err.value)
+    # Object II's energy and the external force's work count: the same slow object is then accepted.
+    CONFIG.check_scenario({"mass": MASS_MIN_KG, "velocity": 0.01, "external_force": 1e-3})
+    CONFIG.check_scenario({"mass": MASS_MIN_KG, "velocity": 0.01, "second_mass": 0.05, "second_velocity": 0.05,
+                           "second_time": 1e-3, "contact_stiffness": 1e3, "contact_damping": 1.0})
+    with pytest.raises(ValueError, match=r"scenario\.velocity must be in \[0\.0\d+, 30\] m/s"):
+        CONFIG.check_scenario({"mass": MASS_MIN_KG, "velocity": 0.01, "second_mass": 0.05, "second_velocity": 0.02,
+                               "second_time": 1e-3, "contact_stiffness": 1e3, "contact_damping": 1.0})
+    # The floor is the gas's: a gas of 1/10 the pressure has 1/10 the floor.
+    soft = dataclasses.replace(ABSORBER, pressure0_pa=3e4)
+    assert E.least_energy_in_play_j(soft) == pytest.approx(0.1 * least)
+    # Just above it, with friction at its bound (1e5 sub-steps in a 10 ms step, where the round-off grows), the
+    # balance holds to the goal.
+    friction = E.CAP_RATE_1_S * E.FRICTION_VELOCITY_M_S * MASS_MIN_KG
+    ep = run_checked({"mass": MASS_MIN_KG, "velocity": v_min * (1 + 1e-9), "friction": friction}, "closed", 1e-2,
+                     0.05, seed=1)
+    assert ep.max_substeps >= 100000 and ep.worst_in_play <= 1e-4, ep

@@ -6,8 +6,9 @@ masses or temperatures are not positive, when the energy balance of Eq. (21) (``
 initial value ``P_E0``) is off by more than ``P_ETOL``, or when the state needed more sub-steps than
 ``substeps.substep_cap``. ``kernel.step_batch`` returns how many rows failed it (``row_failed``: also any
 non-finite value) and the env refuses the step. The scenarios the env accepts are those whose rates the
-sub-steps resolve (``impact_gym.envelope``, docs/envelope.md); inside them the guard fired on 1 of 5000 fuzzed
-episodes (a very stiff Hunt-Crossley contact), and refused that step rather than return it.
+sub-steps resolve (``impact_gym.envelope``, docs/envelope.md), and the kernel integrates again with more sub-steps
+a step that leaves the balance further off than its accuracy target (``kernel.step_one``), far inside the
+tolerance; the guard is the net behind both (docs/envelope.md has how often it fired in the fuzz).
 """
 
 from __future__ import annotations

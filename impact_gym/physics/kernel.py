@@ -22,7 +22,9 @@ spike it is on a real absorber). The stop's work is accumulated with the disturb
 largest kinetic energy of the objects on arriving at the stop is kept in ``S_STOP_KE`` (the bottom-out test).
 
 Integration: classic RK4 with sub-steps inside each control step, as many as ``substeps.substeps_needed`` asks
-for. The arrival of object II is an event: the step is split there. The integration stops where the stop would
+for; a step that still ends with the energy balance further off than the row's accuracy target (``P_EACC``) is
+integrated again with twice the sub-steps, up to 16 times (``step_one``). The arrival of object II is an event:
+the step is split there. The integration stops where the stop would
 be crushed (``forces.crush_position``) and at the top end of the cylinder (``forces.top_position``).
 
 The reward's tracking error stays here, on purpose: ``_observe`` evaluates the clipped normalised squared error
@@ -54,6 +56,7 @@ from .guard import check, energy_total, row_failed
 from .params import (
     N_ODE,
     N_OUT,
+    N_STATE,
     O_ACCEL1,
     O_ENERGY_RESIDUAL,
     O_ERR2_MEAN,
@@ -74,6 +77,7 @@ from .params import (
     P_AREA,
     P_CD,
     P_E0,
+    P_EACC,
     P_ERR_CAP,
     P_F_EXT,
     P_FREF,
@@ -98,14 +102,14 @@ from .params import (
     S_W_CONTACT,
     S_W_DIST,
 )
-from .substeps import substep_cap, substeps_needed
+from .substeps import REFINE_DOUBLINGS, substep_cap, substep_count, substeps_needed
 
 #: The kernel's interface: the step functions, and the layout of their output row (defined in ``params.py``
 #: with the other row layouts, so that ``guard.py`` can write its verdict into it).
 __all__ = ["N_OUT", "O_ACCEL1", "O_ENERGY_RESIDUAL", "O_ERR2_MEAN", "O_FORCE_ABS", "O_FORCE_CONTACT",
            "O_FORCE_OPT", "O_FORCE_PNEU", "O_FORCE_STOP", "O_GAS_ENERGY", "O_GUARD", "O_KINETIC", "O_MASS_FLOW",
            "O_N_SUBSTEPS", "O_P1", "O_P2", "O_PEAK_FORCE", "O_REACHED_END", "observe_batch", "rhs", "step_batch",
-           "step_batch_parallel", "step_one"]
+           "step_batch_parallel", "step_one", "unrefined_substeps"]
 
 # The parallel kernel's threads: numba's default OpenMP layer spin-waits for its peers, which on a 2-core machine
 # with anything else running made the 1024-env vector env slower than the serial kernel (184k vs 295k env-steps/s,
@@ -200,24 +204,30 @@ def _observe(y: np.ndarray, prm: np.ndarray, out: np.ndarray) -> float:
     return e * e
 
 
-@njit(cache=True)
-def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out: np.ndarray) -> None:
-    """Advance one environment by one control step ``dt`` [s] at constant valve area ``area_m2`` [m^2].
+@njit(cache=True, inline="always")
+def _arrives(y: np.ndarray, prm: np.ndarray, dt: float) -> bool:
+    """Whether object II arrives within the coming control step of ``dt`` [s] (the step is split there)."""
+    return y[S_SECOND_ACTIVE] < 0.5 and prm[P_T_CONTACT] < y[S_TIME] + dt and prm[P_MASS2] > 0.0
 
-    Writes the end-of-step forces, the mean clipped squared tracking error over the step (trapezoidal over
-    the sub-steps), the peak total force over the sub-steps, and flags into ``out`` (layout ``O_*``).
-    """
-    k = np.empty((4, N_ODE))
-    tmp = np.empty(N_ODE)
-    y = state
+
+@njit(cache=True)
+def unrefined_substeps(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float) -> int:
+    """The sub-step count ``step_one`` starts the coming control step with (``substeps.substep_count``); the step
+    used more (``O_N_SUBSTEPS``) only if the accuracy-driven refinement redid it."""
+    return substep_count(y, prm, area_m2, dt, _arrives(y, prm, dt) or y[S_SECOND_ACTIVE] > 0.5)
+
+
+@njit(cache=True)
+def _integrate(y: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, n: int, arrives: bool, out: np.ndarray,
+               k: np.ndarray, tmp: np.ndarray) -> tuple[float, float, float, float, bool]:
+    """RK4 over one control step ``dt`` [s] in ``n`` sub-steps (the step split at object II's arrival); returns
+    ``(err_sum, elapsed, err_last, peak, reached_end)``: the trapezoidal integral of the tracking error, the time
+    integrated [s], the last sub-step's error, the peak total force [N], whether an end of the cylinder stopped it."""
     t_contact = prm[P_T_CONTACT]
     t0 = y[S_TIME]
     t_end = t0 + dt
     end_pos = crush_position(prm)
     face = stop_face(prm)
-    arrives = y[S_SECOND_ACTIVE] < 0.5 and t_contact < t_end and prm[P_MASS2] > 0.0
-    n_need, n_legacy = substeps_needed(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
-    n = max(min(n_need, substep_cap(dt)), min(n_legacy, substep_cap(dt)))  # ``substep_count``
     err_prev = _observe(y, prm, out)
     peak = out[O_FORCE_ABS]
     err_sum = 0.0
@@ -259,6 +269,49 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
                 break
     if reached_end and y[S_TIME] < t_end:
         y[S_TIME] = t_end  # frozen at the crushed stop (or the top end) for the rest of the step
+    return err_sum, elapsed, err_prev, peak, reached_end
+
+
+@njit(cache=True)
+def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out: np.ndarray) -> None:
+    """Advance one environment by one control step ``dt`` [s] at constant valve area ``area_m2`` [m^2].
+
+    Writes the end-of-step forces, the mean clipped squared tracking error over the step (trapezoidal over
+    the sub-steps), the peak total force over the sub-steps, and flags into ``out`` (layout ``O_*``).
+
+    Accuracy-driven refinement (rows with an accuracy target ``P_EACC`` > 0, the env's): a step that ends with
+    the energy balance off by more than the target is integrated again from its start with twice the sub-steps,
+    at most ``REFINE_DOUBLINGS`` times, and no further once a doubling no longer halves the step's own energy
+    error (round-off, or the error is older than the step). A step within the target is never redone, so its
+    result is the one without refinement, bit for bit.
+    """
+    k = np.empty((4, N_ODE))
+    tmp = np.empty(N_ODE)
+    y = state
+    arrives = _arrives(y, prm, dt)
+    n_need, n_legacy = substeps_needed(y, prm, area_m2, dt, arrives or y[S_SECOND_ACTIVE] > 0.5)
+    n = max(min(n_need, substep_cap(dt)), min(n_legacy, substep_cap(dt)))  # ``substep_count``
+    capped = n_need > n
+    target = prm[P_EACC]
+    start = np.empty(N_STATE)  # the state to integrate again from (only with a target)
+    if target > 0.0:
+        start[:] = y
+    err_sum, elapsed, err_prev, peak, reached_end = _integrate(y, prm, area_m2, dt, n, arrives, out, k, tmp)
+    if target > 0.0:
+        r_start = energy_total(start, prm) - prm[P_E0]
+        r_end = energy_total(y, prm) - prm[P_E0]
+        own = abs(r_end - r_start)  # this step's own energy error
+        for _ in range(REFINE_DOUBLINGS):
+            if abs(r_end) <= target:
+                break
+            n *= 2
+            y[:] = start
+            err_sum, elapsed, err_prev, peak, reached_end = _integrate(y, prm, area_m2, dt, n, arrives, out, k, tmp)
+            r_end = energy_total(y, prm) - prm[P_E0]
+            own_refined = abs(r_end - r_start)
+            if not own_refined < 0.5 * own:  # not converging: more sub-steps would not help
+                break
+            own = own_refined
     out[O_ERR2_MEAN] = err_sum / elapsed if elapsed > 0.0 else err_prev
     out[O_PEAK_FORCE] = peak
     out[O_KINETIC] = 0.5 * prm[P_MASS1] * y[S_V1] ** 2 + 0.5 * prm[P_MASS2] * y[S_V2] ** 2
@@ -268,7 +321,7 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     out[O_GAS_ENERGY] = (p1 * vol1 + p2 * vol2) / (prm[P_KAPPA] - 1.0)
     q, t_up = mass_flow(area_m2 + prm[P_LEAK_AREA], p1, t1, p2, t2, prm[P_KAPPA], prm[P_R], prm[P_CD], prm[P_RLAM])
     out[O_MASS_FLOW] = q
-    check(y, prm, n_need > n, out)
+    check(y, prm, capped, out)
 
 
 @njit(cache=True)

@@ -149,6 +149,16 @@ class AbsorberParams:
         return self.gas_constant_j_kgk / (self.kappa - 1.0)
 
     @property
+    def cylinder_length_m(self) -> float:
+        """Length of cylinder both chambers hold at the start, ``(V1_0 + V2_0) / A`` [m]."""
+        return (self.top_volume0_m3 + self.bottom_volume0_m3) / self.piston_area_m2
+
+    @property
+    def gas_energy0_j(self) -> float:
+        """The gas's initial internal energy ``p0 (V1_0 + V2_0) / (kappa - 1)`` [J] (94 J for Table 2's absorber)."""
+        return self.pressure0_pa * (self.top_volume0_m3 + self.bottom_volume0_m3) / (self.kappa - 1.0)
+
+    @property
     def initial_gas_mass_kg(self) -> tuple[float, float]:
         """Initial gas masses (top, bottom) from p V = m R T [kg]."""
         rt = self.gas_constant_j_kgk * self.temperature0_k
@@ -172,7 +182,10 @@ P_CONTACT_EXP = 27  # contact law: 0 the linear spring-damper, n > 0 Hunt-Crossl
 # The kernel's energy guard (``guard.energy_total``): the episode's conserved total energy [J] and the largest
 # departure from it accepted [J] (0: no check, e.g. the controllers' prediction rows).
 P_E0, P_ETOL = 28, 29
-N_PARAMS = 30
+# The energy balance's accuracy target [J] (``substeps.ENERGY_ACCURACY_TARGET`` of the energy in play): a control step
+# that ends further off is integrated again with more sub-steps (``kernel.step_one``); 0: never (prediction rows).
+P_EACC = 30
+N_PARAMS = 31
 
 # Column layout of the kernel state row (float64).
 S_U1, S_V1, S_U2, S_V2, S_M1, S_M2, S_T1, S_T2 = 0, 1, 2, 3, 4, 5, 6, 7

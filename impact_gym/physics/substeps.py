@@ -11,6 +11,12 @@ below 1. The rates are evaluated at the start of the step with the bottom volume
 end, so the bound also holds as the bottom chamber vanishes at the stroke end. No sub-step carries the piston
 more than a quarter of the end margin near either end of the cylinder. A step that needs more than
 ``substep_cap`` sub-steps is refused by the guard (``guard.py``).
+
+These rates are necessary, not sufficient, for the energy balance: where RK4's truncation over a step still
+leaves the balance further off than ``ENERGY_ACCURACY_TARGET`` of the energy in play (an impact of millijoules
+against the gas's own error, a very stiff Hunt-Crossley contact, a re-contact of the linear contact), the kernel
+integrates that step again with twice the sub-steps, up to ``REFINE_DOUBLINGS`` times (``kernel.step_one``;
+docs/envelope.md): a refined step costs at most 1 + 2 + 4 + 8 + 16 = 31 times an unrefined one.
 """
 
 from __future__ import annotations
@@ -66,6 +72,10 @@ MAX_SUBSTEPS = 2000  # per control step; the rate bound needs far fewer in any s
 # The cap scales with the control period, up to dt / MIN_SUBSTEP_S sub-steps: a fixed 2000 would let RK4
 # diverge for control periods above ~1 ms, which EnvConfig accepts up to 10 ms (2000 for dt <= 0.1 ms).
 MIN_SUBSTEP_S = 5e-8
+# The accuracy-driven refinement (``kernel.step_one``): the energy balance's target, a fraction of the energy in
+# play (E_imp + |F_ext| L; issue 15's goal is 1e-4 of it), and the most doublings of the sub-step count a step gets.
+ENERGY_ACCURACY_TARGET = 5e-5
+REFINE_DOUBLINGS = 4
 
 
 @njit(cache=True, inline="always")
