@@ -22,16 +22,19 @@ Backends (``make_backend``):
   need the usual ``if __name__ == "__main__":`` guard. Workers ignore SIGINT, so Ctrl-C reaches the calling
   process only, which stops the pool and keeps what has finished;
 - ``RayBackend(address)``: consecutive items in Ray tasks (``num_cpus=1``; ``chunk`` items a task, by default
-  ``chunk_size``: about 16 tasks per worker over the run, at most 64 items). ``address="local"`` starts a Ray
-  instance on this machine (``num_cpus=workers`` when given; it prestarts one worker process per CPU) and shuts
-  it down on ``close``; any other address joins that cluster (``ray.init(address=...)``: ``HOST:6379``,
-  ``ray://HOST:10001``, ``auto``); when Ray is already initialised in this process it is used as it is. Ray
-  starts or joins in a background thread (seconds): the constructor returns at once and the driver plays the
-  first items itself until Ray is up (``in_driver`` counts them), then sends the rest as tasks; a map whose items
-  the driver played all waits for the start before it returns. A ``HOST:PORT`` nothing answers at is refused at
-  once; a start that fails stops the map at the next item (or before it returns); both as a one-line
-  ``ValueError`` naming the address. A process starts Ray once: backends built while that start is open (same
-  address and workers) share it, the last to close shuts it down; one for another address or worker count is a
+  ``chunk_size`` of the items left: about 16 tasks per worker over them, at most 64 items, one at the end).
+  ``address="local"`` starts a Ray instance on this machine (``num_cpus=workers`` when given; it prestarts one
+  worker process per CPU; without the autoscaler monitor and the log monitor where Ray lets it:
+  ``_without_monitors``) and shuts it down on ``close``; any other address joins that cluster
+  (``ray.init(address=...)``: ``HOST:6379``, ``ray://HOST:10001``, ``auto``); when Ray is already initialised
+  in this process it is used as it is. Ray starts or joins in a background thread (seconds): the constructor
+  returns at once and the driver plays the first items itself until Ray is up, then sends the rest as tasks
+  and, until the first task's result is back (``driver_fill``: Ray's workers import and warm up first), plays
+  the last items (``in_driver`` counts what the driver played); a map whose items the driver played all waits
+  for the start before it returns. A ``HOST:PORT`` nothing answers at is refused at once; a start that fails
+  stops the map at the next item (or before it returns); both as a one-line ``ValueError`` naming the address.
+  A process starts Ray once: backends built while that start is open (same address and workers) share it, the
+  last to close shuts it down; one for another address or worker count is a
   ``ValueError``. Ray is the optional ``[ray]`` extra, imported only here.
 
 At most ``window`` items (Ray: tasks) are in flight at once (default 4 per worker), so a run of 100 000 episodes
@@ -43,6 +46,9 @@ stopped.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
+import functools
+import inspect
 import logging
 import multiprocessing as mp
 import os
@@ -200,8 +206,9 @@ def _call_chunk(fn: Callable[[T], R], items: Sequence[T]) -> tuple[list[R], Base
 
 
 def chunk_size(n_items: int, workers: int, per_worker: int = 16, largest: int = 64) -> int:
-    """Items per Ray task: about ``per_worker`` tasks per worker over the run (so the last ones leave little idle
-    time), at most ``largest``, at least one."""
+    """Items per Ray task when ``n_items`` are left: about ``per_worker`` tasks per worker over them, at most
+    ``largest``, at least one. Taken anew for every task, so the chunks shrink to one item at the end of a run
+    and the last ones leave little idle time."""
     return max(1, min(largest, n_items // (per_worker * max(workers, 1))))
 
 
@@ -263,7 +270,8 @@ class _RayStart:
     def _run(self, ray: Any, kwargs: dict[str, Any]) -> None:
         t0 = time.perf_counter()
         try:
-            ray.init(**kwargs)
+            with _without_monitors(ray) if self.address == "local" else contextlib.nullcontext():
+                ray.init(**kwargs)
         except BaseException as exc:  # noqa: BLE001 - raised in the driver by ready()
             self.error = exc
         self.seconds = time.perf_counter() - t0
@@ -352,10 +360,13 @@ class RayBackend:
         self.chunk = check_optional_count("chunk", chunk)
         self._window = check_optional_count("window", window)
         self._workers = check_workers(workers) if workers is not None else None
-        self.in_driver = 0  # items the driver played itself while Ray was starting
+        self.in_driver = 0  # items the driver played itself while Ray was starting or warming up
         self._task = ray.remote(num_cpus=1, max_retries=0)(_call_chunk)
         # None: Ray was initialised already by someone else (used as it is, left running).
         self._start: _RayStart | None = _acquire_start(ray, address, self._workers)
+        # Whether the driver plays the last items itself while no Ray result has come back yet (Ray's workers
+        # import the project and load numba's caches first: about a second); off after the first result.
+        self.driver_fill = self._start is not None
 
     @property
     def workers(self) -> int:
@@ -366,8 +377,8 @@ class RayBackend:
 
     def imap_unordered(self, fn: Callable[[T], R], items: Sequence[T]) -> Iterator[tuple[int, R]]:
         # While Ray starts (seconds) the driver plays the first items itself, one at a time, checking between
-        # them; the rest go out as Ray tasks of consecutive items (``chunk``, default ``chunk_size``): Ray's cost
-        # is per task, an episode's is ~0.1 s, so one task an item wastes time.
+        # them; the rest go out as Ray tasks of consecutive items (``chunk``, default ``chunk_size`` of what is
+        # left): Ray's cost is per task, an episode's is ~0.1 s, so one task an item wastes time.
         first = 0
         if self._start is not None:
             while first < len(items) and not self._start.ready():
@@ -386,18 +397,26 @@ class RayBackend:
         workers = self.workers
         window = self._window or 4 * workers
         fn_ref = ray.put(fn)
-        size = self.chunk or chunk_size(len(items) - first, workers)
+        # items[lo:hi] are not handed out yet: Ray tasks take them from the front, in chunks that shrink with
+        # what is left (the last tasks are short, so no worker idles long at the end); until Ray's first result
+        # is back the driver plays from the back, one at a time.
+        lo, hi = first, len(items)
         pending: dict[Any, int] = {}
-        todo = iter(range(first, len(items), size))
         try:
             while True:
-                for start in todo:
-                    pending[self._task.remote(fn_ref, items[start:start + size])] = start
-                    if len(pending) >= window:
-                        break
+                while lo < hi and len(pending) < window:
+                    size = min(self.chunk or chunk_size(hi - lo, workers), hi - lo)
+                    pending[self._task.remote(fn_ref, items[lo:lo + size])] = lo
+                    lo += size
                 if not pending:
                     return
+                if self.driver_fill and lo < hi and not ray.wait(list(pending), num_returns=1, timeout=0)[0]:
+                    hi -= 1
+                    self.in_driver += 1
+                    yield hi, fn(items[hi])
+                    continue
                 done, _ = ray.wait(list(pending), num_returns=1)
+                self.driver_fill = False
                 for ref in done:
                     start = pending.pop(ref)
                     try:
@@ -420,10 +439,43 @@ class RayBackend:
             _release_start()
 
 
+@contextlib.contextmanager
+def _without_monitors(ray: Any) -> Iterator[bool]:
+    """While ``ray.init`` starts a local instance: without the autoscaler monitor and the log monitor, two of
+    the Python processes it starts (0.4-0.5 CPU-s each, on a 2-core machine a quarter of a second of the run
+    each), which one machine with ``log_to_driver=False`` does not use (nothing to autoscale, no worker output
+    to forward). ``ray.init`` has no option for them; Ray's own ``RayParams`` has (``no_monitor``,
+    ``include_log_monitor``: what ``ray start --no-monitor --include-log-monitor=False`` sets), so its
+    constructor gets them as defaults for the duration. That class is private: where it is not there or has not
+    those parameters (another Ray version), this yields False and Ray starts them as usual."""
+    params = getattr(getattr(getattr(ray, "_private", None), "parameter", None), "RayParams", None)
+    try:
+        names = set(inspect.signature(params.__init__).parameters) if isinstance(params, type) else set()
+    except (TypeError, ValueError):
+        names = set()
+    if not {"no_monitor", "include_log_monitor"} <= names:
+        yield False
+        return
+    original = params.__init__
+
+    @functools.wraps(original)
+    def lean_init(self: Any, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("no_monitor", True)
+        kwargs.setdefault("include_log_monitor", False)
+        original(self, *args, **kwargs)
+
+    params.__init__ = lean_init
+    try:
+        yield True
+    finally:
+        params.__init__ = original
+
+
 def _stop_autoscaler_monitor(ray: Any) -> None:
-    """Kill the autoscaler monitor of a Ray instance this process started before ``ray.shutdown``: it ignores
-    the SIGTERM that shutdown sends and costs a 1 s timeout; on one machine it has nothing to do. (Ray's private
-    node API: if it has moved, shutdown just takes that second.)"""
+    """Kill the autoscaler monitor of a Ray instance this process started before ``ray.shutdown`` (when
+    ``_without_monitors`` could not keep it from starting): it ignores the SIGTERM that shutdown sends and costs
+    a 1 s timeout; on one machine it has nothing to do. (Ray's private node API: if it has moved, shutdown just
+    takes that second.)"""
     try:
         node = ray._private.worker._global_node
         for info in node.all_processes.get("monitor", []) if node is not None else []:

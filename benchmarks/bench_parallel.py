@@ -32,6 +32,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from machine import machine_info  # benchmarks/machine.py, beside this script
 
@@ -72,7 +73,34 @@ def process_age_s() -> float:
         return 0.0
 
 
-def startup_probe(kind: str, workers: int = 2) -> dict[str, float]:
+def process_tree() -> dict[int, tuple[str, float]]:
+    """{pid: (name, CPU seconds so far)} of this process' descendants (Linux ``/proc``; empty elsewhere): which
+    processes a backend started and what they have cost. A Ray worker is named by its title (``ray::IDLE``), a
+    Python process by its script."""
+    parents: dict[int, list[int]] = {}
+    info: dict[int, tuple[str, float]] = {}
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    for pid in filter(str.isdigit, os.listdir("/proc") if os.path.isdir("/proc") else []):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{pid}/cmdline") as f:
+                argv = f.read().split("\0")
+        except OSError:
+            continue
+        script = next((a for a in argv[1:] if a.endswith(".py")), argv[0])
+        name = argv[0].split()[0] if argv[0].startswith("ray::") else os.path.basename(script)
+        parents.setdefault(int(fields[1]), []).append(int(pid))
+        info[int(pid)] = (name, (int(fields[11]) + int(fields[12])) / tick)
+    out, todo = {}, [os.getpid()]
+    while todo:
+        for pid in parents.get(todo.pop(), []):
+            out[pid] = info[pid]
+            todo.append(pid)
+    return out
+
+
+def startup_probe(kind: str, workers: int = 2) -> dict[str, Any]:
     """Where a backend's fixed seconds go, in a fresh process as the command starts it (``kind``: ``workers`` or
     ``ray``): the driver's imports, the backend's start (Ray: ``ray.init``, in its background thread, waited
     for here), the workers' warm-up (imports, numba cache loads: the first round of one episode of every
@@ -98,6 +126,7 @@ def startup_probe(kind: str, workers: int = 2) -> dict[str, float]:
             out["ray_init_s"] = backend._start.seconds  # noqa: SLF001
             out["ray_ready_s"] = time.perf_counter() - t0
             backend.chunk = 1
+            backend.driver_fill = False  # every item below a Ray task (the command's driver plays meanwhile)
         rounds = []
         for _ in range(2):
             t1 = time.perf_counter()
@@ -105,6 +134,11 @@ def startup_probe(kind: str, workers: int = 2) -> dict[str, float]:
             rounds.append(time.perf_counter() - t1)
         out["first_round_s"], out["steady_round_s"] = rounds
         out["worker_warm_up_s"] = rounds[0] - rounds[1]
+        times = os.times()
+        cpu: dict[str, float] = {"driver": times.user + times.system}
+        for name, seconds in process_tree().values():
+            cpu[name] = cpu.get(name, 0.0) + seconds
+        out["processes_cpu_s"] = cpu  # what the backend's processes cost until now, by process name
     finally:
         t1 = time.perf_counter()
         backend.close()
@@ -136,7 +170,7 @@ def ray_overheads(n_tasks: int = 2000) -> dict[str, float]:
             "ray_overhead_tasks": n_tasks}
 
 
-def probe_in_fresh_process(kind: str) -> dict[str, float]:
+def probe_in_fresh_process(kind: str) -> dict[str, Any]:
     out = subprocess.run([sys.executable, __file__, "--probe", kind], check=True, capture_output=True, text=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -227,7 +261,8 @@ def main(argv: list[str] | None = None) -> int:
           f"per result: journal {overheads['journal_with_trace_s'] * 1e3:.2f} ms with trace, "
           f"{overheads['journal_without_trace_s'] * 1e3:.2f} ms without")
     for name, st in startup.items():
-        print(f"start-up {name}: " + ", ".join(f"{k} {v:.2f}" for k, v in st.items()))
+        print(f"start-up {name}: " + ", ".join(f"{k} {v:.2f}" for k, v in st.items() if isinstance(v, float)))
+        print("  its processes' CPU [s]: " + ", ".join(f"{k} {v:.2f}" for k, v in st["processes_cpu_s"].items()))
     print(f"load average before {load_before}, after {load_after}; wrote {args.out}")
     return 0
 

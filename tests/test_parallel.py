@@ -177,10 +177,31 @@ def test_ray_chunks_keep_the_order_and_every_item(ray_instance) -> None:
 
 FRESH_START = """
 import json, os, sys
+from impact_gym.baselines import parallel
 from impact_gym.baselines.episode_tasks import EpisodeSpec, play
 from impact_gym.baselines.parallel import RayBackend, SerialBackend, ordered_map
 from impact_gym.baselines.suites import random_suite
 import ray
+
+def descendants():
+    # {pid: command line} of this process' descendants (Ray's GCS, raylet, agents, workers: Linux /proc)
+    kids = {}
+    for pid in filter(str.isdigit, os.listdir("/proc")):
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{pid}/cmdline") as f:
+                cmd = f.read().replace(chr(0), " ")
+        except OSError:
+            continue
+        if fields[0] != "Z":  # a zombie has exited
+            kids.setdefault(int(fields[1]), {})[int(pid)] = cmd
+    out, todo = {}, [os.getpid()]
+    while todo:
+        for pid, cmd in kids.get(todo.pop(), {}).items():
+            out[pid] = cmd
+            todo.append(pid)
+    return out
 
 suite = random_suite(12, seed=40)
 items = [EpisodeSpec(c, e.scenario.to_dict(), e.name, e.group, e.seed, env_kwargs={"realism": "lab"})
@@ -190,12 +211,17 @@ try:
     assert not backend._start.ready()  # __init__ did not wait for Ray
     first = ordered_map(play, items, backend)  # the driver plays while Ray starts (Ray the rest, if it is up)
     in_driver = backend.in_driver
-    assert backend.workers == 2  # waits for Ray: from now on every item is a Ray task
+    assert backend.workers == 2  # waits for Ray
+    backend.driver_fill = False  # off from Ray's first result on (forced: the driver may have played all above)
     again = ordered_map(play, items[::4], backend)
-    assert backend.in_driver == in_driver
+    assert backend.in_driver == in_driver  # every item a Ray task
     nice = ray.get(ray.remote(lambda: os.nice(0)).remote())  # a Ray worker's priority
+    ray_processes = descendants()
+    with parallel._without_monitors(ray) as lean:  # whether this Ray lets the start skip the monitors
+        pass
 finally:
     backend.close()
+left = {pid: cmd for pid, cmd in descendants().items() if pid in ray_processes}
 serial = ordered_map(play, items, SerialBackend())
 def text(r):
     return json.dumps({k: v for k, v in r.record.items() if k != "decision_time_s"}, sort_keys=True)
@@ -204,7 +230,8 @@ def same(xs, ys):
         a.trace.keys() == b.trace.keys() and all(a.trace[k].tobytes() == b.trace[k].tobytes() for k in a.trace)
         for a, b in zip(xs, ys))
 print(json.dumps({"same": same(serial, first) and same(serial[::4], again), "in_driver": in_driver,
-                  "items": len(items),
+                  "items": len(items), "lean": lean, "ray_processes": list(ray_processes.values()),
+                  "left_after_close": list(left.values()),
                   "nice": [os.nice(0), nice], "ray_up_after_close": ray.is_initialized()}))
 """
 
@@ -212,7 +239,7 @@ print(json.dumps({"same": same(serial, first) and same(serial[::4], again), "in_
 def test_a_fresh_local_ray_starts_in_the_background_and_the_run_is_the_serial_run() -> None:
     # A process without Ray: RayBackend("local") returns at once, the driver plays the first episodes while Ray
     # starts, Ray tasks the rest (and all of a second map); the records and traces are the serial run's, and
-    # close shuts Ray down.
+    # close shuts Ray down with every process it started.
     import os
     import subprocess
 
@@ -227,6 +254,12 @@ def test_a_fresh_local_ray_starts_in_the_background_and_the_run_is_the_serial_ru
     assert 0 < got["in_driver"] <= got["items"]
     assert got["nice"][0] == got["nice"][1]  # Ray's workers at the driver's priority, as the pool's
     assert "SIGTERM handler is not set" not in out.stderr
+    procs = got["ray_processes"]
+    assert any("raylet" in cmd for cmd in procs) and sum(cmd.startswith("ray::") for cmd in procs) >= 2
+    monitors = [cmd for cmd in procs if "log_monitor.py" in cmd or "autoscaler/_private/monitor.py" in cmd]
+    assert got["lean"] is True  # the installed Ray takes the private parameters (else the monitors start)
+    assert monitors == []
+    assert got["left_after_close"] == []  # nothing of Ray's left running (agents and workers included)
 
 
 def free_port() -> int:

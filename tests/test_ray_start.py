@@ -30,6 +30,9 @@ class FakeRay:
 
     def __init__(self, on_init=None) -> None:
         self.on_init = on_init
+        self.held = threading.Event()  # cleared: the tasks' results are not back yet (``wait`` with a timeout)
+        self.held.set()
+        self.chunks: list[int] = []  # the items of each task sent
         self.init_calls = 0
         self.shutdowns = 0
         self.up = False
@@ -56,6 +59,7 @@ class FakeRay:
         def wrap(chunk_fn):
             def send(fn, items):
                 self.played.extend(items)
+                self.chunks.append(len(items))
                 return Ref(chunk_fn(fn, items))
             return SimpleNamespace(remote=send)
         return wrap
@@ -63,7 +67,9 @@ class FakeRay:
     def put(self, value: Any) -> Any:
         return value
 
-    def wait(self, refs: list, num_returns: int) -> tuple[list, list]:
+    def wait(self, refs: list, num_returns: int, timeout: float | None = None) -> tuple[list, list]:
+        if not self.held.wait(timeout):
+            return [], refs
         return refs[:num_returns], refs[num_returns:]
 
     def get(self, ref: Ref) -> Any:
@@ -134,6 +140,71 @@ def test_the_driver_plays_until_ray_is_up_then_ray_the_rest_each_item_once(fake_
         backend.close()
     assert backend.in_driver == 3 and in_driver == [0, 1, 2]
     assert fake.played == list(range(3, 9))  # every other item once, as Ray tasks
+
+
+def test_until_rays_first_result_the_driver_plays_the_last_items(fake_ray) -> None:
+    # Ray is up after the driver's first item; its first task's result is back only after the driver played
+    # two more items, from the back; then Ray plays the rest, each item once.
+    go = threading.Event()
+    fake = fake_ray(on_init=go.wait)
+    fake.held.clear()
+    backend = RayBackend("local", workers=2, window=1, chunk=2)
+    in_driver: list[int] = []
+
+    def fn(x: int) -> int:
+        if x not in fake.played:
+            in_driver.append(x)
+        if x == 0:
+            go.set()
+            backend._start._done.wait()
+        if len(in_driver) == 3:
+            fake.held.set()
+        return 10 * x
+
+    try:
+        assert ordered_map(fn, list(range(9)), backend) == [10 * x for x in range(9)]
+        assert not backend.driver_fill  # off from Ray's first result on: a second map is all Ray tasks
+        assert ordered_map(fn, [1, 2, 3], backend) == [10, 20, 30]
+    finally:
+        backend.close()
+    assert in_driver == [0, 8, 7] and backend.in_driver == 3
+    assert fake.played == [1, 2, 3, 4, 5, 6, 1, 2, 3]
+
+
+def test_ray_tasks_shrink_to_one_item_at_the_end(fake_ray) -> None:
+    fake = fake_ray()
+    backend = RayBackend("local", workers=2)
+    try:
+        backend._start.ready(None)  # Ray is up: every item is a Ray task
+        assert ordered_map(abs, list(range(-300, 0)), backend) == list(range(300, 0, -1))
+    finally:
+        backend.close()
+    assert sum(fake.chunks) == 300 and fake.played == list(range(-300, 0))
+    assert fake.chunks[0] == 300 // 32 and fake.chunks == sorted(fake.chunks, reverse=True)
+    assert fake.chunks[-60:] == [1] * 60  # fewer than 64 items left: one a task
+
+
+def test_a_local_start_skips_the_monitors_where_ray_lets_it(fake_ray) -> None:
+    # Ray's private RayParams takes no_monitor / include_log_monitor: during ray.init (the local start only) it
+    # gets them as defaults, and has its own constructor back after. Without it (another Ray), the start is the
+    # plain one.
+    class RayParams:
+        def __init__(self, num_cpus=None, no_monitor=False, include_log_monitor=None) -> None:
+            self.no_monitor, self.include_log_monitor = no_monitor, include_log_monitor
+
+    made: list[Any] = []
+    fake = fake_ray(on_init=lambda: made.append(RayParams(num_cpus=2)))
+    fake._private = SimpleNamespace(parameter=SimpleNamespace(RayParams=RayParams))
+    original = RayParams.__init__
+    RayBackend("local").close()
+    RayBackend("auto").close()  # joins a cluster: nothing to change there
+    assert [(p.no_monitor, p.include_log_monitor) for p in made] == [(True, False), (False, None)]
+    assert RayParams.__init__ is original and RayParams(include_log_monitor=True).include_log_monitor is True
+    with parallel._without_monitors(SimpleNamespace()) as lean:  # no ray._private: the plain start
+        assert lean is False
+    del RayParams.__init__  # a RayParams without those parameters: left alone
+    with parallel._without_monitors(fake) as lean:
+        assert lean is False
 
 
 def test_a_failed_start_is_raised_even_when_the_driver_played_every_item(fake_ray) -> None:
