@@ -296,7 +296,7 @@ def test_shipped_robust_agent_is_a_residual_of_eppc_robust_under_the_realism_mix
     from impact_gym.baselines.tracks import get_track
 
     robust = make_controller("pretrained-robust", gym.make(impact_gym.ENV_ID, realism="harsh"))
-    assert (robust.valve_action, robust.feature_set) == ("eppc-robust-residual", "eppc-robust")
+    assert (robust.valve_action, robust.feature_set) == ("eppc-robust-bounded-residual", "eppc-robust")
     assert robust.meta["realism_mix"] == {"ideal": 0.2, "lab": 0.4, "harsh": 0.4}
     assert robust.meta["env_id"] == impact_gym.ENV_ID
     prior = AgentController(ZeroPolicy(), dict(robust.meta))  # b = 0: eppc-robust (tests/test_robust_prior.py)

@@ -1,6 +1,6 @@
 """The fail-safe opening bound of eppc-robust (baselines/failsafe.py): a stuck valve that bottoms out without it
 does not with it; the rollout agrees with the kernel and is monotone in the opening; on where valves stick only;
-bad parameters name the field; the pretrained-robust prior keeps it off."""
+bad parameters name the field; each robust residual map builds its prior with the bound it was trained on."""
 
 from __future__ import annotations
 
@@ -146,14 +146,17 @@ def test_numpy_integer_refresh_periods_are_accepted(every) -> None:
     assert rec["peak_force"] == ref["peak_force"] and rec["valve_travel"] == ref["valve_travel"]
 
 
-def test_the_pretrained_robust_prior_keeps_the_bound_off() -> None:
-    """The shipped pretrained-robust checkpoint was trained on eppc-robust before the bound: its prior (harsh too,
-    where eppc-robust has the bound) is built with the bound off."""
+@pytest.mark.parametrize("bounded", [False, True])
+def test_the_robust_residual_priors_have_the_bound_of_their_map(bounded: bool) -> None:
+    """The ``eppc-robust-residual`` map (checkpoints trained before the bound) builds its prior with the bound
+    off, harsh too; the bounded map (the shipped ``pretrained-robust``) as the harness builds eppc-robust."""
     from impact_gym.agents.robust_prior import RobustPrior
 
     env = gym.make(impact_gym.ENV_ID, realism="harsh")
-    assert make_controller("eppc-robust", env).failsafe_until_s > 0.0
-    prior = RobustPrior(env.unwrapped.absorber, env.unwrapped.control_period_s)
+    harness = make_controller("eppc-robust", env).failsafe_until_s
+    assert harness > 0.0
+    prior = RobustPrior(env.unwrapped.absorber, env.unwrapped.control_period_s, bounded=bounded)
     prior.resize(1)
     prior.begin(0, "harsh")
-    assert prior._rows[0].failsafe_until_s == 0.0
+    assert prior._rows[0].failsafe_until_s == (harness if bounded else 0.0)
+    assert make_controller("pretrained-robust", env).valve_action == "eppc-robust-bounded-residual"
