@@ -133,17 +133,26 @@ def plot_curves(rep: dict[str, Any], out: Path) -> Path:
         t = rep["tracks"][track]
         for row, key in enumerate(("curve_ratio", "curve_return")):
             ax = axes[row][j]
+            seen: list[float] = []
             for name, c in t["configs"].items():
                 band = c[key]
                 x = np.array(band["steps"]) / 1e3
                 ax.plot(x, band["iqm"], "o-", label=f"{name} (IQM of {max(band['n'])} seeds)")
                 ax.fill_between(x, band["ci_low"], band["ci_high"], alpha=0.25)
+                seen += list(band["ci_low"]) + list(band["ci_high"])
             metric = "ratio" if row == 0 else "return"
             best = min((s for s in t["scripted"].items() if not s[1]["privileged"]), key=lambda kv: kv[1]["ratio"])
+            seen.append(t["scripted"][best[0]][metric])
+            # Zoomed on the agents and the best scripted controller; a scripted line off that range is named only.
+            lo, hi = min(seen), max(seen)
+            pad = 0.1 * (hi - lo) or 0.01 * abs(hi) or 0.01
+            ax.set_ylim(lo - pad, hi + pad)
             for name in dict.fromkeys(["eppc", best[0]]):
                 if name in t["scripted"]:
-                    ax.axhline(t["scripted"][name][metric], ls="--", lw=1, color="k" if name == "eppc" else "C3",
-                               label=f"{name} (scripted)")
+                    value = t["scripted"][name][metric]
+                    off = "" if lo - pad <= value <= hi + pad else f": {value:.3f}, off the axis"
+                    ax.axhline(value, ls="--", lw=1, color="k" if name == "eppc" else "C3",
+                               label=f"{name} (scripted{off})")
             ax.set_xlabel("fine-tuning / training env steps [thousands]")
             ax.set_ylabel("mean track ratio (peak / oracle-realism's)" if row == 0 else "mean return")
             ax.set_title(f"{track} track (100 held-out scenarios)")
