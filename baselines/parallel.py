@@ -251,8 +251,12 @@ class _RayStart:
     starts its processes with ``PR_SET_PDEATHSIG``, which kills them when the thread that started them ends.
     ``ready()`` says whether the start has finished and raises its error, one line naming the address."""
 
-    def __init__(self, ray: Any, address: str, kwargs: dict[str, Any]) -> None:
+    def __init__(self, ray: Any, address: str, kwargs: dict[str, Any], env: dict[str, str] | None = None) -> None:
         self.address = address
+        # Environment entries for the processes Ray starts, where the user has not set them; ``stop`` removes them.
+        self._env_set = [name for name in (env or {}) if name not in os.environ]
+        for name in self._env_set:
+            os.environ[name] = (env or {})[name]
         self.error: BaseException | None = None
         self.seconds: float | None = None  # how long ray.init took
         self._done = threading.Event()
@@ -298,6 +302,9 @@ class _RayStart:
         start installed back to the default (only from the main thread, and only if it is still this one's)."""
         self._stop.set()
         self._thread.join()
+        for name in self._env_set:
+            os.environ.pop(name, None)
+        self._env_set = []
         if self._sigterm_set and threading.current_thread() is threading.main_thread() and \
                 signal.getsignal(signal.SIGTERM) is _exit_on_sigterm:
             signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -330,12 +337,15 @@ def _acquire_start(ray: Any, address: str, workers: int | None) -> _RayStart | N
             # A fresh instance on this machine, never one that happens to be running; it prestarts one worker
             # process per CPU. Its workers run at this process' priority, as the local pool's do (Ray's default
             # adds 15 to their niceness: on a shared machine they would get a fraction of the CPU the pool's
-            # workers get).
-            kwargs.update(address="local", num_cpus=workers, _system_config={"worker_niceness": 0})
+            # workers get). Set through Ray's environment variable for its config entry, which a Ray without
+            # that entry ignores (an unknown ``_system_config`` key stops its GCS: ray.init fails after 30 s).
+            kwargs.update(address="local", num_cpus=workers)
+            env = {"RAY_worker_niceness": "0"}
         else:
             _check_reachable(address)
             kwargs.update(address=address)
-        _shared_start, _shared_key, _shared_users = _RayStart(ray, address, kwargs), (address, workers), 1
+            env = {}
+        _shared_start, _shared_key, _shared_users = _RayStart(ray, address, kwargs, env), (address, workers), 1
         return _shared_start
 
 

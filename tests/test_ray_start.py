@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import subprocess
 import sys
@@ -15,6 +16,8 @@ import pytest
 
 from impact_gym.baselines import parallel
 from impact_gym.baselines.parallel import ProcessBackend, RayBackend, ordered_map
+
+NICENESS = "RAY_worker_niceness"  # Ray's environment variable for its worker_niceness config entry
 
 
 class Ref:
@@ -44,6 +47,8 @@ class FakeRay:
 
     def init(self, **kwargs: Any) -> None:
         self.init_calls += 1
+        self.kwargs = kwargs
+        self.niceness_env = os.environ.get(NICENESS)
         if self.on_init is not None:
             self.on_init()
         self.up = True
@@ -245,6 +250,21 @@ def test_the_sigterm_handler_a_start_installs_is_restored_by_its_stop(fake_ray) 
         assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
     finally:
         signal.signal(signal.SIGTERM, before)
+
+
+def test_a_local_start_runs_rays_workers_at_the_drivers_priority(fake_ray, monkeypatch) -> None:
+    # Through Ray's environment variable (a Ray without that config entry ignores it), not _system_config (an
+    # unknown key there stops Ray's GCS); set for the start only, and never over the user's own.
+    fake = fake_ray()
+    monkeypatch.delenv(NICENESS, raising=False)
+    RayBackend("local").close()
+    assert fake.niceness_env == "0" and "_system_config" not in fake.kwargs
+    assert NICENESS not in os.environ
+    RayBackend("auto").close()  # another machine's Ray: its own settings
+    assert fake.niceness_env is None
+    monkeypatch.setenv(NICENESS, "5")
+    RayBackend("local").close()
+    assert fake.niceness_env == "5" and os.environ[NICENESS] == "5"
 
 
 def test_window_and_chunk_are_checked(fake_ray) -> None:
