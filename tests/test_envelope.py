@@ -369,12 +369,20 @@ def test_a_step_within_the_target_is_not_redone_and_one_beyond_it_is() -> None:
     assert prm[P_EACC] > 0.0 and results["env"][1][K.O_N_SUBSTEPS] == n0  # within the target: the step as before
     assert results["env"][0].tobytes() == results["none"][0].tobytes()
     assert results["env"][1].tobytes() == results["none"][1].tobytes()
+    # The rule's boundary: a target just above the unrefined step's residual leaves it alone, just below redoes it.
+    residual = abs(results["none"][1][K.O_ENERGY_RESIDUAL])
+    r_start = guard.energy_total(y, prm)
+    own0 = abs(guard.energy_total(results["none"][0], prm) - r_start)  # the unrefined step's own energy error
+    for factor, refined in ((1.0 + 1e-9, False), (1.0 - 1e-9, True)):
+        row, state, out = prm.copy(), y.copy(), np.zeros(K.N_OUT)
+        row[P_EACC] = residual * factor
+        K.step_one(state, row, 7e-6, 1e-4, out)
+        assert (out[K.O_N_SUBSTEPS] > n0) == refined
+        assert (abs(guard.energy_total(state, prm) - r_start) < 0.5 * own0) == refined
     # An unreachable target: redone at 2, 4, 8, 16 x while each doubling halves the step's own error, never more.
     tight_state, tight_out = results["tight"]
     assert tight_out[K.O_N_SUBSTEPS] in [n0 * 2**j for j in range(2, substeps.REFINE_DOUBLINGS + 1)]
-    r_start = guard.energy_total(y, prm)
     own = abs(guard.energy_total(tight_state, prm) - r_start)
-    own0 = abs(guard.energy_total(results["none"][0], prm) - r_start)
     assert own < 0.01 * own0  # RK4's h^4: 3.6e-9 J at 5 sub-steps, 1.7e-13 J at 80 (measured)
 
 
