@@ -30,6 +30,7 @@ from paper_measures import (  # noqa: E402
     closed_stretches,
     early_oscillation,
     episode,
+    held_windows,
     hold_force,
     jumps,
     m_eq_stats,
@@ -49,9 +50,45 @@ ELEMENT = {"double-10.4ms-contact-low": "no element", "double-elastic-contact-lo
            "double-viscous-contact-low": "damper"}
 
 
-def _partly(checks: list[bool]) -> bool | str:
-    """``True`` when every check holds, ``"partly"`` when some do, ``False`` when none does."""
-    return True if all(checks) else ("partly" if any(checks) else False)
+WINDOWS = 4  # the windows of the held second stage in row Fig. 7a,c,e
+SIMILAR = 2.0  # "similar" and "large" in row Fig. 7a,c,e: within this factor of each other (or of the largest)
+
+
+def _declining(w: list[tuple[float, float, float]]) -> bool:
+    """Fig. 7a, "gradually declining oscillations last for the entire second stage": the largest window in the first
+    half, each later one below the one before it, and the last one above zero."""
+    c = [o for _, _, o in w]
+    k = int(np.argmax(c))
+    return k < len(c) / 2 and all(b < a for a, b in zip(c[k:], c[k + 1:], strict=False)) and c[-1] > 0.0
+
+
+def _similar(w: list[tuple[float, float, float]]) -> bool:
+    """Fig. 7c, "oscillations ... remain similar during the entire second stage": every window above zero and within
+    ``SIMILAR`` of every other."""
+    c = [o for _, _, o in w]
+    return min(c) > 0.0 and max(c) <= SIMILAR * min(c)
+
+
+def _growing(w: list[tuple[float, float, float]]) -> bool:
+    """Fig. 7e, "the amplitude ... increases during the first part of the second stage and remains large until its
+    end": the largest window after the first, and every window from it to the end at least 1 / ``SIMILAR`` of it."""
+    c = [o for _, _, o in w]
+    k = int(np.argmax(c))
+    return k > 0 and c[k] > c[0] and min(c[k:]) >= c[k] / SIMILAR
+
+
+#: The Fig. 7 presets' words and rules (row Fig. 7a,c,e).
+FIG7_RULES = {"high": ("declining", _declining), "intermediate": ("similar", _similar),
+              "low": ("growing, staying large", _growing)}
+
+
+def _partly(checks: list[bool], failed: list[str] | None = None) -> bool | str:
+    """``True`` when every check holds, ``"partly"`` when some do (with ``failed[i]`` of each check ``i`` that does
+    not, when given), ``False`` when none does."""
+    if all(checks) or not any(checks):
+        return all(checks)
+    why = [f for c, f in zip(checks, failed, strict=True) if not c] if failed else []
+    return "partly" + (f": {', '.join(why)}" if why else "")
 
 
 def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str, Any]]]:
@@ -187,14 +224,20 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
     def fmt(c: list[float]) -> str:
         return " / ".join(f"{x:.2f}" for x in c)
 
-    c7 = {lv: course(one[f"double-10.4ms-contact-{lv}"]) for lv in ("high", "intermediate", "low")}
+    # Fig. 7a,c,e over the held part of the second stage in WINDOWS equal windows (rules: FIG7_RULES, the note).
+    second_ms = pr["double-10.4ms-contact-high"].second_time * 1e3
+    w7 = {lv: held_windows(one[f"double-10.4ms-contact-{lv}"], second_ms) for lv in FIG7_RULES}
+    c7 = {lv: [o for _, _, o in w] for lv, w in w7.items()}
+    by_parts = {n: {lv: rule(held_windows(one[f"double-10.4ms-contact-{lv}"], second_ms, n))
+                    for lv, (_, rule) in FIG7_RULES.items()} for n in (3, 4, 5, 6)}
     row("Fig. 7a,c,e", "valve oscillations after the second impact: declining (high damping), similar throughout "
-        "(intermediate), growing and staying large (low)", "oscillation [A_max/ms] at 10.4-15 / 15-20 / 20-25 / 25 ms-"
-        "end, one-period prediction: " + ", ".join(f"{lv} {fmt(c)}" for lv, c in c7.items()) +
-        " (two-period: " + ", ".join(f"{lv} {fmt(course(e))}" for lv, e in hc.items()) + ")",
-        _partly([c7["high"][3] < max(c7["high"]),  # declining, from its largest stage to the end
-                 min(c7["intermediate"][1:]) >= 0.5 * max(c7["intermediate"][1:]),  # similar: within a factor 2
-                 c7["low"][2] > c7["low"][0] and c7["low"][3] >= 0.5 * c7["low"][2]]))  # grows, then stays
+        "(intermediate), growing and staying large (low)", f"oscillation [A_max/ms] in {WINDOWS} equal windows from "
+        "the end of the second closed build-up to the final approach, one-period prediction: " + "; ".join(
+            f"{lv} ({w[0][0]:.1f}-{w[-1][1]:.1f} ms) {fmt(c7[lv])}: {FIG7_RULES[lv][0]} "
+            f"{'yes' if FIG7_RULES[lv][1](w) else 'no'}" for lv, w in w7.items()) +
+        " (two-period: " + ", ".join(f"{lv} {fmt([o for _, _, o in held_windows(e, second_ms)])}"
+                                     for lv, e in hc.items()) + "); rules: the note",
+        _partly([by_parts[WINDOWS][lv] for lv in FIG7_RULES], [f"{lv} not {FIG7_RULES[lv][0]}" for lv in FIG7_RULES]))
     row("Fig. 7", "the entire energy is dissipated and both objects stop at the stroke end",
         "bottomed out: " + ", ".join(f"{lv} {e['rec']['bottomed_out']}" for lv, e in hc.items()) +
         "; stroke used " + ", ".join(f"{e['rec']['max_displacement'] * 1e3:.1f}" for e in hc.values()) + " mm",
@@ -214,7 +257,7 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
     row("Fig. 8a,c vs 5c", "smaller valve oscillations at the start of both impacts with the disturbances than "
         "without", "oscillation [A_max/ms], one-period prediction, first 4 ms of holding / 10.4-20 ms: " + ", ".join(
             f"{n} {first8[n]:.4f} / {second[n]:.3f}" for n in second) + "; two-period: none at either",
-        max(first8["double-elastic"], first8["double-viscous"]) <= first8["double-10.4ms"]
+        max(first8["double-elastic"], first8["double-viscous"]) < first8["double-10.4ms"]
         and max(second["double-elastic"], second["double-viscous"]) < second["double-10.4ms"])
     md = {s: (m_eq_stats(e, 0.5, 1.5), m_eq_stats(e, 6.0, 9.0)) for s, e in dist.items()}
     row("Figs. 9, 11", "first impact: M_eq decreases with the elastic and increases with the viscous disturbance, "
@@ -247,6 +290,7 @@ def measure() -> tuple[list[dict[str, str]], dict[str, Any], dict[str, dict[str,
     # Sensitivity to the values the paper leaves open (paper_sensitivity.py).
     sens = sensitivity_measure()
     sens["one_period_double"] = one["double-10.4ms"]["rec"]["ratio"]
+    sens["fig7"] = {"windows": w7, "by_parts": by_parts}
     eps = {"single": single, "profile": prof, "double": dbl, "hc": hc, "low": low, "one": one}
     return rows, sens, eps
 
@@ -297,6 +341,7 @@ def _save(fig: Any, path: Path) -> str:
 
 def write(rows: list[dict[str, str]], sens: dict[str, Any], figs: list[str], path: Path, fig_rel: str) -> None:
     n_yes = sum(r["agree"] == "yes" for r in rows)
+    n_partly = sum(r["agree"].startswith("partly") for r in rows)
     lines = [
         "# The paper's section 5, checked (Tables 2-3, Figs. 3-11)",
         "",
@@ -305,7 +350,7 @@ def write(rows: list[dict[str, str]], sens: dict[str, Any], figs: list[str], pat
         "peak forces over the privileged oracle's on the same scenario. The contact values of the Fig. 7 and 10",
         "presets and how they were chosen: `docs/end_stop_and_contact.md`.",
         "",
-        f"**{n_yes} of {len(rows)} statements agree.** The others are explained below the table.",
+        f"**{n_yes} of {len(rows)} statements agree, {n_partly} partly.** The others are explained below the table.",
         "",
         "| where | what the paper says | what the project gives | agreement |",
         "|---|---|---|---|",
@@ -339,8 +384,11 @@ def explanations(rows: list[dict[str, str]], sens: dict[str, Any]) -> str:
         v10=verdict["Fig. 10b,d"], n_early=len(early), early_max=max(at_dt.values()),
         elastic_more=sum(v["single-elastic"] > v["single-nominal"] for v in early.values()),
         viscous_less=sum(v["single-viscous"] < v["single-nominal"] for v in early.values()),
-        double_v_less=sum(v["double-viscous"] <= v["double-10.4ms"] for v in early.values()),
-        double_e_less=sum(v["double-elastic"] <= v["double-10.4ms"] for v in early.values()),
+        double_v_less=sum(v["double-viscous"] < v["double-10.4ms"] for v in early.values()),
+        double_e_less=sum(v["double-elastic"] < v["double-10.4ms"] for v in early.values()),
+        double_ties=_ties(early), windows=WINDOWS, sim=SIMILAR, fig7=_fig7_measured(sens["fig7"]["windows"]),
+        fig7_parts="; ".join(f"{n}: " + ", ".join(f"{lv} {'yes' if ok else 'no'}" for lv, ok in v.items())
+                             for n, v in sens["fig7"]["by_parts"].items()),
         double_more=", ".join(double_more) + " ms" if double_more else "none of them",
         sep=none["separation"], rec=none["recontact"], rec_s=spring["recontact"], rec_d=damper["recontact"],
         fc_mean=none["fc_mean"], c_loc=alpha * none["fc_mean"],
@@ -353,6 +401,31 @@ def explanations(rows: list[dict[str, str]], sens: dict[str, Any]) -> str:
         bonded_s=sum(v["spring"] < v["none"] for v in bonded), bonded_d=sum(v["damper"] < v["none"] for v in bonded))
 
 
+def _ties(early: dict[float, dict[str, float]]) -> str:
+    """The control periods at which a disturbed double impact's start oscillates exactly as the undisturbed one's."""
+    tie = {s: [f"{dt * 1e3:g}" for dt, v in early.items() if v[f"double-{s}"] == v["double-10.4ms"]]
+           for s in ("viscous", "elastic")}
+    said = [f"{s} at {', '.join(t)} ms" for s, t in tie.items() if t]
+    return ("equal, a tie counted as neither: " + "; ".join(said)) if said else "no ties"
+
+
+def _fig7_measured(windows: dict[str, list[tuple[float, float, float]]]) -> str:
+    """Each Fig. 7 preset's rule, its verdict, where its largest window is and its largest / smallest window."""
+    out = []
+    for lv, w in windows.items():
+        c = [o for _, _, o in w]
+        k = int(np.argmax(c))
+        spread = f"{max(c) / min(c):.2f}" if min(c) > 0.0 else "inf"
+        out.append(f"{lv} {FIG7_RULES[lv][0]} {'yes' if FIG7_RULES[lv][1](w) else 'no'} (largest in window {k + 1} "
+                   f"of {len(c)}, largest / smallest {spread})")
+    said = ", ".join(out)
+    hi, mid = ([o for _, _, o in windows[lv]] for lv in ("high", "intermediate"))
+    if not _similar(windows["intermediate"]) and _declining(windows["high"]):
+        said += (f"; the intermediate windows spread about as much as the high ones ({max(mid) / min(mid):.2f} against "
+                 f"{max(hi) / min(hi):.2f}), so the contrast the paper draws between Fig. 7a and 7c is not seen")
+    return said
+
+
 NOTES = """\
 - **The valve's oscillations (Figs. 5, 7, 8, 10) depend on the prediction horizon.** EPPC here predicts over two
   control periods by default (`baselines/eppc.py`: with the paper's one period the valve chatters at half the
@@ -360,10 +433,16 @@ NOTES = """\
   nearly monotone wherever the force is held, so the paper's statements about oscillations are checked with the
   paper's one-period prediction (`horizon_steps=1`), with the default beside it. The oscillation of a window is per
   ms of the rows it has: the last stage of Figs. 7 and 10 ends at the final approach (about 30 ms), not at 35 ms.
-- **Fig. 7a,c,e** ({v7}): with the one-period prediction the high-damping oscillations decline from their largest
-  stage, the intermediate ones stay within a factor of two from 15 ms to the end, and the low-damping ones grow
-  after the second impact and stay, as the paper says. The contact values are ours (the paper gives none), so the
-  amplitudes between presets are the least comparable part.
+- **Fig. 7a,c,e** ({v7}): checked with the one-period prediction over the held part of the second stage, from the
+  end of the closed build-up that starts at the second impact (its valve is shut by design, Fig. 5, so it is left
+  out) to the final approach, in {windows} equal windows. The rules read the paper's words: *declining* ("the
+  gradually declining oscillations of valve opening last for the entire second stage"): the largest window in the
+  first half, each later window below the one before it, the last above zero; *similar* ("oscillations of valve
+  opening remain similar during the entire second stage"): every window above zero and within a factor {sim:g} of
+  every other; *growing and staying large* ("increases during the first part of the second stage ... and remains
+  large until its end"): the largest window after the first, every window from it to the end at least 1/{sim:g}
+  of it. Measured: {fig7}. With 3 / 4 / 5 / 6 windows the rules give {fig7_parts}. The contact values are ours
+  (the paper gives none), so the amplitudes between presets are the least comparable part.
 - **Fig. 5 vs Fig. 3e-f** ({v5}): at the start of the first hold phase EPPC's valve rings for a few control periods
   at the switch from the closed build-up and is then monotone, on every case (at most {early_max:.4f} A_max per ms
   at 0.1 ms; none with the default prediction). The paper gives the cause, "the lack of additional elastic or
@@ -374,7 +453,8 @@ NOTES = """\
   prediction and "the beginning of the process for maintaining constant pneumatic force" (the first 4 ms of
   holding); no control period tried gives the paper's order throughout. The first-hold half of row Fig. 8a,c vs
   5c rests on the same small numbers: on the double impact the viscous disturbance lowers the start's
-  oscillation at {double_v_less} of the {n_early} control periods, the elastic one at {double_e_less} of {n_early}.
+  oscillation at {double_v_less} of the {n_early} control periods, the elastic one at {double_e_less} of {n_early}
+  ({double_ties}).
 - **Fig. 10 in the peak force** ({v10}): the paper's elements are section 5.1's disturbances, "the same values"
   (k = 2000 N/m, c = 40 N s/m), acting on object I along the stroke (`F_dist` of Eq. 7); the presets have exactly
   these. On the low-damping contact EPPC's peak is set by object II: it separates at {sep:.1f} ms and hits object

@@ -66,6 +66,18 @@ def oscillation(ep: dict[str, Any], t0_ms: float, t1_ms: float) -> float:
     return float((np.abs(np.diff(a)).sum() - abs(a[-1] - a[0])) / ep["rec"]["amax"] / span_ms)
 
 
+def held_windows(ep: dict[str, Any], second_ms: float, parts: int = 4) -> list[tuple[float, float, float]]:
+    """``(start, end, oscillation)`` [ms, ms, A_max/ms] of ``parts`` equal windows over the held part of the second
+    stage: from the end of the closed build-up that starts within 1 ms of the second impact at ``second_ms`` (as row
+    Fig. 5 finds it; the second impact's time when there is none) to the final approach. The closed build-up is
+    left out: its valve is shut by design (Fig. 5), not still."""
+    start = next((b for a, b in closed_stretches(ep) if second_ms <= a <= second_ms + 1.0), second_ms)
+    t = ep["tr"]["t"][1:] * 1e3
+    end = float(t[tracked(ep)][-1]) + ep["rec"]["control_period_s"] * 1e3  # past the last tracked row
+    edges = np.linspace(start, end, parts + 1)
+    return [(float(a), float(b), oscillation(ep, a, b)) for a, b in zip(edges[:-1], edges[1:], strict=True)]
+
+
 def early_oscillation(ep: dict[str, Any], window_ms: float = 4.0) -> float:
     """``oscillation`` over the first ``window_ms`` of the first hold phase (Figs. 5 vs 3e-f, 8 vs 5c)."""
     hs = ep["rec"]["hold_start_s"] * 1e3
