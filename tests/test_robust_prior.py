@@ -107,9 +107,11 @@ def test_the_bounded_map_keeps_the_correction_under_the_fail_safe_bound(bounded:
         assert info["bottomed_out"]
 
 
-def test_training_and_evaluation_send_the_same_actions_under_a_mix() -> None:
+@pytest.mark.parametrize("bounded", [False, True])
+def test_training_and_evaluation_send_the_same_actions_under_a_mix(bounded: bool) -> None:
     """``RobustPriorVec`` (training) and ``AgentController`` (evaluation) send the same env actions for the same
-    policy outputs, through episode ends; the command sent (not the prior's) is what the estimator records."""
+    policy outputs, through episode ends, with either map (the bounded one inside harsh's stuck-valve window
+    throughout: 4 ms episodes); the command sent (not the prior's) is what the estimator records."""
     from impact_gym.agents.realism_mix import RealismMix, install_realism_mix
 
 
@@ -119,10 +121,10 @@ def test_training_and_evaluation_send_the_same_actions_under_a_mix() -> None:
     base = native.venv.unwrapped
     capture = Capture(native)
     mapped = RobustPriorVec(capture, base.absorber, base.config.control_period_s,
-                            lambda i: mixed.mix.params[0])
+                            lambda i: mixed.mix.params[0], bounded=bounded)
     obs = mapped.reset()
     assert obs.shape == (n, 10)
-    agent = AgentController(Const(), dict(META))
+    agent = AgentController(Const(), dict(BOUNDED if bounded else META))
     agent.set_realism("harsh")
     rng = np.random.default_rng(1)
     starts, resets = np.ones(n, dtype=bool), 0
