@@ -273,6 +273,9 @@ class EPPCRobust(EstimatedMixin, EPPC):
         self._decide_si(z, {}, -1)
         z[8] = self.control_period_s
         self._decide_si(z, {}, -1)
+        # A learned correction's cap (agents/robust_prior.py), so that its first decision is not a compile either.
+        capped_correction(self._estimators[-1].arrays, self._failsafe[-1], 0.0, 0.0, self.valve_area_max_m2,
+                          self.failsafe_every, self.failsafe_margin_sigmas, self.failsafe_arrival_energy)
         self._estimators.pop(-1, None)
         self._failsafe.pop(-1, None)
         self._hedging.pop(-1, None)
