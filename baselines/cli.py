@@ -67,7 +67,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from .parallel import add_backend_arguments, backend_kwargs
+from .parallel import add_backend_arguments, backend_kwargs, deferred_ray_shutdown
 
 #: (module, function) pairs that add subcommands when importable (``train`` from the agents package).
 PLUGIN_PARSERS: tuple[tuple[str, str], ...] = (("impact_gym.agents.cli", "add_train_parser"),
@@ -451,7 +451,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(list(argv) if argv is not None else None)
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), deferred_ray_shutdown():  # Ray stops while the command writes its files
             warnings.showwarning = _show_warning
             status = args.func(args)
     except (CLIError, ValueError) as exc:

@@ -45,6 +45,7 @@ stopped.
 
 from __future__ import annotations
 
+import atexit
 import concurrent.futures as cf
 import contextlib
 import functools
@@ -297,10 +298,16 @@ class _RayStart:
             raise ValueError(f"--ray {self.address}: {what} ({_first_line(self.error)})") from None
         return True
 
-    def stop(self) -> None:
-        """Shut Ray down (a start still under way finishes first) and wait for it; the SIGTERM handler this
-        start installed back to the default (only from the main thread, and only if it is still this one's)."""
+    def stop(self, wait: bool = True) -> None:
+        """Shut Ray down (a start still under way finishes first) and wait for it (``wait=False``: only begin
+        it; ``join`` waits); the SIGTERM handler this start installed back to the default (only from the main
+        thread, and only if it is still this one's)."""
         self._stop.set()
+        if wait:
+            self.join()
+
+    def join(self) -> None:
+        """Wait for the shutdown that ``stop`` began, then restore what the start changed."""
         self._thread.join()
         for name in self._env_set:
             os.environ.pop(name, None)
@@ -311,10 +318,33 @@ class _RayStart:
         self._sigterm_set = False
 
 
-_START_LOCK = threading.Lock()
+_START_LOCK = threading.RLock()
 _shared_start: _RayStart | None = None  # the one Ray start of this process (at most one: ``RayBackend``)
 _shared_key: tuple[str, int | None] | None = None  # its (address, workers)
 _shared_users = 0  # the open backends using it; the last one to close stops it
+_deferring = False  # within ``deferred_ray_shutdown``: the last close begins the shutdown, the exit waits for it
+_stopping: list[_RayStart] = []  # shutdowns begun and not waited for yet
+
+
+def _join_stopping() -> None:
+    """Wait for the shutdowns begun by ``deferred_ray_shutdown``'s closes (at exit, and before a new start)."""
+    with _START_LOCK:
+        while _stopping:
+            _stopping.pop().join()
+
+
+@contextlib.contextmanager
+def deferred_ray_shutdown() -> Iterator[None]:
+    """Within this block (a command of the ``impact-gym`` CLI), the last Ray backend's ``close`` only begins
+    Ray's shut-down (0.1-0.6 s: its processes are stopped one by one), which then runs in Ray's thread while
+    the command writes its files; the process waits for it at exit (``atexit``, before Ray's own exit hook), or
+    before a new Ray start, so no Ray process outlives the command."""
+    global _deferring
+    previous, _deferring = _deferring, True
+    try:
+        yield
+    finally:
+        _deferring = previous
 
 
 def _acquire_start(ray: Any, address: str, workers: int | None) -> _RayStart | None:
@@ -323,6 +353,7 @@ def _acquire_start(ray: Any, address: str, workers: int | None) -> _RayStart | N
     for another address or worker count while one is open is a ``ValueError``: one Ray per process."""
     global _shared_start, _shared_key, _shared_users
     with _START_LOCK:
+        _join_stopping()  # a Ray still shutting down is not one to use, nor one to start beside
         if _shared_start is not None:
             if _shared_key != (address, workers):
                 raise ValueError(f"--ray {address}: this process already runs Ray for --ray {_shared_key[0]} "
@@ -357,7 +388,13 @@ def _release_start() -> None:
         if _shared_users > 0 or _shared_start is None:
             return
         start, _shared_start, _shared_key = _shared_start, None, None
-        start.stop()
+        if not _deferring:
+            start.stop()
+            return
+        start.stop(wait=False)
+        if not _stopping:
+            atexit.register(_join_stopping)  # registered after ray.init's own hook, so it runs before it
+        _stopping.append(start)
 
 
 class RayBackend:

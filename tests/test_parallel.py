@@ -175,14 +175,7 @@ def test_ray_chunks_keep_the_order_and_every_item(ray_instance) -> None:
     assert [chunk_size(n, 2) for n in (1, 31, 32, 640, 10**6)] == [1, 1, 1, 20, 64]
 
 
-FRESH_START = """
-import json, os, sys
-from impact_gym.baselines import parallel
-from impact_gym.baselines.episode_tasks import EpisodeSpec, play
-from impact_gym.baselines.parallel import RayBackend, SerialBackend, ordered_map
-from impact_gym.baselines.suites import random_suite
-import ray
-
+DESCENDANTS = """
 def descendants():
     # {pid: command line} of this process' descendants (Ray's GCS, raylet, agents, workers: Linux /proc)
     kids = {}
@@ -202,7 +195,16 @@ def descendants():
             out[pid] = cmd
             todo.append(pid)
     return out
+"""
 
+FRESH_START = """
+import json, os, sys
+from impact_gym.baselines import parallel
+from impact_gym.baselines.episode_tasks import EpisodeSpec, play
+from impact_gym.baselines.parallel import RayBackend, SerialBackend, ordered_map
+from impact_gym.baselines.suites import random_suite
+import ray
+""" + DESCENDANTS + """
 suite = random_suite(12, seed=40)
 items = [EpisodeSpec(c, e.scenario.to_dict(), e.name, e.group, e.seed, env_kwargs={"realism": "lab"})
          for c in ("oracle-realism", "eppc", "hpc") for e in suite]
@@ -260,6 +262,50 @@ def test_a_fresh_local_ray_starts_in_the_background_and_the_run_is_the_serial_ru
     assert got["lean"] is True  # the installed Ray takes the private parameters (else the monitors start)
     assert monitors == []
     assert got["left_after_close"] == []  # nothing of Ray's left running (agents and workers included)
+
+
+DEFERRED_STOP = """
+import json, os
+from impact_gym.baselines.parallel import RayBackend, deferred_ray_shutdown, ordered_map
+from impact_gym.baselines import parallel
+""" + DESCENDANTS + """
+pids, deferred = [], []
+with deferred_ray_shutdown():  # as the command line runs its commands
+    for run in range(2):  # the second start waits for the first one's shut-down
+        backend = RayBackend("local", workers=2)
+        assert ordered_map(abs, list(range(-40, 0)), backend) == list(range(40, 0, -1))
+        pids += list(descendants())
+        backend.close()  # begins the shut-down only
+        deferred.append(len(parallel._stopping))
+print(json.dumps({"pids": pids, "deferred": deferred}), flush=True)
+"""
+
+
+def test_a_deferred_shutdown_leaves_no_ray_process_after_the_command() -> None:
+    # The command line's closes only begin Ray's shut-down (it runs while the command writes its files); a new
+    # start waits for it, and the exit waits for the last one: none of Ray's processes outlives the command.
+    import os
+    import subprocess
+    import time
+
+    out = subprocess.run([sys.executable, "-c", DEFERRED_STOP], capture_output=True, text=True, timeout=300,
+                         env={**os.environ, "OMP_NUM_THREADS": "1"})
+    assert out.returncode == 0, out.stderr
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["deferred"] == [1, 1]  # each close left its shut-down running (the second start joined the first)
+    assert len(got["pids"]) >= 2 * 5  # GCS, raylet, dashboard, 2 agents, 2 workers: per start
+
+    def alive(pid: int) -> bool:
+        try:
+            with open(f"/proc/{pid}/stat") as f:
+                return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+        except OSError:
+            return False
+
+    deadline = time.monotonic() + 5.0  # orphans are reaped by init, a moment after the command's exit
+    while any(alive(pid) for pid in got["pids"]) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert [pid for pid in got["pids"] if alive(pid)] == []
 
 
 def free_port() -> int:
