@@ -352,6 +352,18 @@ def test_the_refinement_meets_the_energy_goal_where_the_rate_rule_did_not() -> N
             env.step(np.array([valve("random", rng)], dtype=np.float32))
 
 
+def test_the_refinement_goes_on_where_a_doubling_gains_little() -> None:
+    # Held-out fuzz seed 7834: a Hunt-Crossley contact of exponent 1.06 (stiff, its force not smooth at the touch).
+    # The collision's step gains only 1.4x from 1x to 2x the sub-steps, then 10x from 2x to 4x; a rule that stopped
+    # unless a doubling halved the step's error left the episode at 8.2e-5 of the energy in play, 19 steps refined.
+    sc = {"mass": 3.179471682075302, "velocity": 0.013081406825235623, "stiffness": 6899965.300044535,
+          "damping": 35.2458720910192, "second_mass": 3.651951074328347, "second_velocity": 1.0342934109040813,
+          "second_time": 0.000457102189077993, "contact_law": "hunt-crossley", "contact_exponent": 1.0642006528883245,
+          "contact_stiffness": 15535754097.311544, "contact_damping": 4528521562.46448}
+    ep = run_checked(sc, "open", 1e-4, 0.05, seed=7834)
+    assert ep.worst_in_play <= substeps.ENERGY_ACCURACY_TARGET and ep.refined_steps <= 5, ep  # 3.4e-5, 3 steps
+
+
 def test_a_step_within_the_target_is_not_redone_and_one_beyond_it_is() -> None:
     env = _env(scenario="double-10.4ms-contact-low")
     env.reset()
@@ -379,7 +391,7 @@ def test_a_step_within_the_target_is_not_redone_and_one_beyond_it_is() -> None:
         K.step_one(state, row, 7e-6, 1e-4, out)
         assert (out[K.O_N_SUBSTEPS] > n0) == refined
         assert (abs(guard.energy_total(state, prm) - r_start) < 0.5 * own0) == refined
-    # An unreachable target: redone at 2, 4, 8, 16 x while each doubling halves the step's own error, never more.
+    # An unreachable target: redone at 2, 4, 8, 16 x while each doubling lowers the step's own error, never more.
     tight_state, tight_out = results["tight"]
     assert tight_out[K.O_N_SUBSTEPS] in [n0 * 2**j for j in range(2, substeps.REFINE_DOUBLINGS + 1)]
     own = abs(guard.energy_total(tight_state, prm) - r_start)
