@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 
 import numpy as np
@@ -176,8 +177,8 @@ def test_ray_chunks_keep_the_order_and_every_item(ray_instance) -> None:
 
 
 DESCENDANTS = """
-def descendants():
-    # {pid: command line} of this process' descendants (Ray's GCS, raylet, agents, workers: Linux /proc)
+def descendants(root=None):
+    # {pid: command line} of the descendants of this process (or of root): Ray's GCS, raylet, agents, workers
     kids = {}
     for pid in filter(str.isdigit, os.listdir("/proc")):
         try:
@@ -189,13 +190,38 @@ def descendants():
             continue
         if fields[0] != "Z":  # a zombie has exited
             kids.setdefault(int(fields[1]), {})[int(pid)] = cmd
-    out, todo = {}, [os.getpid()]
+    out, todo = {}, [root or os.getpid()]
     while todo:
         for pid, cmd in kids.get(todo.pop(), {}).items():
             out[pid] = cmd
             todo.append(pid)
     return out
 """
+
+_HELPERS: dict = {"os": os}
+exec(DESCENDANTS, _HELPERS)  # the scripts' helper, here too (Linux /proc)
+descendants = _HELPERS["descendants"]
+
+
+def alive(pid: int) -> bool:
+    """Whether ``pid`` runs (not gone, not a zombie)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def wait_gone(pids: list[int], timeout_s: float = 5.0) -> list[int]:
+    """The ``pids`` still alive after up to ``timeout_s`` (orphans are reaped by init a moment after their parent
+    exits)."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while any(alive(pid) for pid in pids) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return [pid for pid in pids if alive(pid)]
+
 
 FRESH_START = """
 import json, os, sys
@@ -286,7 +312,6 @@ def test_a_deferred_shutdown_leaves_no_ray_process_after_the_command() -> None:
     # start waits for it, and the exit waits for the last one: none of Ray's processes outlives the command.
     import os
     import subprocess
-    import time
 
     out = subprocess.run([sys.executable, "-c", DEFERRED_STOP], capture_output=True, text=True, timeout=300,
                          env={**os.environ, "OMP_NUM_THREADS": "1"})
@@ -295,17 +320,7 @@ def test_a_deferred_shutdown_leaves_no_ray_process_after_the_command() -> None:
     assert got["deferred"] == [1, 1]  # each close left its shut-down running (the second start joined the first)
     assert len(got["pids"]) >= 2 * 5  # GCS, raylet, dashboard, 2 agents, 2 workers: per start
 
-    def alive(pid: int) -> bool:
-        try:
-            with open(f"/proc/{pid}/stat") as f:
-                return f.read().rsplit(")", 1)[1].split()[0] != "Z"
-        except OSError:
-            return False
-
-    deadline = time.monotonic() + 5.0  # orphans are reaped by init, a moment after the command's exit
-    while any(alive(pid) for pid in got["pids"]) and time.monotonic() < deadline:
-        time.sleep(0.1)
-    assert [pid for pid in got["pids"] if alive(pid)] == []
+    assert wait_gone(got["pids"]) == []
 
 
 def free_port() -> int:
@@ -516,9 +531,16 @@ def test_compare_joining_a_running_ray_cluster_writes_the_serial_run(tmp_path, s
         assert run.returncode == 0, run.stderr
         assert run_file(out) == serial_run
         assert owner.poll() is None  # joining did not stop the cluster
+        ray_pids = list(descendants(owner.pid))
     finally:
-        owner.kill()
-        owner.wait(timeout=60)
+        # SIGTERM: ray.init's handler exits through ray.shutdown (a SIGKILL left Ray's two agents running).
+        owner.terminate()
+        try:
+            owner.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            owner.kill()
+            owner.wait(timeout=60)
+    assert wait_gone(ray_pids) == []
 
 
 def test_bad_workers_and_missing_ray_on_the_command_line(tmp_path, capsys, monkeypatch) -> None:
