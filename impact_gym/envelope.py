@@ -164,18 +164,35 @@ _VALUE_DRAWS = {0: "mass_kg", 1: "velocity_m_s", 3: "stiffness_rel", 5: "damping
                 14: "contact_damping_n_s_m", 15: "contact_stiffness_n_m"}
 
 
+#: ``RandomizationSpec.sample``'s uniform numbers that decide presence (a draw below the probability: present).
+_PRESENCE_DRAWS = (2, 4, 6, 8, 10)
+_ABSENT = float(np.nextafter(1.0, 0.0))  # the largest uniform number: absent unless the probability is 1
+
+
 @functools.lru_cache(maxsize=64)
 def check_randomization(spec: RandomizationSpec, absorber: AbsorberParams, max_time_s: float) -> None:
     """``ValueError`` if ``spec`` can draw a scenario outside the envelope. Every bound of the envelope is monotone
-    in each drawn value, so the corners of the ranges (every disturbance present, a second impact) decide."""
+    in each drawn value, so the corners of the ranges decide, each with every disturbance and the second impact
+    present (the largest rates) and with each of them absent where its probability allows (the least energy in
+    play); an external force whose range spans 0 is also tried at 0 (``|F_ext|`` is least there)."""
     varying = [i for i, name in _VALUE_DRAWS.items() if getattr(spec, name)[0] != getattr(spec, name)[1]]
-    for ends in itertools.product((0.0, 1.0), repeat=len(varying)):
-        u = np.zeros(16)  # 0: every disturbance and the second impact present (if their probability is > 0)
-        u[varying] = ends
-        try:
-            check_with_absorber(spec.sample(_Corner(u), absorber.stroke_m, max_time_s), absorber)
-        except ValueError as err:
-            high = [_VALUE_DRAWS[i] for i, e in zip(varying, ends, strict=True) if e]
-            corner = f"{', '.join(high)} at the high end, the others low" if high else "every range at its low end"
-            raise ValueError(f"randomization can draw a scenario outside the validated envelope ({corner}): "
-                             f"{err}") from None
+    values = {i: (0.0, 1.0) for i in varying}
+    lo, hi = spec.external_force_rel
+    if 9 in values and lo < 0.0 < hi:
+        values[9] = (0.0, 1.0, -lo / (hi - lo))
+    for presence in (0.0, _ABSENT):
+        for ends in itertools.product(*(values[i] for i in varying)):
+            u = np.zeros(16)
+            u[list(_PRESENCE_DRAWS)] = presence
+            u[varying] = ends
+            try:
+                check_with_absorber(spec.sample(_Corner(u), absorber.stroke_m, max_time_s), absorber)
+            except ValueError as err:
+                high = [_VALUE_DRAWS[i] for i, e in zip(varying, ends, strict=True) if e == 1.0]
+                corner = f"{', '.join(high)} at the high end, the others low" if high else "every range at its low end"
+                if 9 in values and len(values[9]) == 3 and ends[varying.index(9)] not in (0.0, 1.0):
+                    corner += ", the external force 0"
+                corner += ("; every disturbance and the second impact present" if presence == 0.0 else
+                           "; the disturbances and the second impact absent where their probability is below 1")
+                raise ValueError(f"randomization can draw a scenario outside the validated envelope ({corner}): "
+                                 f"{err}") from None

@@ -145,6 +145,30 @@ def test_a_randomization_that_can_leave_the_envelope_is_refused(randomization, f
         _env(randomization=randomization)
 
 
+SLOW_LIGHT = {"mass_kg": (0.0237, 0.0237), "velocity_m_s": (0.04, 0.04), "p_elastic": 0.0, "p_viscous": 0.0,
+              "p_friction": 0.0}
+
+
+@pytest.mark.parametrize("randomization", [
+    # Object II's energy lifts the drawn scenario over the energy floor, but only when it is drawn (p = 0.5).
+    {**SLOW_LIGHT, "p_external": 0.0, "p_second_impact": 0.5, "second_mass_kg": (1.0, 1.0),
+     "second_velocity_m_s": (1.0, 1.0), "second_time_s": (1e-3, 1e-3), "contact_stiffness_n_m": (3e5, 3e5),
+     "contact_damping_n_s_m": (50.0, 50.0)},
+    # The external force's work lifts it at both ends of its range, not at 0 in between (always present).
+    {**SLOW_LIGHT, "p_second_impact": 0.0, "p_external": 1.0, "external_force_rel": (-0.5, 0.5)},
+])
+def test_a_randomization_that_can_draw_below_the_energy_floor_is_refused(randomization) -> None:
+    """The least energy in play of a randomization is at its absent disturbances and second impact, and at an
+    external force of 0 inside its range: below the floor there, the spec is refused naming the velocity (the
+    same scenario given explicitly is refused too)."""
+    with pytest.raises(ValueError, match=r"randomization can draw .* scenario\.velocity must be in \[0\.0488"):
+        _env(randomization=randomization)
+    with pytest.raises(ValueError, match=r"scenario\.velocity must be in \[0\.0488"):
+        CONFIG.check_scenario({"mass": 0.0237, "velocity": 0.04})
+    # At the floor's velocity the same randomization is accepted.
+    _env(randomization={**randomization, "velocity_m_s": (0.0489, 0.0489)})
+
+
 # ------------------------------------------------------------------------------------------------- absorber
 @pytest.mark.parametrize("field", list(ABSORBER_RANGES))
 def test_absorber_fields_outside_their_range_are_refused(field) -> None:
@@ -396,6 +420,28 @@ def test_a_step_within_the_target_is_not_redone_and_one_beyond_it_is() -> None:
     assert tight_out[K.O_N_SUBSTEPS] in [n0 * 2**j for j in range(2, substeps.REFINE_DOUBLINGS + 1)]
     own = abs(guard.energy_total(tight_state, prm) - r_start)
     assert own < 0.01 * own0  # RK4's h^4: 3.6e-9 J at 5 sub-steps, 1.7e-13 J at 80 (measured)
+
+
+def test_a_doubling_that_gains_nothing_keeps_the_integration_before_it() -> None:
+    """Just above the energy floor with friction at its bound (1e5 sub-steps in a 10 ms step), round-off
+    dominates: 2x the sub-steps ends 2.9x further off (-1.0e-9 J against 3.5e-10 J at 1x). With a target below
+    the 1x residual the step is redone once, gains nothing, and returns the 1x integration to the bit."""
+    m = E.lightest_mass_kg(ABSORBER)
+    v = math.sqrt(2.0 * E.least_energy_in_play_j(ABSORBER) / m) * (1 + 1e-9)
+    friction = E.CAP_RATE_1_S * E.FRICTION_VELOCITY_M_S * m
+    env = gym.make(impact_gym.ENV_ID, control_period_s=1e-2, max_episode_time_s=0.05)
+    env.reset(seed=1, options={"scenario": {"mass": m, "velocity": v, "friction": friction}})
+    sim = env.unwrapped.simulator
+    y, prm = sim.state[0].copy(), sim.prm[0].copy()
+    ends = {}
+    for name, target in (("none", 0.0), ("below", 1e-10)):
+        row, state, out = prm.copy(), y.copy(), np.zeros(K.N_OUT)
+        row[P_EACC] = target
+        K.step_one(state, row, 0.0, 1e-2, out)
+        ends[name] = (state, out)
+    assert abs(guard.energy_total(ends["none"][0], prm) - prm[P_E0]) > 1e-10  # the target is beyond reach
+    assert ends["below"][0].tobytes() == ends["none"][0].tobytes()
+    assert ends["below"][1].tobytes() == ends["none"][1].tobytes()
 
 
 def test_the_energy_floor_is_refused_naming_the_velocity_with_the_other_energy_counted() -> None:

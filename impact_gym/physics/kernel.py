@@ -282,9 +282,11 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
     Accuracy-driven refinement (rows with an accuracy target ``P_EACC`` > 0, the env's): a step that ends with
     the energy balance off by more than the target is integrated again from its start with twice the sub-steps,
     at most ``REFINE_DOUBLINGS`` times, and no further once a doubling no longer lowers the step's own energy
-    error (round-off). The first doubling may gain little where the step is not yet in RK4's asymptotic range
-    (a stiff Hunt-Crossley contact: 1.4x from 1x to 2x, then 10x from 2x to 4x), so any gain continues. A step
-    within the target is never redone, so its result is the one without refinement, bit for bit.
+    error (round-off; the integration before that doubling is kept). The first doubling may gain little where
+    the step is not yet in RK4's asymptotic range (a stiff Hunt-Crossley contact: 1.4x from 1x to 2x, then 10x
+    from 2x to 4x), so any gain continues. A step within the target is never redone, so its result is the one
+    without refinement, bit for bit. An error older than the step is not undone: once an episode's balance is
+    beyond the target, each later step is refined until its own error stops falling (at most 31x its cost).
     """
     k = np.empty((4, N_ODE))
     tmp = np.empty(N_ODE)
@@ -302,15 +304,24 @@ def step_one(state: np.ndarray, prm: np.ndarray, area_m2: float, dt: float, out:
         r_start = energy_total(start, prm) - prm[P_E0]
         r_end = energy_total(y, prm) - prm[P_E0]
         own = abs(r_end - r_start)  # this step's own energy error
+        best_y = np.empty(N_STATE)
+        best_out = np.empty(out.shape[0])
         for _ in range(REFINE_DOUBLINGS):
             if abs(r_end) <= target:
                 break
+            best_y[:] = y  # the integration to keep if this doubling gains nothing
+            best_out[:] = out
+            best = (err_sum, elapsed, err_prev, peak, reached_end, r_end)
             n *= 2
             y[:] = start
             err_sum, elapsed, err_prev, peak, reached_end = _integrate(y, prm, area_m2, dt, n, arrives, out, k, tmp)
             r_end = energy_total(y, prm) - prm[P_E0]
             own_refined = abs(r_end - r_start)
-            if not own_refined < own:  # no gain: round-off, more sub-steps would not help
+            if not own_refined < own:  # no gain: round-off, more sub-steps would not help; keep the better one
+                n //= 2
+                y[:] = best_y
+                out[:] = best_out
+                err_sum, elapsed, err_prev, peak, reached_end, r_end = best
                 break
             own = own_refined
     out[O_ERR2_MEAN] = err_sum / elapsed if elapsed > 0.0 else err_prev
