@@ -21,8 +21,12 @@ def validate_actions(action: Any, n: int, vector: bool = False) -> np.ndarray:
     clipped, never reshaped). Accepted shapes: the action space's and the one without its last axis, i.e.
     ``(n, 1)`` or ``(n,)`` for a vector env (``vector``), ``(1,)`` or ``()`` for the single env. Every row is
     checked before any sub-env advances."""
-    a = np.asarray(action, dtype=np.float64)
     shapes = ((n, 1), (n,)) if vector else ((1,), ())
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be numbers of shape {' or '.join(map(str, shapes))}, got "
+                         f"{type(action).__name__} {str(action)[:40]!r}") from None
     if a.shape not in shapes:
         raise ValueError(f"action must have shape {' or '.join(map(str, shapes))}, got shape {a.shape}")
     a = a.reshape(n)
