@@ -32,6 +32,23 @@ class RunLocked(ValueError):
     """Another live run is writing the same output."""
 
 
+_HELD: set[int] = set()  # this process's lock descriptors
+
+
+def close_inherited_locks() -> None:
+    """In a forked child: close its copies of the parent's lock descriptors. An ``flock`` belongs to the open file,
+    which a copy keeps open: the pool workers of a killed run (orphans for a while) would hold its output's lock,
+    and ``--resume`` would be refused as if the run were alive. The parent's own descriptor keeps the lock."""
+    for fd in list(_HELD):
+        with contextlib.suppress(OSError):
+            os.close(fd)
+    _HELD.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=close_inherited_locks)
+
+
 def lock_path(out: str | Path) -> Path:
     out = Path(out)
     return out.with_name(out.name + LOCK_SUFFIX)
@@ -72,6 +89,7 @@ def run_lock(out: str | Path) -> Iterator[Path]:
         except FileNotFoundError:
             same = False
         if same:
+            _HELD.add(fd)
             break
         os.close(fd)
     try:
@@ -81,4 +99,5 @@ def run_lock(out: str | Path) -> Iterator[Path]:
     finally:
         with contextlib.suppress(OSError):
             os.unlink(path)  # still holding the lock: a run that opened this file will see it gone and retry
+        _HELD.discard(fd)
         os.close(fd)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing
 import os
@@ -106,6 +107,43 @@ def test_run_lock_tells_a_live_run_from_an_ended_one(tmp_path: Path) -> None:
     with run_lock(out):
         pass
     assert time.monotonic() - t0 < 5
+
+
+def _hold_fork_and_die(out: str, ready, orphan_pid) -> None:
+    """Takes the lock, forks a worker (as a forked process pool does) that outlives it, dies without clean-up."""
+    with run_lock(out):
+        pid = os.fork()
+        if pid == 0:  # the orphan-to-be: alive for a while after its parent is killed
+            time.sleep(60)
+            os._exit(0)
+        orphan_pid.value = pid
+        ready.set()
+        time.sleep(60)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork"), reason="fork only")
+def test_a_killed_runs_orphaned_workers_do_not_hold_its_lock(tmp_path: Path) -> None:
+    """A forked worker's copy of the lock descriptor would keep the lock of a killed run alive while the worker
+    lives (``fault_attacks``: every kill during the episodes refused the --resume as a live run); forked children
+    close their copies, so the killed run's lock is free at once."""
+    out = tmp_path / "run.json"
+    ctx = multiprocessing.get_context("fork")
+    ready, orphan = ctx.Event(), ctx.Value("i", 0)
+    proc = ctx.Process(target=_hold_fork_and_die, args=(str(out), ready, orphan))
+    proc.start()
+    try:
+        assert ready.wait(30)
+        proc.kill()
+        t0 = time.monotonic()  # not join(): the orphan holds the process's sentinel pipe open
+        while proc.exitcode is None and time.monotonic() - t0 < 30:
+            time.sleep(0.01)
+        assert proc.exitcode == -9
+        os.kill(orphan.value, 0)  # the worker is still alive
+        with run_lock(out):
+            assert json.loads(lock_path(out).read_text())["pid"] == os.getpid()
+    finally:
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(orphan.value, 9)
 
 
 # --------------------------------------------------------------------------------------------- the CLI
