@@ -22,13 +22,14 @@ def validate_actions(action: Any, n: int, vector: bool = False) -> np.ndarray:
     ``(n, 1)`` or ``(n,)`` for a vector env (``vector``), ``(1,)`` or ``()`` for the single env. Every row is
     checked before any sub-env advances."""
     shapes = ((n, 1), (n,)) if vector else ((1,), ())
+    wanted = " or ".join(map(str, shapes))
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"action must be numbers of shape {' or '.join(map(str, shapes))}, got "
+        raise ValueError(f"action must be numbers of shape {wanted}, got "
                          f"{type(action).__name__} {str(action)[:40]!r}") from None
     if a.shape not in shapes:
-        raise ValueError(f"action must have shape {' or '.join(map(str, shapes))}, got shape {a.shape}")
+        raise ValueError(f"action must have shape {wanted}, got shape {a.shape}")
     a = a.reshape(n)
     bad = np.flatnonzero(~np.isfinite(a) | (np.abs(a) > 1.0 + 1e-6))
     if bad.size:

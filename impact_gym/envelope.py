@@ -138,9 +138,9 @@ def check_with_absorber(sc: Scenario, absorber: AbsorberParams) -> None:
     play too small for its gas (``least_energy_in_play_j``; the error names object I's velocity)."""
     _within("mass", sc.mass, lightest_mass_kg(absorber), MASS_RANGE_KG[1], "kg",
             " for this absorber (its end stop's rates at the crush depth over the mass within the sub-step cap)")
-    least = least_energy_in_play_j(absorber)
-    if energy_in_play_j(sc, absorber) < least:
-        rest = energy_in_play_j(sc, absorber) - 0.5 * sc.mass * sc.velocity**2  # object II's, the external force's
+    least, in_play = least_energy_in_play_j(absorber), energy_in_play_j(sc, absorber)
+    if in_play < least:
+        rest = in_play - 0.5 * sc.mass * sc.velocity**2  # object II's, the external force's
         v_min = math.sqrt(2.0 * (least - rest) / sc.mass)
         _within("velocity", sc.velocity, v_min, VELOCITY_RANGE_M_S[1], "m/s",
                 f" for mass {sc.mass:g} kg and this absorber (the energy in play E_imp + |F_ext| L at least "

@@ -96,10 +96,9 @@ class PneumaticAbsorberVectorEnv(AbsorberEnvFacts, VectorEnv):
                 f"reset options: unknown key(s) {unknown}; accepted keys are ['reset_mask', 'scenario', 'scenarios']"
             )
         mask = options.get("reset_mask")
-        if mask is not None and np.asarray(mask).dtype != bool:  # 0.5 or 2 would be read as True
-            raise ValueError(f"reset_mask must be booleans of shape ({self.num_envs},), got dtype "
-                             f"{np.asarray(mask).dtype}")
-        mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+        mask = np.ones(self.num_envs, dtype=bool) if mask is None else np.asarray(mask)
+        if mask.dtype != bool:  # 0.5 or 2 would be read as True
+            raise ValueError(f"reset_mask must be booleans of shape ({self.num_envs},), got dtype {mask.dtype}")
         if mask.shape != (self.num_envs,):
             raise ValueError(f"reset_mask must have shape ({self.num_envs},), got {mask.shape}")
         never = np.flatnonzero(~mask & ~self._loaded)
